@@ -1,0 +1,187 @@
+//! Pieces every controller shares: limits, the correction block of eq. (8), input saturation, angle wrapping and
+//! Levant's robust exact differentiator.
+
+use serde::{Deserialize, Serialize};
+
+use crate::model::{Actuators, Airframe, mix, mix_inverse};
+
+/// Limits every controller respects.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Limits {
+    /// Largest tilt of the thrust vector from vertical the outer loop may ask for (degrees).
+    pub tilt_max_deg: f64,
+}
+
+impl Limits {
+    /// Checks the values; returns the offending key and what was expected.
+    pub fn validate(&self) -> Result<(), (String, String)> {
+        if !(self.tilt_max_deg.is_finite() && self.tilt_max_deg > 0.0 && self.tilt_max_deg < 90.0) {
+            return Err(("tilt_max_deg".into(), format!("degrees in (0, 90), found {}", self.tilt_max_deg)));
+        }
+        Ok(())
+    }
+
+    /// sin of the tilt limit: the largest magnitude of the virtual input vector (U_x, U_y) of eq. (7).
+    pub fn sin_tilt_max(&self) -> f64 {
+        self.tilt_max_deg.to_radians().sin()
+    }
+}
+
+/// Wraps an angle to (−π, π] (rad).
+pub fn wrap_angle(a: f64) -> f64 {
+    let two_pi = std::f64::consts::TAU;
+    let mut w = a % two_pi;
+    if w > std::f64::consts::PI {
+        w -= two_pi;
+    } else if w <= -std::f64::consts::PI {
+        w += two_pi;
+    }
+    w
+}
+
+/// The correction block, eq. (8): the roll and pitch (φ_d, θ_d) (rad) that point the thrust along the virtual inputs
+/// (U_x, U_y) of eq. (7) at yaw ψ_d.
+///
+/// `U_x² + U_y² = sin²(tilt)`, so the vector is first scaled down to `sin_tilt_max` (the tilt limit; the returned
+/// flag says whether that happened), which also keeps both arcsin arguments inside [−1, 1]; they are clamped
+/// anyway against rounding.
+pub fn correction_block(ux: f64, uy: f64, psi_d: f64, sin_tilt_max: f64) -> (f64, f64, bool) {
+    let norm = ux.hypot(uy);
+    let (ux, uy, limited) = if norm > sin_tilt_max {
+        let k = sin_tilt_max / norm;
+        (ux * k, uy * k, true)
+    } else {
+        (ux, uy, false)
+    };
+    let (sp, cp) = psi_d.sin_cos();
+    let phi = (ux * sp - uy * cp).clamp(-1.0, 1.0).asin();
+    let theta = ((ux * cp + uy * sp) / phi.cos()).clamp(-1.0, 1.0).asin();
+    (phi, theta, limited)
+}
+
+/// The control inputs the actuators can actually produce for the command `u` (U_z N, U_φ U_θ U_ψ N m): with rotors,
+/// each rotor's ω² is clamped to [0, ω_max²] and eq. (5) applied again; with ideal actuators the thrust is clamped
+/// to [0, thrust_max] and the torques pass unchanged. Controllers use the difference for anti-windup.
+pub fn saturate_inputs(airframe: &Airframe, u: &[f64; 4]) -> [f64; 4] {
+    match airframe.actuators {
+        Actuators::Ideal { thrust_max_n } => [u[0].clamp(0.0, thrust_max_n), u[1], u[2], u[3]],
+        Actuators::Rotors { omega_max_rad_s, .. } => {
+            let hi = omega_max_rad_s * omega_max_rad_s;
+            let w2 = mix_inverse(airframe, u).map(|w| w.clamp(0.0, hi));
+            mix(airframe, &w2)
+        }
+    }
+}
+
+/// Levant's second-order robust exact differentiator (Levant 2003, recursive form with λ = 3, 1.5, 1.1), discretised
+/// by explicit Euler at the control period. It estimates f, ḟ and f̈ of a signal whose third derivative is bounded
+/// by `lipschitz`; the inner loop uses it for φ̇_d, φ̈_d, θ̇_d, θ̈_d, which come out of the correction block and have
+/// no analytic derivatives (errata: "derivatives of the inner-loop references").
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Differentiator {
+    lipschitz: f64,
+    z: [f64; 3],
+    started: bool,
+}
+
+impl Differentiator {
+    /// A differentiator for signals with |f⃛| ≤ `lipschitz`.
+    pub fn new(lipschitz: f64) -> Self {
+        Differentiator { lipschitz, z: [0.0; 3], started: false }
+    }
+
+    /// Forgets the signal.
+    pub fn reset(&mut self) {
+        self.z = [0.0; 3];
+        self.started = false;
+    }
+
+    /// Feeds one sample `f` taken `dt` seconds after the previous one; returns (f, ḟ, f̈) estimates.
+    pub fn update(&mut self, f: f64, dt: f64) -> [f64; 3] {
+        if !self.started {
+            self.z = [f, 0.0, 0.0];
+            self.started = true;
+            return self.z;
+        }
+        let l = self.lipschitz;
+        let [z0, z1, z2] = self.z;
+        let e0 = z0 - f;
+        let v0 = -3.0 * l.cbrt() * e0.abs().powf(2.0 / 3.0) * e0.signum() + z1;
+        let e1 = z1 - v0;
+        let v1 = -1.5 * l.sqrt() * e1.abs().sqrt() * e1.signum() + z2;
+        let e2 = z2 - v1;
+        let dz2 = -1.1 * l * sign(e2);
+        self.z = [z0 + dt * v0, z1 + dt * v1, z2 + dt * dz2];
+        self.z
+    }
+}
+
+/// sign(x) with sign(0) = 0, as sliding-mode laws use it.
+#[inline]
+pub fn sign(x: f64) -> f64 {
+    if x > 0.0 {
+        1.0
+    } else if x < 0.0 {
+        -1.0
+    } else {
+        0.0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wrap_angle_stays_in_range() {
+        for k in -20..20 {
+            let a = k as f64 * 0.7;
+            let w = wrap_angle(a);
+            assert!(w > -std::f64::consts::PI && w <= std::f64::consts::PI);
+            assert!(((a - w) / std::f64::consts::TAU).fract().abs() < 1e-9 || ((a - w) / std::f64::consts::TAU).fract().abs() > 1.0 - 1e-9);
+        }
+    }
+
+    #[test]
+    fn correction_block_inverts_eq7_inside_the_tilt_limit() {
+        // Eq. (7) forward from (φ, θ, ψ), then eq. (8) back: the same angles.
+        for &(phi, theta, psi) in &[(0.1, -0.2, 0.3), (-0.3, 0.25, -2.0), (0.0, 0.4, 1.2), (0.35, 0.0, 3.0)] {
+            let (sf, cf) = f64::sin_cos(phi);
+            let (st, _) = f64::sin_cos(theta);
+            let (sp, cp) = f64::sin_cos(psi);
+            let ux = cf * st * cp + sf * sp;
+            let uy = cf * st * sp - sf * cp;
+            let (p, t, limited) = correction_block(ux, uy, psi, 45f64.to_radians().sin());
+            assert!(!limited);
+            assert!((p - phi).abs() < 1e-12 && (t - theta).abs() < 1e-12, "{p} {t} vs {phi} {theta}");
+        }
+    }
+
+    #[test]
+    fn correction_block_caps_tilt_and_never_returns_nan() {
+        for &(ux, uy) in &[(5.0, 0.0), (-3.0, 7.0), (1.0, 1.0), (1e9, -1e9)] {
+            let (p, t, limited) = correction_block(ux, uy, 0.4, 35f64.to_radians().sin());
+            assert!(limited && p.is_finite() && t.is_finite());
+            let tilt = (p.cos() * t.cos()).acos();
+            assert!(tilt <= 35f64.to_radians() + 1e-9, "tilt {tilt}");
+        }
+    }
+
+    #[test]
+    fn differentiator_recovers_derivatives_of_a_sine() {
+        let dt = 1e-3;
+        let mut d = Differentiator::new(2.0);
+        let mut worst = [0.0f64; 3];
+        for k in 0..20_000 {
+            let t = k as f64 * dt;
+            let est = d.update(t.sin(), dt);
+            if t > 5.0 {
+                worst[0] = worst[0].max((est[0] - t.sin()).abs());
+                worst[1] = worst[1].max((est[1] - t.cos()).abs());
+                worst[2] = worst[2].max((est[2] + t.sin()).abs());
+            }
+        }
+        assert!(worst[0] < 1e-4 && worst[1] < 1e-2 && worst[2] < 0.1, "{worst:?}");
+    }
+}

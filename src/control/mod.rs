@@ -1,0 +1,104 @@
+//! The flight controllers, behind one trait so that the simulation, the daemon and the comparison fly any of them.
+//!
+//! - [`StSmc`]: the paper's two-loop super-twisting controller with the correction block (eqs. (6)–(8), (18)–(24)).
+//! - [`Smc`]: classical first-order sliding mode, `U = U_eq + k·sign(s)`, on the same surfaces.
+//! - [`It2Fuzzy`]: an interval type-2 fuzzy PD controller per axis in the same two-loop structure.
+//! - [`Pid`]: the cascade PX4 flies (position P → velocity PID → attitude P → rate PID).
+//!
+//! All of them see the same [`State`] and reference [`Sample`], and return the same [`ControlOutput`].
+
+mod common;
+mod fuzzy;
+mod gains;
+mod pid;
+mod smc;
+
+pub use common::{Limits, correction_block, saturate_inputs, wrap_angle};
+pub use fuzzy::It2Fuzzy;
+pub use gains::{AxisSt, FuzzyAxis, FuzzyGains, Gains, PidGains, SmcAxis, SmcGains, StSmcGains};
+pub use pid::Pid;
+pub use smc::{Smc, StSmc, SuperTwist};
+
+use std::fmt;
+use std::str::FromStr;
+
+use nalgebra::Vector3;
+
+use crate::model::{Airframe, State};
+use crate::reference::Sample;
+
+/// What a controller decides in one control tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ControlOutput {
+    /// (U_z (N), U_φ, U_θ, U_ψ (N m)) as commanded, after the controller's own limits.
+    pub u: [f64; 4],
+    /// Sliding variables (s_x, s_y, s_z, s_φ, s_θ, s_ψ); NaN for controllers that have none.
+    pub sliding: [f64; 6],
+    /// (φ_d, θ_d, ψ_d) (rad): the attitude the inner loop is tracking.
+    pub attitude_target: Vector3<f64>,
+}
+
+/// One flight controller. `update` is called once per control period with the measured state and the reference;
+/// it must be deterministic and must not allocate.
+pub trait Controller: Send {
+    /// The controller's name as the command line spells it.
+    fn kind(&self) -> ControllerKind;
+    /// Forgets all internal state (integrators, differentiators), as at power-up.
+    fn reset(&mut self);
+    /// One control tick of `dt` seconds.
+    fn update(&mut self, state: &State, reference: &Sample, dt: f64) -> ControlOutput;
+}
+
+/// The controllers this crate flies, by name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum ControllerKind {
+    /// `st-smc`
+    StSmc,
+    /// `smc`
+    Smc,
+    /// `it2-fuzzy`
+    It2Fuzzy,
+    /// `pid`
+    Pid,
+}
+
+impl ControllerKind {
+    /// Every controller, in the order the comparison shows them.
+    pub const ALL: [ControllerKind; 4] =
+        [ControllerKind::StSmc, ControllerKind::Smc, ControllerKind::It2Fuzzy, ControllerKind::Pid];
+
+    /// The name used on the command line and in files.
+    pub fn name(self) -> &'static str {
+        match self {
+            ControllerKind::StSmc => "st-smc",
+            ControllerKind::Smc => "smc",
+            ControllerKind::It2Fuzzy => "it2-fuzzy",
+            ControllerKind::Pid => "pid",
+        }
+    }
+
+    /// Builds this controller for an airframe with its gains.
+    pub fn build(self, airframe: &Airframe, gains: &Gains) -> Box<dyn Controller> {
+        match self {
+            ControllerKind::StSmc => Box::new(StSmc::new(airframe, &gains.st_smc, &gains.limits)),
+            ControllerKind::Smc => Box::new(Smc::new(airframe, &gains.smc, &gains.limits)),
+            ControllerKind::It2Fuzzy => Box::new(It2Fuzzy::new(airframe, &gains.it2_fuzzy, &gains.limits)),
+            ControllerKind::Pid => Box::new(Pid::new(airframe, &gains.pid, &gains.limits)),
+        }
+    }
+}
+
+impl fmt::Display for ControllerKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for ControllerKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        ControllerKind::ALL.into_iter().find(|k| k.name() == s).ok_or_else(|| {
+            format!("unknown controller `{s}`: expected one of st-smc, smc, it2-fuzzy, pid")
+        })
+    }
+}

@@ -1,0 +1,243 @@
+//! The paper's controller (super-twisting, eqs. (15), (18)–(24)) and classical sliding mode, which share everything
+//! but the switching law: the surfaces, the equivalent control U_eq from the model (4), the correction block (8) and
+//! the differentiators for the inner-loop references.
+//!
+//! # Sign convention (errata 4)
+//!
+//! For every axis `e = x_d − x`, `s = ė + λe`, so `ṡ = ẍ_d − f − gU + λė`. `U = U_eq + U_sw` with
+//! `U_eq = (ẍ_d − f + λė)/g` leaves `ṡ = −g·U_sw + δ` (δ: what the model misses). The switching law is written
+//! normalised by g, `U_sw = v/g`, so that `ṡ = −v + δ`:
+//!
+//! - super-twisting: `v = c₁|s|^½ sign(s) + W`, `Ẇ = c₂ sign(s)`: with `w = −W` this is the standard closed loop
+//!   `ṡ = −c₁|s|^½ sign(s) + w + δ`, `ẇ = −c₂ sign(s)`. The paper's printed (15)/(24) has both signs flipped, which
+//!   is positive feedback for e = x_d − x; a test keeps that as a documented negative result.
+//! - classical: `v = k sign(s)`.
+//!
+//! # Discretisation
+//!
+//! W is integrated by explicit Euler at the control rate (1 kHz in the shipped scenarios), which keeps the numerical
+//! chattering of the discrete sign() well below the chattering of the classical law.
+
+use crate::model::{Airframe, State};
+use crate::reference::Sample;
+
+use super::common::{Differentiator, Limits, correction_block, saturate_inputs, sign, wrap_angle};
+use super::gains::{AxisSt, SmcGains, StSmcGains};
+use super::{ControlOutput, Controller, ControllerKind};
+
+/// A switching law in normalised form: it returns `v` with `U_sw = v/g`.
+pub trait Switching: Send + Copy {
+    /// The switching term for surface value `s`.
+    fn value(&self, s: f64) -> f64;
+    /// Advances internal state by `dt`; `blocked` is +1 (or −1) when the actuator is saturated high (low) on this
+    /// axis, 0 otherwise, for anti-windup.
+    fn integrate(&mut self, s: f64, dt: f64, blocked: f64);
+    /// Forgets internal state.
+    fn reset(&mut self);
+}
+
+/// The super-twisting law of one axis, with anti-windup on W.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SuperTwist {
+    /// c₁ (see [`AxisSt`]).
+    pub c1: f64,
+    /// c₂.
+    pub c2: f64,
+    /// |W| ≤ w_max.
+    pub w_max: f64,
+    /// The integral term W.
+    pub w: f64,
+}
+
+impl SuperTwist {
+    /// A law with W = 0.
+    pub fn new(g: &AxisSt) -> Self {
+        SuperTwist { c1: g.c1, c2: g.c2, w_max: g.w_max, w: 0.0 }
+    }
+}
+
+impl Switching for SuperTwist {
+    #[inline]
+    fn value(&self, s: f64) -> f64 {
+        self.c1 * s.abs().sqrt() * sign(s) + self.w
+    }
+
+    #[inline]
+    fn integrate(&mut self, s: f64, dt: f64, blocked: f64) {
+        let dir = sign(s);
+        // Anti-windup: W stops growing into a saturated actuator (conditional integration) and is clamped.
+        if dir * blocked > 0.0 {
+            return;
+        }
+        self.w = (self.w + self.c2 * dir * dt).clamp(-self.w_max, self.w_max);
+    }
+
+    fn reset(&mut self) {
+        self.w = 0.0;
+    }
+}
+
+/// The classical law `v = k sign(s)`: the hard sign that chatters in the paper's Fig. 8.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HardSign {
+    /// k, in units of ṡ.
+    pub k: f64,
+}
+
+impl Switching for HardSign {
+    #[inline]
+    fn value(&self, s: f64) -> f64 {
+        self.k * sign(s)
+    }
+    fn integrate(&mut self, _s: f64, _dt: f64, _blocked: f64) {}
+    fn reset(&mut self) {}
+}
+
+/// A two-loop sliding-mode controller with the switching law `S` on all six axes (x, y, z, φ, θ, ψ).
+#[derive(Debug, Clone)]
+pub struct SlidingMode<S: Switching> {
+    kind: ControllerKind,
+    airframe: Airframe,
+    sin_tilt_max: f64,
+    lambda: [f64; 6],
+    law: [S; 6],
+    diff_phi: Differentiator,
+    diff_theta: Differentiator,
+}
+
+/// The paper's super-twisting controller.
+pub type StSmc = SlidingMode<SuperTwist>;
+/// Classical sliding mode on the same surfaces.
+pub type Smc = SlidingMode<HardSign>;
+
+impl StSmc {
+    /// The controller for `airframe` with validated gains.
+    pub fn new(airframe: &Airframe, g: &StSmcGains, limits: &Limits) -> Self {
+        let axes = [g.x, g.y, g.z, g.roll, g.pitch, g.yaw];
+        SlidingMode {
+            kind: ControllerKind::StSmc,
+            airframe: airframe.clone(),
+            sin_tilt_max: limits.sin_tilt_max(),
+            lambda: axes.map(|a| a.lambda),
+            law: axes.map(|a| SuperTwist::new(&a)),
+            diff_phi: Differentiator::new(g.differentiator_lipschitz),
+            diff_theta: Differentiator::new(g.differentiator_lipschitz),
+        }
+    }
+
+    /// The integral terms W of (x, y, z, φ, θ, ψ), for tests and telemetry.
+    pub fn integrals(&self) -> [f64; 6] {
+        self.law.map(|l| l.w)
+    }
+}
+
+impl Smc {
+    /// The controller for `airframe` with validated gains.
+    pub fn new(airframe: &Airframe, g: &SmcGains, limits: &Limits) -> Self {
+        let axes = [g.x, g.y, g.z, g.roll, g.pitch, g.yaw];
+        SlidingMode {
+            kind: ControllerKind::Smc,
+            airframe: airframe.clone(),
+            sin_tilt_max: limits.sin_tilt_max(),
+            lambda: axes.map(|a| a.lambda),
+            law: axes.map(|a| HardSign { k: a.k }),
+            diff_phi: Differentiator::new(g.differentiator_lipschitz),
+            diff_theta: Differentiator::new(g.differentiator_lipschitz),
+        }
+    }
+}
+
+impl<S: Switching> Controller for SlidingMode<S> {
+    fn kind(&self) -> ControllerKind {
+        self.kind
+    }
+
+    fn reset(&mut self) {
+        for l in &mut self.law {
+            l.reset();
+        }
+        self.diff_phi.reset();
+        self.diff_theta.reset();
+    }
+
+    fn update(&mut self, x: &State, r: &Sample, dt: f64) -> ControlOutput {
+        let af = &self.airframe;
+        let m = af.mass_kg;
+        let [ix, iy, iz] = af.inertia_kg_m2;
+        let kd = af.drag_kg_s;
+        let ka = af.angular_drag;
+        let lam = self.lambda;
+        let eta = x.euler;
+        let eta_dot = x.euler_rates();
+        let (phi, theta) = (eta.x, eta.y);
+        let (dphi, dtheta, dpsi) = (eta_dot.x, eta_dot.y, eta_dot.z);
+        let omega_bar = x.omega_bar();
+
+        // Altitude, from ż = cφcθ U_z/m − g − k_dz ż/m: f₃ = −g − k_dz ż/m, g₃ = cφcθ/m.
+        let e_z = r.position.z - x.position.z;
+        let de_z = r.velocity.z - x.velocity.z;
+        let s_z = de_z + lam[2] * e_z;
+        let a_z = r.acceleration.z + af.gravity_m_s2 + kd[2] / m * x.velocity.z + lam[2] * de_z + self.law[2].value(s_z);
+        let cc = (phi.cos() * theta.cos()).max(0.5);
+        let uz = m * a_z / cc;
+        let uz_avail = uz.clamp(0.0, af.thrust_max());
+
+        // Outer loop, from ẍ = U_z U_x/m − k_dx ẋ/m: the virtual inputs of eq. (7) are U_x = m a_x / U_z.
+        let e_x = r.position.x - x.position.x;
+        let de_x = r.velocity.x - x.velocity.x;
+        let s_x = de_x + lam[0] * e_x;
+        let a_x = r.acceleration.x + kd[0] / m * x.velocity.x + lam[0] * de_x + self.law[0].value(s_x);
+        let e_y = r.position.y - x.position.y;
+        let de_y = r.velocity.y - x.velocity.y;
+        let s_y = de_y + lam[1] * e_y;
+        let a_y = r.acceleration.y + kd[1] / m * x.velocity.y + lam[1] * de_y + self.law[1].value(s_y);
+        let uz_div = uz_avail.max(0.1 * m * af.gravity_m_s2);
+        let ux = m * a_x / uz_div;
+        let uy = m * a_y / uz_div;
+
+        // Correction block, eq. (8), with the tilt limit.
+        let (phi_d, theta_d, tilt_limited) = correction_block(ux, uy, r.yaw, self.sin_tilt_max);
+        let [_, dphi_d, ddphi_d] = self.diff_phi.update(phi_d, dt);
+        let [_, dtheta_d, ddtheta_d] = self.diff_theta.update(theta_d, dt);
+
+        // Roll, from eq. (4) with τ_a = −k_a φ̇|φ̇| (errata 2) and the gyroscopic sign of the model docs (errata 5):
+        // f₄ = ((I_y − I_z) θ̇ψ̇ + I_r ω̄ θ̇ − k_aφ φ̇|φ̇|)/I_x, g₄ = 1/I_x.
+        let ir = af.rotor_inertia_kg_m2;
+        let e_phi = phi_d - phi;
+        let de_phi = dphi_d - dphi;
+        let s_phi = de_phi + lam[3] * e_phi;
+        let f4 = ((iy - iz) * dtheta * dpsi + ir * omega_bar * dtheta - ka[0] * dphi * dphi.abs()) / ix;
+        let u_phi = ix * (ddphi_d - f4 + lam[3] * de_phi + self.law[3].value(s_phi));
+
+        // Pitch: f₅ = ((I_z − I_x) φ̇ψ̇ − I_r ω̄ φ̇ − k_aθ θ̇|θ̇|)/I_y, g₅ = 1/I_y.
+        let e_theta = theta_d - theta;
+        let de_theta = dtheta_d - dtheta;
+        let s_theta = de_theta + lam[4] * e_theta;
+        let f5 = ((iz - ix) * dphi * dpsi - ir * omega_bar * dphi - ka[1] * dtheta * dtheta.abs()) / iy;
+        let u_theta = iy * (ddtheta_d - f5 + lam[4] * de_theta + self.law[4].value(s_theta));
+
+        // Yaw, eqs. (20)–(24): f₆ = ((I_x − I_y) φ̇θ̇ − k_aψ ψ̇|ψ̇|)/I_z, g₆ = 1/I_z. The error is wrapped.
+        let e_psi = wrap_angle(r.yaw - eta.z);
+        let de_psi = r.yaw_rate - dpsi;
+        let s_psi = de_psi + lam[5] * e_psi;
+        let f6 = ((ix - iy) * dphi * dtheta - ka[2] * dpsi * dpsi.abs()) / iz;
+        let u_psi = iz * (r.yaw_acceleration - f6 + lam[5] * de_psi + self.law[5].value(s_psi));
+
+        let u = [uz, u_phi, u_theta, u_psi];
+        let u_sat = saturate_inputs(af, &u);
+        let blocked = |i: usize| {
+            let d = u[i] - u_sat[i];
+            if d.abs() > 1e-9 * (1.0 + u[i].abs()) { sign(d) } else { 0.0 }
+        };
+        let s = [s_x, s_y, s_z, s_phi, s_theta, s_psi];
+        let xy_block = |v: f64| if tilt_limited { sign(v) } else { 0.0 };
+        self.law[0].integrate(s_x, dt, xy_block(ux));
+        self.law[1].integrate(s_y, dt, xy_block(uy));
+        self.law[2].integrate(s_z, dt, blocked(0));
+        self.law[3].integrate(s_phi, dt, blocked(1));
+        self.law[4].integrate(s_theta, dt, blocked(2));
+        self.law[5].integrate(s_psi, dt, blocked(3));
+
+        ControlOutput { u: u_sat, sliding: s, attitude_target: nalgebra::Vector3::new(phi_d, theta_d, r.yaw) }
+    }
+}

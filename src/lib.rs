@@ -1,0 +1,22 @@
+//! supertwist: a software-in-the-loop quadcopter autopilot flying the super-twisting second-order sliding-mode
+//! controller, with headless flights and the paper's comparison.
+//!
+//! # Layout
+//!
+//! - [`model`]: airframe parameters with units, the 6-DOF Newton–Euler plant (eqs. (1)–(5) corrected), rotor mixing,
+//!   motor lag, the RK4 integrator and ground contact. No I/O, no time, no controllers.
+//! - [`control`]: the [`control::Controller`] trait and the four controllers (st-smc, smc, it2-fuzzy, pid) with their
+//!   gains. No knowledge of MAVLink or flight modes.
+//! - [`reference`]: what the vehicle should do at time t, with analytic derivatives: the paper's trajectories and a
+//!   helix. No feedback.
+//! - [`config`]: airframe and scenario files (TOML), validated once, with errors that name the file and the key.
+//! - [`sim`]: one vehicle stepping: plant + controller + reference at fixed rates, divergence detection, the flight
+//!   record. Pure and deterministic; no files, no clock.
+//! - [`report`]: the flight CSV, metrics JSON, comparison tables and PNG figures.
+
+pub mod config;
+pub mod control;
+pub mod model;
+pub mod reference;
+pub mod report;
+pub mod sim;

@@ -1,0 +1,306 @@
+//! Rigid-body dynamics (eq. (3)), the mixer (eq. (5)) and the fixed-step RK4 integrator.
+
+use nalgebra::{Matrix3, Vector3};
+
+use super::{Actuators, Airframe};
+
+/// The plant's state. Positions and velocities are inertial (NWU, z up); angular rates are in the body frame (FLU).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct State {
+    /// ξ = (x, y, z) (m).
+    pub position: Vector3<f64>,
+    /// ξ̇ (m/s).
+    pub velocity: Vector3<f64>,
+    /// η = (φ, θ, ψ), Z-Y-X Euler angles (rad). ψ is not wrapped: it is integrated continuously.
+    pub euler: Vector3<f64>,
+    /// Ω = (Ω_x, Ω_y, Ω_z), body angular rates (rad/s).
+    pub body_rates: Vector3<f64>,
+    /// Actual rotor speeds ω₁…ω₄ (rad/s), numbered as in the module documentation.
+    pub rotor_speeds: [f64; 4],
+}
+
+impl State {
+    /// At rest at `position` with yaw `yaw`, rotors at `rotor_speed`.
+    pub fn at_rest(position: Vector3<f64>, yaw: f64, rotor_speed: f64) -> Self {
+        State {
+            position,
+            velocity: Vector3::zeros(),
+            euler: Vector3::new(0.0, 0.0, yaw),
+            body_rates: Vector3::zeros(),
+            rotor_speeds: [rotor_speed; 4],
+        }
+    }
+
+    /// Euler angle rates η̇ = R_r⁻¹ Ω (rad/s), the inverse of the paper's eq. (2).
+    pub fn euler_rates(&self) -> Vector3<f64> {
+        euler_rates(&self.euler, &self.body_rates)
+    }
+
+    /// The paper's signed rotor speed sum ω̄ = −ω₁ + ω₂ − ω₃ + ω₄ (rad/s).
+    pub fn omega_bar(&self) -> f64 {
+        let w = &self.rotor_speeds;
+        -w[0] + w[1] - w[2] + w[3]
+    }
+
+    /// Angle between the body z axis and the vertical (rad).
+    pub fn tilt(&self) -> f64 {
+        (self.euler.x.cos() * self.euler.y.cos()).clamp(-1.0, 1.0).acos()
+    }
+
+    /// True when every component is a finite number.
+    pub fn is_finite(&self) -> bool {
+        self.position.iter().all(|v| v.is_finite())
+            && self.velocity.iter().all(|v| v.is_finite())
+            && self.euler.iter().all(|v| v.is_finite())
+            && self.body_rates.iter().all(|v| v.is_finite())
+            && self.rotor_speeds.iter().all(|v| v.is_finite())
+    }
+
+    fn to_array(self) -> [f64; N] {
+        let p = &self.position;
+        let v = &self.velocity;
+        let e = &self.euler;
+        let o = &self.body_rates;
+        let w = &self.rotor_speeds;
+        [p.x, p.y, p.z, v.x, v.y, v.z, e.x, e.y, e.z, o.x, o.y, o.z, w[0], w[1], w[2], w[3]]
+    }
+
+    fn from_array(a: &[f64; N]) -> Self {
+        State {
+            position: Vector3::new(a[0], a[1], a[2]),
+            velocity: Vector3::new(a[3], a[4], a[5]),
+            euler: Vector3::new(a[6], a[7], a[8]),
+            body_rates: Vector3::new(a[9], a[10], a[11]),
+            rotor_speeds: [a[12], a[13], a[14], a[15]],
+        }
+    }
+}
+
+const N: usize = 16;
+
+/// Rotation from body to inertial frame, the paper's eq. (1).
+pub fn rotation_body_to_inertial(euler: &Vector3<f64>) -> Matrix3<f64> {
+    let (sf, cf) = euler.x.sin_cos();
+    let (st, ct) = euler.y.sin_cos();
+    let (sp, cp) = euler.z.sin_cos();
+    Matrix3::new(
+        ct * cp,
+        sf * st * cp - cf * sp,
+        cf * st * cp + sf * sp,
+        ct * sp,
+        sf * st * sp + cf * cp,
+        cf * st * sp - sf * cp,
+        -st,
+        sf * ct,
+        cf * ct,
+    )
+}
+
+/// Euler angle rates from body rates, η̇ = R_r⁻¹ Ω, with R_r of eq. (2) (rad/s). Singular at θ = ±90°, which the
+/// simulation treats as divergence.
+pub fn euler_rates(euler: &Vector3<f64>, body_rates: &Vector3<f64>) -> Vector3<f64> {
+    let (sf, cf) = euler.x.sin_cos();
+    let (st, ct) = euler.y.sin_cos();
+    let (p, q, r) = (body_rates.x, body_rates.y, body_rates.z);
+    let a = q * sf + r * cf;
+    Vector3::new(p + a * st / ct, q * cf - r * sf, a / ct)
+}
+
+/// Eq. (5): control inputs (U_z N, U_φ U_θ U_ψ N m) from the squared rotor speeds ω_i² ((rad/s)²).
+pub fn mix(airframe: &Airframe, w2: &[f64; 4]) -> [f64; 4] {
+    let kf = airframe.k_f;
+    let lk = airframe.arm_m * kf;
+    [
+        kf * (w2[0] + w2[1] + w2[2] + w2[3]),
+        lk * (w2[3] - w2[1]),
+        lk * (w2[2] - w2[0]),
+        airframe.k_m * (-w2[0] + w2[1] - w2[2] + w2[3]),
+    ]
+}
+
+/// The exact inverse of eq. (5): squared rotor speeds ω_i² ((rad/s)²) that produce `u`. A component may come out
+/// negative when `u` asks for more than the rotors can give; the caller clamps.
+pub fn mix_inverse(airframe: &Airframe, u: &[f64; 4]) -> [f64; 4] {
+    let a = u[0] / airframe.k_f;
+    let b = u[1] / (airframe.arm_m * airframe.k_f);
+    let c = u[2] / (airframe.arm_m * airframe.k_f);
+    let d = u[3] / airframe.k_m;
+    let odd = 0.5 * (a - d); // ω₁² + ω₃²
+    let even = 0.5 * (a + d); // ω₂² + ω₄²
+    [0.5 * (odd - c), 0.5 * (even - b), 0.5 * (odd + c), 0.5 * (even + b)]
+}
+
+/// The plant: an airframe and its integrator. Pure: `step` maps (state, input, dt) to the next state.
+#[derive(Debug, Clone)]
+pub struct Plant {
+    airframe: Airframe,
+    inertia: Vector3<f64>,
+    inv_inertia: Vector3<f64>,
+    inv_mass: f64,
+}
+
+/// What the integrator holds constant over one step.
+#[derive(Clone, Copy)]
+enum Drive {
+    /// Forces and torques applied directly; rotor speeds (for the gyroscopic term) fixed.
+    Direct { u: [f64; 4], omega_bar: f64 },
+    /// Rotor speed commands (rad/s) and the motor time constants (up, down) (s).
+    Rotors { cmd: [f64; 4], tau_up: f64, tau_down: f64 },
+}
+
+impl Plant {
+    /// A plant for a validated airframe.
+    pub fn new(airframe: Airframe) -> Self {
+        let i = airframe.inertia_kg_m2;
+        Plant {
+            inertia: Vector3::new(i[0], i[1], i[2]),
+            inv_inertia: Vector3::new(1.0 / i[0], 1.0 / i[1], 1.0 / i[2]),
+            inv_mass: 1.0 / airframe.mass_kg,
+            airframe,
+        }
+    }
+
+    /// The airframe flown.
+    pub fn airframe(&self) -> &Airframe {
+        &self.airframe
+    }
+
+    /// Rotor speed commands (rad/s) for the control inputs `u`, from the inverse of eq. (5), clamped to
+    /// [0, ω_max] (ideal actuators: clamped at 0 only).
+    pub fn rotor_commands(&self, u: &[f64; 4]) -> [f64; 4] {
+        let w2 = mix_inverse(&self.airframe, u);
+        let hi = self.airframe.omega_max().map_or(f64::INFINITY, |w| w * w);
+        w2.map(|v| v.clamp(0.0, hi).sqrt())
+    }
+
+    /// The control inputs the airframe actually applies in `state` for the command `u`: `u` itself with ideal
+    /// actuators, eq. (5) of the current rotor speeds otherwise.
+    pub fn applied_inputs(&self, state: &State, u: &[f64; 4]) -> [f64; 4] {
+        match self.airframe.actuators {
+            Actuators::Ideal { .. } => *u,
+            Actuators::Rotors { .. } => mix(&self.airframe, &state.rotor_speeds.map(|w| w * w)),
+        }
+    }
+
+    /// Advances `state` by `dt` seconds under the command `u` = (U_z, U_φ, U_θ, U_ψ) with one RK4 step, then applies
+    /// ground contact (the ground is the plane z = 0).
+    pub fn step(&self, state: &mut State, u: &[f64; 4], dt: f64) {
+        let drive = match self.airframe.actuators {
+            Actuators::Ideal { .. } => {
+                let w = self.rotor_commands(u);
+                state.rotor_speeds = w;
+                Drive::Direct { u: *u, omega_bar: -w[0] + w[1] - w[2] + w[3] }
+            }
+            Actuators::Rotors { tau_up_s, tau_down_s, .. } => {
+                Drive::Rotors { cmd: self.rotor_commands(u), tau_up: tau_up_s, tau_down: tau_down_s }
+            }
+        };
+        let x0 = state.to_array();
+        let k1 = self.derivative(&x0, drive);
+        let k2 = self.derivative(&axpy(&x0, 0.5 * dt, &k1), drive);
+        let k3 = self.derivative(&axpy(&x0, 0.5 * dt, &k2), drive);
+        let k4 = self.derivative(&axpy(&x0, dt, &k3), drive);
+        let mut x1 = [0.0; N];
+        for i in 0..N {
+            x1[i] = x0[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+        }
+        *state = State::from_array(&x1);
+        self.ground_contact(state, u);
+    }
+
+    /// The vehicle cannot sink through the ground. Touching it, it stops falling; resting on it (thrust not enough
+    /// to lift), it is held level and still, keeping its heading.
+    fn ground_contact(&self, state: &mut State, u: &[f64; 4]) {
+        if state.position.z > 0.0 {
+            return;
+        }
+        state.position.z = 0.0;
+        if state.velocity.z < 0.0 {
+            state.velocity.z = 0.0;
+        }
+        let thrust = self.applied_inputs(state, u)[0];
+        let lift = thrust * state.euler.x.cos() * state.euler.y.cos();
+        if lift <= self.airframe.mass_kg * self.airframe.gravity_m_s2 {
+            state.velocity = Vector3::zeros();
+            state.body_rates = Vector3::zeros();
+            state.euler.x = 0.0;
+            state.euler.y = 0.0;
+        }
+    }
+
+    /// The right-hand side of eq. (3) with the errata's corrections, plus the motor lag.
+    fn derivative(&self, x: &[f64; N], drive: Drive) -> [f64; N] {
+        let af = &self.airframe;
+        let vel = Vector3::new(x[3], x[4], x[5]);
+        let euler = Vector3::new(x[6], x[7], x[8]);
+        let omega = Vector3::new(x[9], x[10], x[11]);
+        let rotors = [x[12], x[13], x[14], x[15]];
+
+        let (u, omega_bar, rotor_rates) = match drive {
+            Drive::Direct { u, omega_bar } => (u, omega_bar, [0.0; 4]),
+            Drive::Rotors { cmd, tau_up, tau_down } => {
+                let mut rates = [0.0; 4];
+                for i in 0..4 {
+                    let err = cmd[i] - rotors[i];
+                    rates[i] = err / if err >= 0.0 { tau_up } else { tau_down };
+                }
+                let w2 = rotors.map(|w| w * w);
+                (mix(af, &w2), -rotors[0] + rotors[1] - rotors[2] + rotors[3], rates)
+            }
+        };
+
+        // Translation, eq. (3)/(4): m ξ̈ = R_t (0, 0, U_z) − m g e_z − k_d ⊙ ξ̇ (drag per inertial axis, errata 3).
+        let (sf, cf) = euler.x.sin_cos();
+        let (st, ct) = euler.y.sin_cos();
+        let (sp, cp) = euler.z.sin_cos();
+        // Third column of eq. (1); the y row is cφ sθ sψ − sφ cψ (errata 1; the paper prints sφ sψ).
+        let thrust_dir = Vector3::new(cf * st * cp + sf * sp, cf * st * sp - sf * cp, cf * ct);
+        let drag = Vector3::new(af.drag_kg_s[0] * vel.x, af.drag_kg_s[1] * vel.y, af.drag_kg_s[2] * vel.z);
+        let acc = (thrust_dir * u[0] - drag) * self.inv_mass - Vector3::new(0.0, 0.0, af.gravity_m_s2);
+
+        // Kinematics: η̇ = R_r⁻¹ Ω, eq. (2) inverted (not the small-angle approximation of Remark 2.2).
+        let a = omega.y * sf + omega.z * cf;
+        let eta_dot = Vector3::new(omega.x + a * st / ct, omega.y * cf - omega.z * sf, a / ct);
+
+        // Rotation: I Ω̇ = τ − Ω × IΩ − Ω × h_r + τ_a, with the rotors' momentum h_r = −I_r ω̄ e_z (module docs) and
+        // the friction torque τ_a = −k_a Ω|Ω| that opposes rates of either sign (errata 2).
+        let i_omega = self.inertia.component_mul(&omega);
+        let h_r = -af.rotor_inertia_kg_m2 * omega_bar;
+        let gyro_rotor = Vector3::new(-omega.y * h_r, omega.x * h_r, 0.0);
+        let friction = Vector3::new(
+            -af.angular_drag[0] * omega.x * omega.x.abs(),
+            -af.angular_drag[1] * omega.y * omega.y.abs(),
+            -af.angular_drag[2] * omega.z * omega.z.abs(),
+        );
+        let torque = Vector3::new(u[1], u[2], u[3]) - omega.cross(&i_omega) + gyro_rotor + friction;
+        let omega_dot = torque.component_mul(&self.inv_inertia);
+
+        [
+            vel.x,
+            vel.y,
+            vel.z,
+            acc.x,
+            acc.y,
+            acc.z,
+            eta_dot.x,
+            eta_dot.y,
+            eta_dot.z,
+            omega_dot.x,
+            omega_dot.y,
+            omega_dot.z,
+            rotor_rates[0],
+            rotor_rates[1],
+            rotor_rates[2],
+            rotor_rates[3],
+        ]
+    }
+}
+
+#[inline]
+fn axpy(x: &[f64; N], h: f64, k: &[f64; N]) -> [f64; N] {
+    let mut out = [0.0; N];
+    for i in 0..N {
+        out[i] = x[i] + h * k[i];
+    }
+    out
+}
