@@ -1,1 +1,291 @@
-//! Config.
+//! Airframe files (`sitl/*.toml`: the airframe and every controller's gains) and scenario files (`mission/*.toml`:
+//! airframe, controllers, initial state, reference, duration and rates), read and validated once. Every error names
+//! the file, the key and what was expected.
+
+use std::path::{Path, PathBuf};
+
+use nalgebra::Vector3;
+use serde::Deserialize;
+use serde::de::DeserializeOwned;
+
+use crate::control::{ControllerKind, Gains};
+use crate::model::{Airframe, State};
+use crate::reference::{Reference, ReferenceSpec};
+use crate::sim::Rates;
+
+/// A configuration file that cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("{}: cannot read: {source}", file.display())]
+    Io {
+        /// The file.
+        file: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The file is not valid TOML.
+    #[error("{}: line {line}: not valid TOML: {message}", file.display())]
+    Syntax {
+        /// The file.
+        file: PathBuf,
+        /// 1-based line of the error.
+        line: usize,
+        /// What the parser said.
+        message: String,
+    },
+    /// A key is missing, unknown, of the wrong type or out of range.
+    #[error("{}: key `{key}`: expected {expected}", file.display())]
+    Invalid {
+        /// The file.
+        file: PathBuf,
+        /// The dotted key path, e.g. `airframe.mass_kg` or `reference.segments[1].duration_s`.
+        key: String,
+        /// What was expected (and what was found).
+        expected: String,
+    },
+}
+
+/// An airframe file: the airframe and the gains of every controller for it.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AirframeFile {
+    /// The physical parameters.
+    pub airframe: Airframe,
+    /// Controller gains and limits.
+    pub gains: Gains,
+}
+
+/// How the rotors start.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum RotorStart {
+    /// Stopped, as on the ground before take-off.
+    #[default]
+    Stopped,
+    /// Spinning at hover speed, for a flight that starts in the air.
+    Hover,
+}
+
+/// The state at t = 0 as a scenario file writes it.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InitialSpec {
+    /// Position (m), inertial NWU z up; z = 0 is the ground.
+    pub position: [f64; 3],
+    /// Velocity (m/s).
+    #[serde(default)]
+    pub velocity: [f64; 3],
+    /// Roll, pitch, yaw (rad).
+    #[serde(default)]
+    pub attitude: [f64; 3],
+    /// Rotor speeds at start.
+    #[serde(default)]
+    pub rotors: RotorStart,
+}
+
+/// Rates as a scenario file writes them.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RatesSpec {
+    /// Plant integration rate (Hz).
+    pub physics_hz: u32,
+    /// Controller rate (Hz), dividing `physics_hz`.
+    pub control_hz: u32,
+}
+
+fn default_bound() -> f64 {
+    1000.0
+}
+
+/// A scenario file as written.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ScenarioFile {
+    name: String,
+    #[serde(default)]
+    description: String,
+    airframe: PathBuf,
+    controllers: Vec<String>,
+    duration_s: f64,
+    #[serde(default = "default_bound")]
+    position_bound_m: f64,
+    rates: RatesSpec,
+    initial: InitialSpec,
+    reference: ReferenceSpec,
+}
+
+/// A validated scenario, with its airframe file loaded.
+#[derive(Debug, Clone)]
+pub struct Scenario {
+    /// The scenario's name.
+    pub name: String,
+    /// What it flies.
+    pub description: String,
+    /// Where it was read from.
+    pub path: PathBuf,
+    /// The airframe file it names (resolved relative to the scenario file), or the one given instead.
+    pub airframe_path: PathBuf,
+    /// The airframe and gains.
+    pub airframe: AirframeFile,
+    /// The controllers the scenario compares, in order.
+    pub controllers: Vec<ControllerKind>,
+    /// Length of the flight (s).
+    pub duration_s: f64,
+    /// The flight diverges past this distance from the origin on any axis (m).
+    pub position_bound_m: f64,
+    /// Rates.
+    pub rates: Rates,
+    /// The initial state as written.
+    pub initial: InitialSpec,
+    /// The reference as written.
+    pub reference_spec: ReferenceSpec,
+    /// The compiled reference.
+    pub reference: Reference,
+}
+
+impl Scenario {
+    /// The initial plant state for the scenario's airframe.
+    pub fn initial_state(&self) -> State {
+        let i = &self.initial;
+        let rotor = match i.rotors {
+            RotorStart::Stopped => 0.0,
+            RotorStart::Hover => self.airframe.airframe.hover_rotor_speed(),
+        };
+        let mut s = State::at_rest(Vector3::from(i.position), i.attitude[2], rotor);
+        s.velocity = Vector3::from(i.velocity);
+        s.euler.x = i.attitude[0];
+        s.euler.y = i.attitude[1];
+        s
+    }
+}
+
+fn read(path: &Path) -> Result<String, ConfigError> {
+    std::fs::read_to_string(path).map_err(|source| ConfigError::Io { file: path.to_path_buf(), source })
+}
+
+/// Parses TOML into `T`, turning serde's errors into ones that name the key.
+fn parse<T: DeserializeOwned>(path: &Path, text: &str) -> Result<T, ConfigError> {
+    let de = toml::Deserializer::parse(text).map_err(|e| syntax(path, text, &e))?;
+    serde_path_to_error::deserialize(de).map_err(|e| {
+        let key = e.path().to_string();
+        let inner = e.into_inner();
+        let message = inner.message().to_string();
+        // serde reports a missing field at its parent table; name the field itself.
+        let key = match message.strip_prefix("missing field `").and_then(|m| m.split('`').next()) {
+            Some(field) if key == "." => field.to_string(),
+            Some(field) => format!("{key}.{field}"),
+            None => key,
+        };
+        let line = inner.span().map(|s| line_of(text, s.start));
+        let expected = match line {
+            Some(l) => format!("{} (line {l})", describe(&message)),
+            None => describe(&message),
+        };
+        ConfigError::Invalid { file: path.to_path_buf(), key, expected }
+    })
+}
+
+fn describe(message: &str) -> String {
+    if message.starts_with("missing field") {
+        "this key to be present".to_string()
+    } else if let Some(rest) = message.strip_prefix("unknown field ") {
+        format!("a known key; found unknown key {rest}")
+    } else {
+        message.trim_end().to_string()
+    }
+}
+
+fn syntax(path: &Path, text: &str, e: &toml::de::Error) -> ConfigError {
+    ConfigError::Syntax {
+        file: path.to_path_buf(),
+        line: e.span().map_or(0, |s| line_of(text, s.start)),
+        message: e.message().trim_end().to_string(),
+    }
+}
+
+fn line_of(text: &str, offset: usize) -> usize {
+    text[..offset.min(text.len())].bytes().filter(|b| *b == b'\n').count() + 1
+}
+
+fn invalid(path: &Path, prefix: &str, (key, expected): (String, String)) -> ConfigError {
+    ConfigError::Invalid { file: path.to_path_buf(), key: format!("{prefix}{key}"), expected }
+}
+
+/// Reads and validates an airframe file.
+pub fn load_airframe(path: &Path) -> Result<AirframeFile, ConfigError> {
+    let text = read(path)?;
+    let file: AirframeFile = parse(path, &text)?;
+    file.airframe.validate().map_err(|e| invalid(path, "airframe.", e))?;
+    file.gains.validate().map_err(|e| invalid(path, "gains.", e))?;
+    Ok(file)
+}
+
+/// Reads and validates a scenario file and the airframe file it names (or `airframe_override`).
+pub fn load_scenario(path: &Path, airframe_override: Option<&Path>) -> Result<Scenario, ConfigError> {
+    let text = read(path)?;
+    let file: ScenarioFile = parse(path, &text)?;
+    let bad =
+        |key: &str, expected: String| ConfigError::Invalid { file: path.to_path_buf(), key: key.into(), expected };
+    if !(file.duration_s.is_finite() && file.duration_s > 0.0) {
+        return Err(bad("duration_s", format!("a finite number of seconds > 0, found {}", file.duration_s)));
+    }
+    if !(file.position_bound_m.is_finite() && file.position_bound_m > 0.0) {
+        return Err(bad("position_bound_m", format!("a finite distance > 0, found {}", file.position_bound_m)));
+    }
+    let r = file.rates;
+    if r.control_hz == 0 || r.physics_hz == 0 || !r.physics_hz.is_multiple_of(r.control_hz) {
+        return Err(bad(
+            "rates",
+            format!(
+                "physics_hz and control_hz > 0 with control_hz dividing physics_hz, found {} and {}",
+                r.physics_hz, r.control_hz
+            ),
+        ));
+    }
+    if file.controllers.is_empty() {
+        return Err(bad("controllers", "at least one of st-smc, smc, it2-fuzzy, pid".into()));
+    }
+    let mut controllers = Vec::new();
+    for (i, c) in file.controllers.iter().enumerate() {
+        let kind: ControllerKind = c.parse().map_err(|e: String| bad(&format!("controllers[{i}]"), e))?;
+        controllers.push(kind);
+    }
+    let i = &file.initial;
+    for (name, v) in
+        [("initial.position", &i.position), ("initial.velocity", &i.velocity), ("initial.attitude", &i.attitude)]
+    {
+        if let Some(k) = v.iter().position(|x| !x.is_finite()) {
+            return Err(bad(&format!("{name}[{k}]"), format!("a finite number, found {}", v[k])));
+        }
+    }
+    if i.position[2] < 0.0 {
+        return Err(bad(
+            "initial.position[2]",
+            format!("an altitude >= 0 (the ground is z = 0), found {}", i.position[2]),
+        ));
+    }
+    if i.attitude[0].abs() >= std::f64::consts::FRAC_PI_2 || i.attitude[1].abs() >= std::f64::consts::FRAC_PI_2 {
+        return Err(bad("initial.attitude", "roll and pitch within (-pi/2, pi/2) rad".into()));
+    }
+    let reference = Reference::from_spec(&file.reference).map_err(|e| invalid(path, "reference.", e))?;
+    let airframe_path = match airframe_override {
+        Some(p) => p.to_path_buf(),
+        None => path.parent().unwrap_or(Path::new(".")).join(&file.airframe),
+    };
+    let airframe = load_airframe(&airframe_path)?;
+    Ok(Scenario {
+        name: file.name,
+        description: file.description,
+        path: path.to_path_buf(),
+        airframe_path,
+        airframe,
+        controllers,
+        duration_s: file.duration_s,
+        position_bound_m: file.position_bound_m,
+        rates: Rates { physics_hz: r.physics_hz, control_hz: r.control_hz },
+        initial: file.initial,
+        reference_spec: file.reference,
+        reference,
+    })
+}

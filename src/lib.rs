@@ -13,10 +13,12 @@
 //! - [`sim`]: one vehicle stepping: plant + controller + reference at fixed rates, divergence detection, the flight
 //!   record. Pure and deterministic; no files, no clock.
 //! - [`report`]: the flight CSV, metrics JSON, comparison tables and PNG figures.
+//! - [`run`]: the headless shell: load a scenario, fly, write the results (the only module here that writes files).
 
 pub mod config;
 pub mod control;
 pub mod model;
 pub mod reference;
 pub mod report;
+pub mod run;
 pub mod sim;

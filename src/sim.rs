@@ -53,7 +53,7 @@ impl Record {
 }
 
 /// Why a flight stopped early.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Divergence {
     /// A state component became NaN or infinite.

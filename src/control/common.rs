@@ -3,7 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::model::{Actuators, Airframe, mix, mix_inverse};
+use crate::model::{Actuators, Airframe, mix, mix_saturated};
 
 /// Limits every controller respects.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -61,15 +61,14 @@ pub fn correction_block(ux: f64, uy: f64, psi_d: f64, sin_tilt_max: f64) -> (f64
 }
 
 /// The control inputs the actuators can actually produce for the command `u` (U_z N, U_φ U_θ U_ψ N m): with rotors,
-/// each rotor's ω² is clamped to [0, ω_max²] and eq. (5) applied again; with ideal actuators the thrust is clamped
-/// to [0, thrust_max] and the torques pass unchanged. Controllers use the difference for anti-windup.
+/// the mixer's desaturation ([`mix_saturated`]: yaw first, then roll and pitch, thrust last) and eq. (5) again; with
+/// ideal actuators the thrust is clamped to [0, thrust_max] and the torques pass unchanged. Controllers use the
+/// difference for anti-windup.
 pub fn saturate_inputs(airframe: &Airframe, u: &[f64; 4]) -> [f64; 4] {
     match airframe.actuators {
         Actuators::Ideal { thrust_max_n } => [u[0].clamp(0.0, thrust_max_n), u[1], u[2], u[3]],
         Actuators::Rotors { omega_max_rad_s, .. } => {
-            let hi = omega_max_rad_s * omega_max_rad_s;
-            let w2 = mix_inverse(airframe, u).map(|w| w.clamp(0.0, hi));
-            mix(airframe, &w2)
+            mix(airframe, &mix_saturated(airframe, u, omega_max_rad_s * omega_max_rad_s))
         }
     }
 }
@@ -139,7 +138,10 @@ mod tests {
             let a = k as f64 * 0.7;
             let w = wrap_angle(a);
             assert!(w > -std::f64::consts::PI && w <= std::f64::consts::PI);
-            assert!(((a - w) / std::f64::consts::TAU).fract().abs() < 1e-9 || ((a - w) / std::f64::consts::TAU).fract().abs() > 1.0 - 1e-9);
+            assert!(
+                ((a - w) / std::f64::consts::TAU).fract().abs() < 1e-9
+                    || ((a - w) / std::f64::consts::TAU).fract().abs() > 1.0 - 1e-9
+            );
         }
     }
 

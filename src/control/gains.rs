@@ -200,18 +200,24 @@ impl Gains {
     pub fn validate(&self) -> Result<(), Invalid> {
         self.limits.validate().map_err(|(k, e)| (format!("limits.{k}"), e))?;
         let st = &self.st_smc;
-        for (name, a) in [("x", &st.x), ("y", &st.y), ("z", &st.z), ("roll", &st.roll), ("pitch", &st.pitch), ("yaw", &st.yaw)] {
+        for (name, a) in
+            [("x", &st.x), ("y", &st.y), ("z", &st.z), ("roll", &st.roll), ("pitch", &st.pitch), ("yaw", &st.yaw)]
+        {
             a.validate(&format!("st_smc.{name}"))?;
         }
         positive("st_smc.differentiator_lipschitz", st.differentiator_lipschitz)?;
         let sm = &self.smc;
-        for (name, a) in [("x", &sm.x), ("y", &sm.y), ("z", &sm.z), ("roll", &sm.roll), ("pitch", &sm.pitch), ("yaw", &sm.yaw)] {
+        for (name, a) in
+            [("x", &sm.x), ("y", &sm.y), ("z", &sm.z), ("roll", &sm.roll), ("pitch", &sm.pitch), ("yaw", &sm.yaw)]
+        {
             positive(&format!("smc.{name}.lambda"), a.lambda)?;
             positive(&format!("smc.{name}.k"), a.k)?;
         }
         positive("smc.differentiator_lipschitz", sm.differentiator_lipschitz)?;
         let fz = &self.it2_fuzzy;
-        for (name, a) in [("x", &fz.x), ("y", &fz.y), ("z", &fz.z), ("roll", &fz.roll), ("pitch", &fz.pitch), ("yaw", &fz.yaw)] {
+        for (name, a) in
+            [("x", &fz.x), ("y", &fz.y), ("z", &fz.z), ("roll", &fz.roll), ("pitch", &fz.pitch), ("yaw", &fz.yaw)]
+        {
             positive(&format!("it2_fuzzy.{name}.k_e"), a.k_e)?;
             positive(&format!("it2_fuzzy.{name}.k_de"), a.k_de)?;
             positive(&format!("it2_fuzzy.{name}.k_u"), a.k_u)?;
@@ -260,7 +266,7 @@ mod tests {
     fn eq17_thresholds_match_the_errata() {
         // c₂ = 1.1C needs c₁ ≥ 9.17√C; 1.5C → 4.47√C; 2C → 3.46√C; 3C → 2.83√C.
         for (ratio, c1_min) in [(1.1, 9.17), (1.5, 4.47), (2.0, 3.46), (3.0, 2.83)] {
-            let c = 4.0;
+            let c: f64 = 4.0;
             assert!(axis(c1_min * 1.01 * c.sqrt(), ratio * c, c).validate("a").is_ok());
             assert!(axis(c1_min * 0.99 * c.sqrt(), ratio * c, c).validate("a").is_err());
         }

@@ -97,8 +97,9 @@ impl fmt::Display for ControllerKind {
 impl FromStr for ControllerKind {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        ControllerKind::ALL.into_iter().find(|k| k.name() == s).ok_or_else(|| {
-            format!("unknown controller `{s}`: expected one of st-smc, smc, it2-fuzzy, pid")
-        })
+        ControllerKind::ALL
+            .into_iter()
+            .find(|k| k.name() == s)
+            .ok_or_else(|| format!("unknown controller `{s}`: expected one of st-smc, smc, it2-fuzzy, pid"))
     }
 }

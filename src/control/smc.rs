@@ -177,7 +177,8 @@ impl<S: Switching> Controller for SlidingMode<S> {
         let e_z = r.position.z - x.position.z;
         let de_z = r.velocity.z - x.velocity.z;
         let s_z = de_z + lam[2] * e_z;
-        let a_z = r.acceleration.z + af.gravity_m_s2 + kd[2] / m * x.velocity.z + lam[2] * de_z + self.law[2].value(s_z);
+        let a_z =
+            r.acceleration.z + af.gravity_m_s2 + kd[2] / m * x.velocity.z + lam[2] * de_z + self.law[2].value(s_z);
         let cc = (phi.cos() * theta.cos()).max(0.5);
         let uz = m * a_z / cc;
         let uz_avail = uz.clamp(0.0, af.thrust_max());

@@ -130,6 +130,40 @@ pub fn mix_inverse(airframe: &Airframe, u: &[f64; 4]) -> [f64; 4] {
     [0.5 * (odd - c), 0.5 * (even - b), 0.5 * (odd + c), 0.5 * (even + b)]
 }
 
+/// Squared rotor speeds ((rad/s)²) for the command `u`, each within [0, `w2_max`], desaturated by priority: the
+/// collective thrust is kept (clamped only if it alone is out of range), then the roll and pitch torques are scaled
+/// down as far as needed, then the yaw torque. Thrust keeps the vehicle in the air and yaw authority is the cheapest
+/// to lose. (PX4's sequential desaturation also trades thrust for roll and pitch; this mixer does not.)
+pub fn mix_saturated(airframe: &Airframe, u: &[f64; 4], w2_max: f64) -> [f64; 4] {
+    let thrust = mix_inverse(airframe, &[u[0], 0.0, 0.0, 0.0]);
+    let roll_pitch = mix_inverse(airframe, &[0.0, u[1], u[2], 0.0]);
+    let yaw = mix_inverse(airframe, &[0.0, 0.0, 0.0, u[3]]);
+    let base = thrust.map(|w| w.clamp(0.0, w2_max));
+    // Largest k in [0, 1] with base + k·d inside [0, w2_max] for every rotor (base itself is inside).
+    let fit = |base: &[f64; 4], d: &[f64; 4]| {
+        let mut k: f64 = 1.0;
+        for i in 0..4 {
+            let end = base[i] + d[i];
+            if end > w2_max {
+                k = k.min((w2_max - base[i]) / d[i]);
+            } else if end < 0.0 {
+                k = k.min(-base[i] / d[i]);
+            }
+        }
+        k.max(0.0)
+    };
+    let k_rp = fit(&base, &roll_pitch);
+    let mut w = [0.0; 4];
+    for i in 0..4 {
+        w[i] = base[i] + k_rp * roll_pitch[i];
+    }
+    let k_yaw = fit(&w, &yaw);
+    for i in 0..4 {
+        w[i] = (w[i] + k_yaw * yaw[i]).clamp(0.0, w2_max);
+    }
+    w
+}
+
 /// The plant: an airframe and its integrator. Pure: `step` maps (state, input, dt) to the next state.
 #[derive(Debug, Clone)]
 pub struct Plant {
@@ -165,12 +199,14 @@ impl Plant {
         &self.airframe
     }
 
-    /// Rotor speed commands (rad/s) for the control inputs `u`, from the inverse of eq. (5), clamped to
-    /// [0, ω_max] (ideal actuators: clamped at 0 only).
+    /// Rotor speed commands (rad/s) for the control inputs `u`: with rotors, the inverse of eq. (5) desaturated
+    /// into [0, ω_max] by [`mix_saturated`]; with ideal actuators, the speeds eq. (5) implies, clamped at 0 (they
+    /// only feed the gyroscopic term).
     pub fn rotor_commands(&self, u: &[f64; 4]) -> [f64; 4] {
-        let w2 = mix_inverse(&self.airframe, u);
-        let hi = self.airframe.omega_max().map_or(f64::INFINITY, |w| w * w);
-        w2.map(|v| v.clamp(0.0, hi).sqrt())
+        match self.airframe.omega_max() {
+            Some(w) => mix_saturated(&self.airframe, u, w * w).map(f64::sqrt),
+            None => mix_inverse(&self.airframe, u).map(|v| v.max(0.0).sqrt()),
+        }
     }
 
     /// The control inputs the airframe actually applies in `state` for the command `u`: `u` itself with ideal

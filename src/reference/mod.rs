@@ -3,7 +3,7 @@
 
 mod trajectory;
 
-pub use trajectory::{Reference, Segment};
+pub use trajectory::{Reference, ReferenceSpec, Segment};
 
 use nalgebra::Vector3;
 

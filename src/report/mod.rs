@@ -1,1 +1,6 @@
-//! Reports.
+//! What a flight leaves behind: the flight CSV, metrics, comparison tables and PNG figures.
+
+pub mod csv;
+pub mod metrics;
+pub mod plot;
+pub mod table;
