@@ -1,1 +1,87 @@
-fn main() {}
+//! Speed of the flying core: one plant + controller step, and a whole 100 s flight with and without the flight CSV.
+//! Target: at least 2,000,000 plant steps per second on one core for x500 + ST-SMC at 1 kHz, and CSV logging
+//! slowing a 100 s flight by at most 2×. Run: `cargo bench --bench flight`.
+
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::Path;
+
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use supertwist::config::{Scenario, load_scenario};
+use supertwist::control::ControllerKind;
+use supertwist::model::Plant;
+use supertwist::report::csv::CsvWriter;
+use supertwist::sim::Flight;
+
+fn x500_scenario() -> Scenario {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let sc = load_scenario(&root.join("mission/paper.toml"), Some(&root.join("sitl/x500.toml"))).unwrap();
+    assert_eq!(sc.rates.physics_hz, 1000);
+    assert_eq!(sc.rates.control_hz, 1000);
+    sc
+}
+
+fn step(c: &mut Criterion) {
+    let sc = x500_scenario();
+    let plant = Plant::new(sc.airframe.airframe.clone());
+    let mut ctrl = ControllerKind::StSmc.build(&sc.airframe.airframe, &sc.airframe.gains);
+    let dt = sc.rates.control_dt();
+    let mut state = sc.initial_state();
+    let mut k = 0u64;
+    let mut g = c.benchmark_group("step");
+    g.throughput(Throughput::Elements(1));
+    g.bench_function("x500_st_smc_1khz", |b| {
+        b.iter(|| {
+            let t = k as f64 * dt;
+            let r = sc.reference.sample(t % sc.duration_s);
+            let out = ctrl.update(&state, &r, dt);
+            plant.step(&mut state, &out.u, dt);
+            k += 1;
+            std::hint::black_box(&state);
+        })
+    });
+    g.finish();
+}
+
+fn flight(c: &mut Criterion) {
+    let sc = x500_scenario();
+    let plant = Plant::new(sc.airframe.airframe.clone());
+    let ticks = (sc.duration_s * f64::from(sc.rates.control_hz)) as u64;
+    let mut g = c.benchmark_group("flight_100s");
+    g.sample_size(10);
+    g.throughput(Throughput::Elements(ticks));
+    let run = |sink: &mut dyn FnMut(&supertwist::sim::Record)| {
+        let mut ctrl = ControllerKind::StSmc.build(&sc.airframe.airframe, &sc.airframe.gains);
+        let out = Flight {
+            plant: &plant,
+            controller: ctrl.as_mut(),
+            reference: &sc.reference,
+            initial: sc.initial_state(),
+            rates: sc.rates,
+            duration_s: sc.duration_s,
+            position_bound_m: sc.position_bound_m,
+        }
+        .run(sink);
+        assert!(out.diverged.is_none());
+    };
+    g.bench_function("x500_st_smc_no_log", |b| {
+        b.iter(|| {
+            run(&mut |r| {
+                std::hint::black_box(r);
+            })
+        })
+    });
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("flight.csv");
+    g.bench_function("x500_st_smc_csv", |b| {
+        b.iter(|| {
+            let mut w = CsvWriter::new(BufWriter::with_capacity(1 << 20, File::create(&path).unwrap())).unwrap();
+            run(&mut |r| w.write(r).unwrap());
+            w.finish().unwrap();
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, step, flight);
+criterion_main!(benches);

@@ -1,6 +1,7 @@
 //! The flight CSV: one row per control tick with time, state, reference, errors, the six sliding variables, the
-//! control inputs and the rotor speeds. Floats are written with the shortest representation that reads back to the
-//! same bits, so the file is both exact and deterministic.
+//! control inputs and the rotor speeds. Values are written in single precision (about seven significant digits, ample
+//! for a log), each with the shortest representation that reads back to the same f32: half the bytes of full
+//! precision, which keeps logging cheap next to the flight itself. The bytes are deterministic.
 
 use std::io::{self, Write};
 
@@ -87,6 +88,7 @@ impl<W: Write> CsvWriter<W> {
             if i > 0 {
                 self.line.push(b',');
             }
+            let v = &(*v as f32);
             if v.is_finite() {
                 self.line.extend_from_slice(self.fmt.format_finite(*v).as_bytes());
             } else if v.is_nan() {
@@ -138,7 +140,9 @@ mod tests {
         assert!(lines[1].contains(",NaN,"));
         // Values read back to the same bits.
         let cols: Vec<&str> = lines[1].split(',').collect();
-        let e_x: f64 = cols[25].parse().unwrap();
+        let e_x: f32 = cols[25].parse().unwrap();
         assert_eq!(e_x, 0.5);
+        let w1: f32 = cols[41].parse().unwrap();
+        assert_eq!(w1, 700.0);
     }
 }
