@@ -17,7 +17,7 @@ pub use common::{Limits, correction_block, saturate_inputs, wrap_angle};
 pub use fuzzy::It2Fuzzy;
 pub use gains::{AxisSt, FuzzyAxis, FuzzyGains, Gains, PidGains, SmcAxis, SmcGains, StSmcGains};
 pub use pid::Pid;
-pub use smc::{Smc, StSmc, SuperTwist};
+pub use smc::{HardSign, SlidingMode, Smc, StSmc, SuperTwist, Switching};
 
 use std::fmt;
 use std::str::FromStr;

@@ -135,6 +135,10 @@ pub fn mix_inverse(airframe: &Airframe, u: &[f64; 4]) -> [f64; 4] {
 /// down as far as needed, then the yaw torque. Thrust keeps the vehicle in the air and yaw authority is the cheapest
 /// to lose. (PX4's sequential desaturation also trades thrust for roll and pitch; this mixer does not.)
 pub fn mix_saturated(airframe: &Airframe, u: &[f64; 4], w2_max: f64) -> [f64; 4] {
+    let exact = mix_inverse(airframe, u);
+    if exact.iter().all(|w| (0.0..=w2_max).contains(w)) {
+        return exact;
+    }
     let thrust = mix_inverse(airframe, &[u[0], 0.0, 0.0, 0.0]);
     let roll_pitch = mix_inverse(airframe, &[0.0, u[1], u[2], 0.0]);
     let yaw = mix_inverse(airframe, &[0.0, 0.0, 0.0, u[3]]);
