@@ -1,7 +1,8 @@
 //! The tuning sweep behind the shipped gains: every controller gets the same treatment, a grid over one scale for
 //! its outer (x, y) loop and one for its inner (attitude) loop, flown on the given scenarios; the pair with the
-//! lowest mean score wins among the points that flew every scenario without diverging and settled: the score is the
-//! mean of the RMS position error over the whole flight (the transient) and over its last 20 % (the steady state).
+//! lowest mean score wins among the points that flew every scenario without diverging, settled, and did not wobble
+//! (steady-state RMS roll/pitch rate at most 0.1 rad/s): the score is the mean of the RMS position error over the
+//! whole flight (the transient) and over its last 20 % (the steady state).
 //!
 //! `cargo run --release --example tune -- mission/paper.toml mission/ramp.toml [--airframe sitl/x500.toml]`
 //!
@@ -17,6 +18,10 @@ use supertwist::control::{AxisSt, ControllerKind, Gains};
 use supertwist::model::Plant;
 use supertwist::report::metrics::MetricsAccumulator;
 use supertwist::sim::Flight;
+
+/// A flight whose roll/pitch rates keep moving in steady state by more than this (RMS) is wobbling, not flying
+/// well, whatever its position error says (rad/s).
+const WOBBLE_MAX_RAD_S: f64 = 0.1;
 
 const SCALES: [f64; 9] = [0.0625, 0.125, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0];
 
@@ -61,7 +66,8 @@ fn scaled(g: &Gains, kind: ControllerKind, outer: f64, inner: f64) -> Gains {
     g
 }
 
-fn score(sc: &Scenario, kind: ControllerKind, gains: &Gains) -> Option<f64> {
+/// The score of one flight, and whether it stayed free of wobble; `None` if it diverged or never settled.
+fn score(sc: &Scenario, kind: ControllerKind, gains: &Gains) -> Option<(f64, bool)> {
     if gains.validate().is_err() {
         return None;
     }
@@ -79,8 +85,10 @@ fn score(sc: &Scenario, kind: ControllerKind, gains: &Gains) -> Option<f64> {
     }
     .run(|r| acc.push(r));
     let m = acc.finish(kind.name(), "", "", out.plant_steps, out.diverged, 0.0);
+    let steady = m.steady_rms_position_error_m?;
+    let wobble = m.steady_rms_tilt_rate_rad_s?;
     (!m.diverged && m.settling_time_s.is_some())
-        .then_some(0.5 * (m.rms_position_error_m + m.steady_rms_position_error_m))
+        .then_some((0.5 * (m.rms_position_error_m + steady), wobble <= WOBBLE_MAX_RAD_S))
 }
 
 fn main() {
@@ -95,27 +103,39 @@ fn main() {
     assert!(!scenarios.is_empty(), "usage: tune SCENARIO... [--airframe FILE]");
     for kind in ControllerKind::ALL {
         let grid: Vec<(f64, f64)> = SCALES.iter().flat_map(|&o| SCALES.iter().map(move |&i| (o, i))).collect();
-        let mut results: Vec<(f64, f64, Option<f64>)> = grid
+        let mut results: Vec<(f64, f64, Option<(f64, bool)>)> = grid
             .par_iter()
             .map(|&(o, i)| {
-                let mut total = 0.0;
+                let (mut total, mut steady) = (0.0, true);
                 for sc in &scenarios {
                     match score(sc, kind, &scaled(&sc.airframe.gains, kind, o, i)) {
-                        Some(e) => total += e,
+                        Some((e, calm)) => {
+                            total += e;
+                            steady &= calm;
+                        }
                         None => return (o, i, None),
                     }
                 }
-                (o, i, Some(total / scenarios.len() as f64))
+                (o, i, Some((total / scenarios.len() as f64, steady)))
             })
             .collect();
-        results.sort_by(|a, b| a.2.unwrap_or(f64::INFINITY).total_cmp(&b.2.unwrap_or(f64::INFINITY)));
+        // Points that fly without wobbling rank first; if there are none (a hard-sign law chatters at any gain),
+        // the best of those that fly wins, and the output says so.
+        let key = |r: &(f64, f64, Option<(f64, bool)>)| match r.2 {
+            Some((e, true)) => (0, e),
+            Some((e, false)) => (1, e),
+            None => (2, f64::INFINITY),
+        };
+        results.sort_by(|a, b| key(a).0.cmp(&key(b).0).then(key(a).1.total_cmp(&key(b).1)));
         let flown = results.iter().filter(|r| r.2.is_some()).count();
+        let calm = results.iter().filter(|r| matches!(r.2, Some((_, true)))).count();
         match results.first() {
-            Some(&(o, i, Some(e))) => {
+            Some(&(o, i, Some((e, _)))) => {
                 println!(
-                    "{:>9}: best outer x{o} inner x{i}: mean score {e:.4} m ({flown}/{} grid points flew)",
+                    "{:>9}: best outer x{o} inner x{i}: mean score {e:.4} m ({flown}/{} grid points flew, {calm} without wobble{})",
                     kind.name(),
-                    results.len()
+                    results.len(),
+                    if calm == 0 { "; none met the wobble bound, so it was ignored" } else { "" }
                 );
                 let g = scaled(&scenarios[0].airframe.gains, kind, o, i);
                 let section = match kind {

@@ -9,12 +9,15 @@
 //!   gains. No knowledge of MAVLink or flight modes.
 //! - [`reference`]: what the vehicle should do at time t, with analytic derivatives: the paper's trajectories and a
 //!   helix. No feedback.
+//! - [`autopilot`]: arming, flight modes, take-off / hold / land / return, OFFBOARD setpoints and their failsafe,
+//!   the parameter store, around one simulated vehicle. Pure: it advances only when stepped.
 //! - [`config`]: airframe and scenario files (TOML), validated once, with errors that name the file and the key.
 //! - [`sim`]: one vehicle stepping: plant + controller + reference at fixed rates, divergence detection, the flight
 //!   record. Pure and deterministic; no files, no clock.
 //! - [`report`]: the flight CSV, metrics JSON, comparison tables and PNG figures.
 //! - [`run`]: the headless shell: load a scenario, fly, write the results (the only module here that writes files).
 
+pub mod autopilot;
 pub mod config;
 pub mod control;
 pub mod model;

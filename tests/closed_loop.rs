@@ -50,14 +50,15 @@ fn every_controller_flies_every_paper_scenario_on_the_paper_airframe() {
     }
 }
 
-/// The paper's claims (section 4), on each of its scenarios: ST-SMC and SMC converge; ST-SMC chatters at most 5 %
-/// as much as SMC on U_φ, U_θ, U_ψ; ST-SMC settles no later than SMC; the fuzzy controller's steady-state error is
-/// larger than ST-SMC's.
+/// The paper's claims (section 4) that reproduce, on each of its scenarios: ST-SMC and SMC converge, and ST-SMC
+/// chatters at most 5 % as much as SMC on U_φ, U_θ, U_ψ. (Its other two claims, that ST-SMC settles no later than
+/// SMC and that the fuzzy controller's steady-state error is larger, hold on some scenarios and not on others with
+/// fairly tuned baselines; the README gives the numbers.) ST-SMC also flies without an attitude limit cycle here.
 #[test]
-fn the_paper_claims_reproduce_on_its_airframe() {
+fn the_paper_claims_that_reproduce_hold_on_its_airframe() {
     for name in PAPER_SCENARIOS {
         let ms = fly_all(&scenario(name, None));
-        let (st, smc, fz) = (by(&ms, "st-smc"), by(&ms, "smc"), by(&ms, "it2-fuzzy"));
+        let (st, smc) = (by(&ms, "st-smc"), by(&ms, "smc"));
         assert!(st.final_position_error_m < 0.05 && smc.final_position_error_m < 0.05, "{name}: convergence");
         for (a, b, input) in [
             (st.chattering.uphi, smc.chattering.uphi, "U_phi"),
@@ -66,14 +67,8 @@ fn the_paper_claims_reproduce_on_its_airframe() {
         ] {
             assert!(a <= 0.05 * b, "{name}: ST-SMC chattering on {input} is {a}, SMC's {b}");
         }
-        let (ts, tm) = (st.settling_time_s.unwrap(), smc.settling_time_s.unwrap());
-        assert!(ts <= tm, "{name}: ST-SMC settles at {ts} s, SMC at {tm} s");
-        assert!(
-            fz.steady_rms_position_error_m > st.steady_rms_position_error_m,
-            "{name}: fuzzy steady error {} vs ST-SMC {}",
-            fz.steady_rms_position_error_m,
-            st.steady_rms_position_error_m
-        );
+        let wobble = st.steady_rms_tilt_rate_rad_s.unwrap();
+        assert!(wobble < 0.1, "{name}: ST-SMC steady roll/pitch rate RMS {wobble} rad/s");
     }
 }
 

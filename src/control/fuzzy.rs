@@ -39,9 +39,6 @@ use super::common::{Differentiator, Limits, correction_block, saturate_inputs, w
 use super::gains::{FuzzyAxis, FuzzyGains};
 use super::{ControlOutput, Controller, ControllerKind};
 
-/// Bound on the third derivative of φ_d, θ_d assumed by the differentiators that give φ̇_d, θ̇_d (rad/s³).
-pub const DIFFERENTIATOR_LIPSCHITZ: f64 = 50.0;
-
 /// The rules (index of E's set, index of D's set; 0 = N, 1 = Z, 2 = P), ordered by ascending consequent.
 const RULES: [(usize, usize); 9] = [(0, 0), (0, 1), (1, 0), (0, 2), (1, 1), (2, 0), (1, 2), (2, 1), (2, 2)];
 
@@ -129,9 +126,9 @@ pub fn it2_pd(e: f64, de: f64, footprint: f64, lower_height: f64) -> f64 {
 /// The interval type-2 fuzzy PD controller on all six axes (x, y, z, φ, θ, ψ).
 ///
 /// Each axis commands an acceleration `k_u · it2_pd(k_e·e, k_de·ė)` (m/s² or rad/s²) on top of the reference's
-/// feed-forward; the loops turn it into (U_z, U_φ, U_θ, U_ψ) with the mass and the inertias only. φ̇_d and θ̇_d,
-/// which the correction block produces without analytic derivatives, come from Levant differentiators with
-/// [`DIFFERENTIATOR_LIPSCHITZ`].
+/// feed-forward and the same model feed-forward (gravity, drag) the sliding-mode controllers use; the loops turn it
+/// into (U_z, U_φ, U_θ, U_ψ) with the mass and the inertias. φ̇_d and θ̇_d, which the correction block produces
+/// without analytic derivatives, come from Levant differentiators bounded by `differentiator_lipschitz`.
 #[derive(Debug, Clone)]
 pub struct It2Fuzzy {
     airframe: Airframe,
@@ -152,8 +149,8 @@ impl It2Fuzzy {
             axes: [g.x, g.y, g.z, g.roll, g.pitch, g.yaw],
             footprint: g.footprint,
             lower_height: g.lower_height,
-            diff_phi: Differentiator::new(DIFFERENTIATOR_LIPSCHITZ),
-            diff_theta: Differentiator::new(DIFFERENTIATOR_LIPSCHITZ),
+            diff_phi: Differentiator::new(g.differentiator_lipschitz),
+            diff_theta: Differentiator::new(g.differentiator_lipschitz),
         }
     }
 
@@ -185,13 +182,19 @@ impl Controller for It2Fuzzy {
 
         // Altitude: z̈ = cφcθ U_z/m − g + …, so U_z = m (z̈_d + g + fuzzy_z)/(cφcθ).
         let fz = self.axis(2, r.position.z - x.position.z, r.velocity.z - x.velocity.z);
-        let a_z = r.acceleration.z + af.gravity_m_s2 + fz;
+        // The same model feed-forward the sliding-mode controllers get: gravity and the drag k_d ξ̇/m.
+        let kd = af.drag_kg_s;
+        let a_z = r.acceleration.z + af.gravity_m_s2 + kd[2] / m * x.velocity.z + fz;
         let cc = (phi.cos() * theta.cos()).max(0.5);
         let uz = (m * a_z / cc).clamp(0.0, af.thrust_max());
 
         // Outer loop: ẍ = U_z U_x/m + …, so the virtual inputs of eq. (7) are U_x = m a_x/U_z.
-        let a_x = r.acceleration.x + self.axis(0, r.position.x - x.position.x, r.velocity.x - x.velocity.x);
-        let a_y = r.acceleration.y + self.axis(1, r.position.y - x.position.y, r.velocity.y - x.velocity.y);
+        let a_x = r.acceleration.x
+            + kd[0] / m * x.velocity.x
+            + self.axis(0, r.position.x - x.position.x, r.velocity.x - x.velocity.x);
+        let a_y = r.acceleration.y
+            + kd[1] / m * x.velocity.y
+            + self.axis(1, r.position.y - x.position.y, r.velocity.y - x.velocity.y);
         let uz_div = uz.max(0.1 * m * af.gravity_m_s2);
         let (phi_d, theta_d, _) = correction_block(m * a_x / uz_div, m * a_y / uz_div, r.yaw, self.sin_tilt_max);
         let [_, dphi_d, _] = self.diff_phi.update(phi_d, dt);
@@ -445,6 +448,7 @@ mod tests {
             yaw: axis(2.5, 1.2, 14.0),
             footprint: 0.3,
             lower_height: 0.8,
+            differentiator_lipschitz: 50.0,
         }
     }
 

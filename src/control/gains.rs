@@ -150,6 +150,8 @@ pub struct FuzzyGains {
     pub footprint: f64,
     /// Height of the lower membership functions, in (0, 1] (dimensionless).
     pub lower_height: f64,
+    /// Bound on the third derivative of φ_d, θ_d for the differentiators that give φ̇_d, θ̇_d (rad/s³).
+    pub differentiator_lipschitz: f64,
 }
 
 /// PID gains for one axis of a cascade stage.
@@ -222,6 +224,7 @@ impl Gains {
             positive(&format!("it2_fuzzy.{name}.k_de"), a.k_de)?;
             positive(&format!("it2_fuzzy.{name}.k_u"), a.k_u)?;
         }
+        positive("it2_fuzzy.differentiator_lipschitz", fz.differentiator_lipschitz)?;
         if !(fz.footprint.is_finite() && (0.0..1.0).contains(&fz.footprint)) {
             return Err(("it2_fuzzy.footprint".into(), format!("a number in [0, 1), found {}", fz.footprint)));
         }

@@ -44,10 +44,14 @@ pub struct Metrics {
     pub max_position_error_m: f64,
     /// Position error norm at the end (m).
     pub final_position_error_m: f64,
-    /// RMS of the position error norm over the last 20 % of the flight: the steady-state error (m).
-    pub steady_rms_position_error_m: f64,
+    /// RMS of the position error norm over the last 20 % of the flight: the steady-state error (m); `null` when
+    /// the flight stopped before then.
+    pub steady_rms_position_error_m: Option<f64>,
     /// RMS of the wrapped yaw error (rad).
     pub rms_yaw_error_rad: f64,
+    /// RMS of the roll/pitch body rate magnitude √(Ω_x² + Ω_y²) over the last 20 % of the flight: wobble that the
+    /// position error does not show, such as an attitude limit cycle (rad/s).
+    pub steady_rms_tilt_rate_rad_s: Option<f64>,
     /// First time after which the position error stays below 0.05 m; `null` if it never does (s).
     pub settling_time_s: Option<f64>,
     /// Chattering of each input.
@@ -72,6 +76,7 @@ pub struct MetricsAccumulator {
     last_e: f64,
     n_steady: u64,
     sum_steady_e2: f64,
+    sum_steady_rate2: f64,
     sum_yaw2: f64,
     last_violation: Option<f64>,
     first_t: Option<f64>,
@@ -92,6 +97,7 @@ impl MetricsAccumulator {
             last_e: f64::NAN,
             n_steady: 0,
             sum_steady_e2: 0.0,
+            sum_steady_rate2: 0.0,
             sum_yaw2: 0.0,
             last_violation: None,
             first_t: None,
@@ -114,6 +120,8 @@ impl MetricsAccumulator {
         if r.t >= self.steady_from {
             self.n_steady += 1;
             self.sum_steady_e2 += e * e;
+            let w = &r.state.body_rates;
+            self.sum_steady_rate2 += w.x * w.x + w.y * w.y;
         }
         if e >= SETTLING_BAND_M || e.is_nan() {
             self.last_violation = Some(r.t);
@@ -159,11 +167,10 @@ impl MetricsAccumulator {
             rms_position_error_m: (self.sum_e2 / n).sqrt(),
             max_position_error_m: self.max_e,
             final_position_error_m: self.last_e,
-            steady_rms_position_error_m: if self.n_steady > 0 {
-                (self.sum_steady_e2 / self.n_steady as f64).sqrt()
-            } else {
-                f64::NAN
-            },
+            steady_rms_position_error_m: (self.n_steady > 0)
+                .then(|| (self.sum_steady_e2 / self.n_steady as f64).sqrt()),
+            steady_rms_tilt_rate_rad_s: (self.n_steady > 0)
+                .then(|| (self.sum_steady_rate2 / self.n_steady as f64).sqrt()),
             rms_yaw_error_rad: (self.sum_yaw2 / n).sqrt(),
             settling_time_s: settling,
             chattering: Chattering {

@@ -14,19 +14,20 @@ pub fn comparison_markdown(scenario: &str, airframe: &str, rows: &[Metrics]) -> 
     let _ = writeln!(s, "# {scenario} on {airframe}\n");
     let _ = writeln!(
         s,
-        "| controller | RMS pos. error (m) | max pos. error (m) | final pos. error (m) | steady RMS (m) | RMS yaw error (rad) | settling (s) | chattering U_z (N/s) | U_φ (N m/s) | U_θ (N m/s) | U_ψ (N m/s) | diverged |"
+        "| controller | RMS pos. error (m) | max pos. error (m) | final pos. error (m) | steady RMS (m) | RMS yaw error (rad) | steady tilt rate (rad/s) | settling (s) | chattering U_z (N/s) | U_φ (N m/s) | U_θ (N m/s) | U_ψ (N m/s) | diverged |"
     );
-    let _ = writeln!(s, "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|");
+    let _ = writeln!(s, "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|");
     for m in rows {
         let _ = writeln!(
             s,
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             m.controller,
             num(m.rms_position_error_m, 4),
             num(m.max_position_error_m, 4),
             num(m.final_position_error_m, 4),
-            num(m.steady_rms_position_error_m, 4),
+            num(m.steady_rms_position_error_m.unwrap_or(f64::NAN), 4),
             num(m.rms_yaw_error_rad, 4),
+            num(m.steady_rms_tilt_rate_rad_s.unwrap_or(f64::NAN), 4),
             m.settling_time_s.map_or("never".into(), |t| num(t, 2)),
             num(m.chattering.uz, 3),
             num(m.chattering.uphi, 3),

@@ -1,0 +1,14 @@
+//! The autopilot: what the vehicle decides, as PX4 would — arming, flight modes, take-off, hold, land and
+//! return-to-launch, OFFBOARD setpoints with their loss failsafe, and the parameter store — around one simulated
+//! vehicle (plant + controller). Pure and deterministic: it advances only when [`Vehicle::step`] is called, and
+//! knows no time but the simulated one. It speaks in the paper's frame (NWU, z up); MAVLink's NED is converted at
+//! the protocol boundary.
+
+mod params;
+mod vehicle;
+
+pub use params::{ParamError, ParamKind, ParamStore, ParamValue};
+pub use vehicle::{Event, FlightMode, LandedState, Reject, Setpoint, Telemetry, Vehicle, VehicleConfig};
+
+#[cfg(test)]
+mod tests;

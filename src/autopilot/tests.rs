@@ -1,0 +1,213 @@
+//! The flight logic, flown: arming rules, take-off, hold, land and auto-disarm, return-to-launch, OFFBOARD and its
+//! setpoint-loss failsafe, parameters.
+
+use std::path::Path;
+
+use nalgebra::Vector3;
+
+use super::*;
+use crate::config::load_airframe;
+use crate::control::ControllerKind;
+use crate::sim::Rates;
+
+fn vehicle() -> Vehicle {
+    let airframe = load_airframe(&Path::new(env!("CARGO_MANIFEST_DIR")).join("sitl/x500.toml")).unwrap();
+    Vehicle::new(VehicleConfig {
+        airframe,
+        controller: ControllerKind::StSmc,
+        rates: Rates { physics_hz: 1000, control_hz: 1000 },
+    })
+}
+
+/// Steps until `cond` holds or `max_s` of simulated time pass; returns whether it held.
+fn fly_until(v: &mut Vehicle, max_s: f64, mut cond: impl FnMut(&mut Vehicle) -> bool) -> bool {
+    let end = v.time_s() + max_s;
+    while v.time_s() < end {
+        v.step();
+        if cond(v) {
+            return true;
+        }
+    }
+    false
+}
+
+fn offboard_to(v: &mut Vehicle, p: Vector3<f64>, yaw: Option<f64>) {
+    v.set_offboard_setpoint(Setpoint { position: Some(p), yaw, ..Setpoint::default() }).unwrap();
+}
+
+#[test]
+fn takeoff_needs_arming_then_climbs_and_holds() {
+    let mut v = vehicle();
+    assert!(matches!(v.takeoff(None), Err(Reject::TemporarilyRejected(_))));
+    v.arm(false).unwrap();
+    v.takeoff(Some(3.0)).unwrap();
+    assert_eq!(v.mode(), FlightMode::Takeoff);
+    assert!(fly_until(&mut v, 20.0, |v| v.mode() == FlightMode::Loiter), "take-off never completed");
+    let t = v.telemetry();
+    assert!((t.state.position.z - 3.0).abs() < 0.2, "altitude {}", t.state.position.z);
+    assert_eq!(t.landed, LandedState::InAir);
+    let events = v.take_events();
+    assert!(events.contains(&Event::Armed) && events.contains(&Event::TakeoffComplete));
+    // Holding: after 5 s the vehicle is still there.
+    fly_until(&mut v, 5.0, |_| false);
+    assert!((v.telemetry().state.position - Vector3::new(0.0, 0.0, 3.0)).norm() < 0.1);
+}
+
+#[test]
+fn disarm_in_the_air_is_refused_unless_forced() {
+    let mut v = vehicle();
+    v.arm(false).unwrap();
+    v.takeoff(Some(2.0)).unwrap();
+    fly_until(&mut v, 20.0, |v| v.mode() == FlightMode::Loiter);
+    assert!(matches!(v.disarm(false), Err(Reject::Denied(_))));
+    assert!(v.telemetry().armed);
+    v.disarm(true).unwrap();
+    assert!(!v.telemetry().armed);
+}
+
+#[test]
+fn land_touches_down_and_disarms_after_the_delay() {
+    let mut v = vehicle();
+    v.arm(false).unwrap();
+    v.takeoff(Some(2.0)).unwrap();
+    fly_until(&mut v, 20.0, |v| v.mode() == FlightMode::Loiter);
+    v.land().unwrap();
+    assert!(fly_until(&mut v, 1.0, |v| v.telemetry().landed == LandedState::Landing));
+    assert!(fly_until(&mut v, 20.0, |v| v.telemetry().landed == LandedState::OnGround), "never landed");
+    let landed_at = v.time_s();
+    assert!(v.telemetry().armed, "disarmed at touchdown, before the delay");
+    assert!(fly_until(&mut v, 5.0, |v| !v.telemetry().armed), "never auto-disarmed");
+    let delay = v.time_s() - landed_at;
+    assert!((delay - 2.0).abs() < 0.05, "auto-disarm after {delay} s, COM_DISARM_LAND is 2 s");
+    assert!(v.telemetry().state.position.z.abs() < 1e-9);
+}
+
+#[test]
+fn arming_without_take_off_disarms_after_the_preflight_timeout() {
+    let mut v = vehicle();
+    v.arm(false).unwrap();
+    assert!(fly_until(&mut v, 12.0, |v| !v.telemetry().armed));
+    assert!((v.time_s() - 10.0).abs() < 0.05);
+}
+
+#[test]
+fn offboard_needs_a_setpoint_stream_and_flies_it() {
+    let mut v = vehicle();
+    assert!(matches!(v.set_mode(FlightMode::Offboard), Err(Reject::TemporarilyRejected(_))));
+    // A setpoint 5 m north, 2 m up, facing east (NWU yaw −π/2).
+    let target = Vector3::new(5.0, 0.0, 2.0);
+    offboard_to(&mut v, target, Some(-std::f64::consts::FRAC_PI_2));
+    v.set_mode(FlightMode::Offboard).unwrap();
+    v.arm(false).unwrap();
+    let ok = fly_until(&mut v, 30.0, |v| {
+        // Keep streaming, as a ground station would, at 20 Hz.
+        if v.ticks() % 50 == 0 {
+            offboard_to(v, target, Some(-std::f64::consts::FRAC_PI_2));
+        }
+        (v.telemetry().state.position - target).norm() < 0.05
+    });
+    assert!(ok, "never reached the setpoint: {:?}", v.telemetry().state.position);
+    assert!((v.telemetry().state.euler.z + std::f64::consts::FRAC_PI_2).abs() < 0.05);
+    assert_eq!(v.mode(), FlightMode::Offboard);
+}
+
+#[test]
+fn losing_the_setpoint_stream_in_offboard_holds_position() {
+    let mut v = vehicle();
+    let target = Vector3::new(1.0, 1.0, 2.0);
+    offboard_to(&mut v, target, None);
+    v.set_mode(FlightMode::Offboard).unwrap();
+    v.arm(false).unwrap();
+    fly_until(&mut v, 10.0, |v| {
+        if v.ticks() % 50 == 0 {
+            offboard_to(v, target, None);
+        }
+        false
+    });
+    let last = v.time_s();
+    // The stream stops: after COM_OF_LOSS_T (1 s) the vehicle switches to hold, and stays near where it was.
+    assert!(fly_until(&mut v, 2.0, |v| v.mode() == FlightMode::Loiter));
+    let lost_after = v.time_s() - last;
+    assert!(lost_after > 0.95 && lost_after < 1.1, "failsafe after {lost_after} s");
+    assert!(v.take_events().iter().any(|e| matches!(e, Event::Failsafe(_))));
+    fly_until(&mut v, 5.0, |_| false);
+    assert!((v.telemetry().state.position - target).norm() < 0.2);
+}
+
+#[test]
+fn bad_setpoints_never_reach_the_controller() {
+    let mut v = vehicle();
+    let nan = Setpoint { position: Some(Vector3::new(f64::NAN, 0.0, 2.0)), ..Setpoint::default() };
+    assert!(matches!(v.set_offboard_setpoint(nan), Err(Reject::Denied(_))));
+    let far = Setpoint { position: Some(Vector3::new(5000.0, 0.0, 2.0)), ..Setpoint::default() };
+    assert!(matches!(v.set_offboard_setpoint(far), Err(Reject::Denied(_))));
+    let inf_yaw = Setpoint { position: Some(Vector3::new(1.0, 0.0, 2.0)), yaw: Some(f64::INFINITY), ..Setpoint::default() };
+    assert!(v.set_offboard_setpoint(inf_yaw).is_err());
+    // None of them counts as a setpoint stream.
+    assert!(v.set_mode(FlightMode::Offboard).is_err());
+}
+
+#[test]
+fn return_to_launch_climbs_flies_home_and_lands() {
+    let mut v = vehicle();
+    v.set_param("RTL_RETURN_ALT", 4.0).unwrap();
+    let away = Vector3::new(6.0, -3.0, 2.0);
+    offboard_to(&mut v, away, None);
+    v.set_mode(FlightMode::Offboard).unwrap();
+    v.arm(false).unwrap();
+    fly_until(&mut v, 15.0, |v| {
+        if v.ticks() % 50 == 0 {
+            offboard_to(v, away, None);
+        }
+        false
+    });
+    v.rtl().unwrap();
+    let mut top: f64 = 0.0;
+    assert!(
+        fly_until(&mut v, 60.0, |v| {
+            top = top.max(v.telemetry().state.position.z);
+            !v.telemetry().armed
+        }),
+        "never landed and disarmed"
+    );
+    assert!(top > 3.8, "did not climb to the return altitude: {top}");
+    assert!(v.telemetry().state.position.xy().norm() < 0.3, "landed at {:?}", v.telemetry().state.position);
+}
+
+#[test]
+fn parameters_are_range_checked_and_switch_the_controller() {
+    let mut v = vehicle();
+    let before = v.params().find("COM_OF_LOSS_T").unwrap().1.value;
+    let (err, in_force) = v.set_param("COM_OF_LOSS_T", -5.0).unwrap_err();
+    assert!(matches!(err, Reject::Param(_)));
+    assert_eq!(in_force, before);
+    assert_eq!(v.params().get("COM_OF_LOSS_T"), before);
+    assert_eq!(v.set_param("MIS_TAKEOFF_ALT", 3.5).unwrap(), 3.5);
+    // A gain that breaks eq. (17) is refused and the old one kept.
+    let c1 = v.params().get("ST_ROLL_C1");
+    assert!(v.set_param("ST_ROLL_C1", 0.01).is_err());
+    assert_eq!(v.params().get("ST_ROLL_C1"), c1);
+    // CTRL_TYPE 3 flies the PID.
+    assert_eq!(v.set_param("CTRL_TYPE", 3.0).unwrap(), 3.0);
+    assert_eq!(v.telemetry().controller, ControllerKind::Pid);
+    assert!(v.take_events().contains(&Event::Controller(ControllerKind::Pid)));
+    assert!(v.set_param("NO_SUCH_PARAM", 1.0).is_err());
+    for p in v.params().iter() {
+        assert!(p.name.len() <= 16, "{} is longer than 16 characters", p.name);
+        assert!(p.value >= p.min && p.value <= p.max, "{} = {} outside its range", p.name, p.value);
+    }
+}
+
+#[test]
+fn switching_controllers_in_flight_keeps_flying() {
+    let mut v = vehicle();
+    v.arm(false).unwrap();
+    v.takeoff(Some(2.0)).unwrap();
+    fly_until(&mut v, 20.0, |v| v.mode() == FlightMode::Loiter);
+    for code in [1.0, 2.0, 3.0, 0.0] {
+        v.set_param("CTRL_TYPE", code).unwrap();
+        fly_until(&mut v, 5.0, |_| false);
+        let p = v.telemetry().state.position;
+        assert!((p - Vector3::new(0.0, 0.0, 2.0)).norm() < 0.15, "controller {code}: at {p:?}");
+    }
+}

@@ -1,0 +1,851 @@
+//! One vehicle: the plant, the flying controller and PX4-style flight logic, stepped one control tick at a time.
+
+use nalgebra::Vector3;
+
+use crate::config::AirframeFile;
+use crate::control::{ControlOutput, Controller, ControllerKind, Gains, wrap_angle};
+use crate::model::{Plant, State};
+use crate::reference::Sample;
+use crate::sim::Rates;
+
+use super::params::{ParamError, ParamKind, ParamStore, ParamValue};
+
+/// How far below the ground a landing target goes, so that the vehicle settles on the ground (m).
+const GROUND_PRESS_M: f64 = -0.3;
+
+/// PX4's main/sub modes that this autopilot flies.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum FlightMode {
+    /// POSCTL: hold position (no sticks here, so it is a hold).
+    Position,
+    /// OFFBOARD: follow external setpoints.
+    Offboard,
+    /// AUTO.TAKEOFF.
+    Takeoff,
+    /// AUTO.LOITER: hold.
+    Loiter,
+    /// AUTO.MISSION (flown once missions exist).
+    Mission,
+    /// AUTO.RTL.
+    Rtl,
+    /// AUTO.LAND.
+    Land,
+}
+
+impl FlightMode {
+    /// PX4's name, as pymavlink and QGroundControl show it.
+    pub fn name(self) -> &'static str {
+        match self {
+            FlightMode::Position => "POSCTL",
+            FlightMode::Offboard => "OFFBOARD",
+            FlightMode::Takeoff => "AUTO.TAKEOFF",
+            FlightMode::Loiter => "AUTO.LOITER",
+            FlightMode::Mission => "AUTO.MISSION",
+            FlightMode::Rtl => "AUTO.RTL",
+            FlightMode::Land => "AUTO.LAND",
+        }
+    }
+}
+
+/// MAV_LANDED_STATE as PX4 reports it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LandedState {
+    /// On the ground.
+    OnGround,
+    /// Climbing away from the ground.
+    TakingOff,
+    /// Flying.
+    InAir,
+    /// Descending to land.
+    Landing,
+}
+
+/// Why a command was not carried out, mapped to a MAV_RESULT at the protocol boundary.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum Reject {
+    /// MAV_RESULT_DENIED: not allowed in this state (e.g. disarm in the air without force).
+    #[error("denied: {0}")]
+    Denied(String),
+    /// MAV_RESULT_TEMPORARILY_REJECTED: not now, maybe later (e.g. OFFBOARD without a setpoint stream).
+    #[error("temporarily rejected: {0}")]
+    TemporarilyRejected(String),
+    /// MAV_RESULT_UNSUPPORTED: this vehicle does not do that (e.g. a mode that needs a pilot's sticks).
+    #[error("unsupported: {0}")]
+    Unsupported(String),
+    /// MAV_RESULT_DENIED for a parameter value out of range: the value in force is kept.
+    #[error("{0}")]
+    Param(String),
+}
+
+/// An OFFBOARD setpoint in the local frame (NWU, z up, origin at home), already converted from MAVLink. Fields left
+/// `None` were masked out.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Setpoint {
+    /// Position (m).
+    pub position: Option<Vector3<f64>>,
+    /// Velocity feed-forward (m/s).
+    pub velocity: Option<Vector3<f64>>,
+    /// Acceleration feed-forward (m/s²).
+    pub acceleration: Option<Vector3<f64>>,
+    /// Yaw (rad, NWU: counter-clockwise from north).
+    pub yaw: Option<f64>,
+    /// Yaw rate (rad/s).
+    pub yaw_rate: Option<f64>,
+}
+
+/// Something worth telling a ground station (as STATUSTEXT).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Event {
+    /// The flight mode changed.
+    Mode(FlightMode),
+    /// Armed.
+    Armed,
+    /// Disarmed, and why.
+    Disarmed(&'static str),
+    /// Take-off complete.
+    TakeoffComplete,
+    /// Touched down.
+    Landed,
+    /// A failsafe acted.
+    Failsafe(String),
+    /// The flying controller changed.
+    Controller(ControllerKind),
+}
+
+/// A snapshot of everything telemetry reports.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Telemetry {
+    /// Simulated time since start (s).
+    pub t: f64,
+    /// Simulated time since start (µs).
+    pub t_us: u64,
+    /// The plant state.
+    pub state: State,
+    /// The reference the controller is tracking now.
+    pub reference: Sample,
+    /// The controller's last output (inputs, sliding variables, attitude target).
+    pub output: ControlOutput,
+    /// Flight mode.
+    pub mode: FlightMode,
+    /// Armed.
+    pub armed: bool,
+    /// Landed state.
+    pub landed: LandedState,
+    /// Home, in the local frame (m).
+    pub home: Vector3<f64>,
+    /// The flying controller.
+    pub controller: ControllerKind,
+    /// Largest rotor speed, for scaling motor outputs (rad/s).
+    pub omega_max: f64,
+}
+
+/// What a vehicle is made of.
+#[derive(Debug, Clone)]
+pub struct VehicleConfig {
+    /// Airframe and gains.
+    pub airframe: AirframeFile,
+    /// The controller flying at start.
+    pub controller: ControllerKind,
+    /// Plant and control rates.
+    pub rates: Rates,
+}
+
+/// A per-axis jerk-limited shaper: a third-order critically damped filter with clamped jerk, acceleration and
+/// velocity that turns a (possibly moving) target into a reference with continuous velocity and acceleration.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Shaper {
+    p: Vector3<f64>,
+    v: Vector3<f64>,
+    a: Vector3<f64>,
+}
+
+/// Limits for the shaper, from the MPC_* parameters.
+#[derive(Debug, Clone, Copy)]
+struct ShapeLimits {
+    xy_vel: f64,
+    z_up: f64,
+    z_down: f64,
+    acc_xy: f64,
+    acc_z: f64,
+    jerk: f64,
+}
+
+impl Shaper {
+    fn at(p: Vector3<f64>) -> Self {
+        Shaper { p, v: Vector3::zeros(), a: Vector3::zeros() }
+    }
+
+    /// One step towards the target (p_t, v_t, a_t), bandwidth ω (rad/s).
+    fn step(&mut self, pt: &Vector3<f64>, vt: &Vector3<f64>, at: &Vector3<f64>, lim: &ShapeLimits, dt: f64) {
+        let w = 1.2;
+        for i in 0..3 {
+            let (e, de, dde) = (self.p[i] - pt[i], self.v[i] - vt[i], self.a[i] - at[i]);
+            let j = (-w * w * w * e - 3.0 * w * w * de - 3.0 * w * dde).clamp(-lim.jerk, lim.jerk);
+            let amax = if i == 2 { lim.acc_z } else { lim.acc_xy };
+            self.a[i] = (self.a[i] + j * dt).clamp(-amax, amax);
+            let (vlo, vhi) = if i == 2 { (-lim.z_down, lim.z_up) } else { (-lim.xy_vel, lim.xy_vel) };
+            let v = self.v[i] + self.a[i] * dt;
+            if v > vhi || v < vlo {
+                // At the velocity limit: stop accelerating further into it.
+                self.a[i] = 0.0;
+            }
+            self.v[i] = v.clamp(vlo, vhi);
+            self.p[i] += self.v[i] * dt;
+        }
+    }
+}
+
+/// Yaw shaping: a second-order filter on the wrapped error with a yaw-rate limit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct YawShaper {
+    yaw: f64,
+    rate: f64,
+    acc: f64,
+}
+
+impl YawShaper {
+    fn step(&mut self, target: f64, target_rate: f64, rate_max: f64, dt: f64) {
+        let w = 2.0;
+        let e = wrap_angle(self.yaw - target);
+        let acc = (-w * w * e - 2.0 * w * (self.rate - target_rate)).clamp(-2.0 * rate_max, 2.0 * rate_max);
+        self.acc = acc;
+        self.rate = (self.rate + acc * dt).clamp(-rate_max, rate_max);
+        self.yaw += self.rate * dt;
+    }
+}
+
+/// The RTL phases.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum RtlPhase {
+    Climb,
+    Return,
+    Descend,
+}
+
+/// One simulated vehicle with PX4-style flight logic.
+pub struct Vehicle {
+    airframe: AirframeFile,
+    gains: Gains,
+    plant: Plant,
+    state: State,
+    controller: Box<dyn Controller>,
+    kind: ControllerKind,
+    rates: Rates,
+    tick: u64,
+    params: ParamStore,
+    mode: FlightMode,
+    armed: bool,
+    landed: LandedState,
+    home: Vector3<f64>,
+    shaper: Shaper,
+    yaw: YawShaper,
+    target: Vector3<f64>,
+    target_vel: Vector3<f64>,
+    target_acc: Vector3<f64>,
+    target_yaw: f64,
+    target_yaw_rate: f64,
+    setpoint: Option<(f64, Setpoint)>,
+    rtl: RtlPhase,
+    landed_since: Option<f64>,
+    armed_at: f64,
+    reference: Sample,
+    output: ControlOutput,
+    events: Vec<Event>,
+}
+
+/// The parameter table: name, default, range, kind, doc. Gains are read from and written to [`Gains`].
+fn base_params() -> Vec<ParamValue> {
+    let p = |name, value, min, max, doc| ParamValue { name, value, min, max, kind: ParamKind::Real32, doc };
+    let i = |name, value, min, max, doc| ParamValue { name, value, min, max, kind: ParamKind::Int32, doc };
+    vec![
+        i("CTRL_TYPE", 0.0, 0.0, 3.0, "flying controller: 0 st-smc, 1 smc, 2 it2-fuzzy, 3 pid"),
+        p("MIS_TAKEOFF_ALT", 2.5, 0.5, 100.0, "take-off altitude above home (m)"),
+        p("RTL_RETURN_ALT", 10.0, 1.0, 150.0, "return altitude above home (m)"),
+        p("COM_OF_LOSS_T", 1.0, 0.0, 60.0, "OFFBOARD setpoint loss timeout (s, simulated)"),
+        i("COM_OBL_RC_ACT", 0.0, 0.0, 5.0, "OFFBOARD loss action: 0/5 hold, 3 return, 4 land"),
+        p("COM_DISARM_LAND", 2.0, 0.0, 20.0, "auto-disarm this long after landing (s); 0 disables"),
+        p("COM_DISARM_PRFLT", 10.0, 0.0, 60.0, "auto-disarm this long after arming without take-off (s); 0 disables"),
+        p("MPC_XY_VEL_MAX", 12.0, 0.5, 20.0, "largest horizontal speed of shaped setpoints (m/s)"),
+        p("MPC_Z_VEL_MAX_UP", 3.0, 0.5, 8.0, "largest climb rate of shaped setpoints (m/s)"),
+        p("MPC_Z_VEL_MAX_DN", 1.5, 0.5, 4.0, "largest descent rate of shaped setpoints (m/s)"),
+        p("MPC_ACC_HOR", 3.0, 0.5, 15.0, "largest horizontal acceleration of shaped setpoints (m/s^2)"),
+        p("MPC_ACC_UP_MAX", 4.0, 0.5, 15.0, "largest vertical acceleration of shaped setpoints (m/s^2)"),
+        p("MPC_JERK_AUTO", 8.0, 1.0, 80.0, "largest jerk of shaped setpoints (m/s^3)"),
+        p("MPC_LAND_SPEED", 0.7, 0.2, 3.0, "landing descent rate (m/s)"),
+        p("MPC_YAWRAUTO_MAX", 45.0, 5.0, 360.0, "largest yaw rate of shaped setpoints (deg/s)"),
+        p("MPC_TILTMAX_AIR", 35.0, 5.0, 80.0, "largest tilt the controllers may ask for (deg)"),
+    ]
+}
+
+type GainRef = fn(&mut Gains) -> &mut f64;
+
+/// Controller gains exposed as parameters: (name, accessor, min, max, doc).
+fn gain_params() -> Vec<(&'static str, GainRef, f32, f32, &'static str)> {
+    macro_rules! st {
+        ($pre:literal, $axis:ident) => {
+            [
+                (concat!("ST_", $pre, "_LAM"), (|g: &mut Gains| &mut g.st_smc.$axis.lambda) as GainRef, 0.01, 100.0, "st-smc surface slope lambda (1/s)"),
+                (concat!("ST_", $pre, "_C1"), |g: &mut Gains| &mut g.st_smc.$axis.c1, 0.001, 1e4, "st-smc c1"),
+                (concat!("ST_", $pre, "_C2"), |g: &mut Gains| &mut g.st_smc.$axis.c2, 0.001, 1e5, "st-smc c2"),
+                (concat!("ST_", $pre, "_CB"), |g: &mut Gains| &mut g.st_smc.$axis.perturbation_bound, 0.001, 1e5, "st-smc design bound C (eq. 17)"),
+                (concat!("ST_", $pre, "_WMAX"), |g: &mut Gains| &mut g.st_smc.$axis.w_max, 0.001, 1e5, "st-smc anti-windup bound on W"),
+            ]
+        };
+    }
+    macro_rules! smc {
+        ($pre:literal, $axis:ident) => {
+            [
+                (concat!("SMC_", $pre, "_LAM"), (|g: &mut Gains| &mut g.smc.$axis.lambda) as GainRef, 0.01, 100.0, "smc surface slope lambda (1/s)"),
+                (concat!("SMC_", $pre, "_K"), |g: &mut Gains| &mut g.smc.$axis.k, 0.0001, 1e5, "smc switching gain k"),
+            ]
+        };
+    }
+    macro_rules! fz {
+        ($pre:literal, $axis:ident) => {
+            [
+                (concat!("FZ_", $pre, "_KE"), (|g: &mut Gains| &mut g.it2_fuzzy.$axis.k_e) as GainRef, 0.0001, 1e4, "it2-fuzzy error scaling"),
+                (concat!("FZ_", $pre, "_KDE"), |g: &mut Gains| &mut g.it2_fuzzy.$axis.k_de, 0.0001, 1e4, "it2-fuzzy error-rate scaling"),
+                (concat!("FZ_", $pre, "_KU"), |g: &mut Gains| &mut g.it2_fuzzy.$axis.k_u, 0.0001, 1e5, "it2-fuzzy output scaling"),
+            ]
+        };
+    }
+    let mut v = Vec::new();
+    for a in [st!("X", x), st!("Y", y), st!("Z", z), st!("ROLL", roll), st!("PITCH", pitch), st!("YAW", yaw)] {
+        v.extend(a);
+    }
+    for a in [smc!("X", x), smc!("Y", y), smc!("Z", z), smc!("ROLL", roll), smc!("PITCH", pitch), smc!("YAW", yaw)] {
+        v.extend(a);
+    }
+    for a in [fz!("X", x), fz!("Y", y), fz!("Z", z), fz!("ROLL", roll), fz!("PITCH", pitch), fz!("YAW", yaw)] {
+        v.extend(a);
+    }
+    v.extend([
+        ("PID_XY_P", (|g: &mut Gains| &mut g.pid.xy_p) as GainRef, 0.01, 100.0, "pid horizontal position P (1/s)"),
+        ("PID_Z_P", |g: &mut Gains| &mut g.pid.z_p, 0.01, 100.0, "pid vertical position P (1/s)"),
+        ("PID_XYV_P", |g: &mut Gains| &mut g.pid.xy_vel.p, 0.01, 100.0, "pid horizontal velocity P"),
+        ("PID_XYV_I", |g: &mut Gains| &mut g.pid.xy_vel.i, 0.0, 100.0, "pid horizontal velocity I"),
+        ("PID_XYV_D", |g: &mut Gains| &mut g.pid.xy_vel.d, 0.0, 10.0, "pid horizontal velocity D"),
+        ("PID_ZV_P", |g: &mut Gains| &mut g.pid.z_vel.p, 0.01, 100.0, "pid vertical velocity P"),
+        ("PID_ZV_I", |g: &mut Gains| &mut g.pid.z_vel.i, 0.0, 100.0, "pid vertical velocity I"),
+        ("PID_ZV_D", |g: &mut Gains| &mut g.pid.z_vel.d, 0.0, 10.0, "pid vertical velocity D"),
+        ("PID_ATT_P", |g: &mut Gains| &mut g.pid.attitude_p, 0.01, 100.0, "pid roll/pitch attitude P (1/s)"),
+        ("PID_YAW_P", |g: &mut Gains| &mut g.pid.yaw_p, 0.01, 100.0, "pid yaw attitude P (1/s)"),
+        ("PID_RATE_P", |g: &mut Gains| &mut g.pid.rate.p, 0.01, 1e4, "pid roll/pitch rate P"),
+        ("PID_RATE_I", |g: &mut Gains| &mut g.pid.rate.i, 0.0, 1e4, "pid roll/pitch rate I"),
+        ("PID_RATE_D", |g: &mut Gains| &mut g.pid.rate.d, 0.0, 100.0, "pid roll/pitch rate D"),
+        ("PID_YAWR_P", |g: &mut Gains| &mut g.pid.yaw_rate.p, 0.01, 1e4, "pid yaw rate P"),
+        ("PID_YAWR_I", |g: &mut Gains| &mut g.pid.yaw_rate.i, 0.0, 1e4, "pid yaw rate I"),
+    ]);
+    v
+}
+
+fn controller_code(kind: ControllerKind) -> f32 {
+    match kind {
+        ControllerKind::StSmc => 0.0,
+        ControllerKind::Smc => 1.0,
+        ControllerKind::It2Fuzzy => 2.0,
+        ControllerKind::Pid => 3.0,
+    }
+}
+
+impl Vehicle {
+    /// A vehicle on the ground at the local origin (home), disarmed, in POSCTL (hold).
+    pub fn new(cfg: VehicleConfig) -> Self {
+        let mut gains = cfg.airframe.gains.clone();
+        let mut entries = base_params();
+        for (name, get, min, max, doc) in gain_params() {
+            let value = *get(&mut gains) as f32;
+            entries.push(ParamValue { name, value, min, max, kind: ParamKind::Real32, doc });
+        }
+        let mut params = ParamStore::new(entries);
+        params.set("CTRL_TYPE", controller_code(cfg.controller)).expect("in range");
+        params.set("MPC_TILTMAX_AIR", gains.limits.tilt_max_deg as f32).ok();
+        gains.limits.tilt_max_deg = f64::from(params.get("MPC_TILTMAX_AIR"));
+        let plant = Plant::new(cfg.airframe.airframe.clone());
+        let state = State::at_rest(Vector3::zeros(), 0.0, 0.0);
+        let controller = cfg.controller.build(&cfg.airframe.airframe, &gains);
+        let reference = Sample::hold(Vector3::zeros(), 0.0);
+        Vehicle {
+            plant,
+            state,
+            controller,
+            kind: cfg.controller,
+            rates: cfg.rates,
+            tick: 0,
+            params,
+            mode: FlightMode::Position,
+            armed: false,
+            landed: LandedState::OnGround,
+            home: Vector3::zeros(),
+            shaper: Shaper::at(Vector3::zeros()),
+            yaw: YawShaper { yaw: 0.0, rate: 0.0, acc: 0.0 },
+            target: Vector3::zeros(),
+            target_vel: Vector3::zeros(),
+            target_acc: Vector3::zeros(),
+            target_yaw: 0.0,
+            target_yaw_rate: 0.0,
+            setpoint: None,
+            rtl: RtlPhase::Climb,
+            landed_since: Some(0.0),
+            armed_at: 0.0,
+            reference,
+            output: ControlOutput { u: [0.0; 4], sliding: [0.0; 6], attitude_target: Vector3::zeros() },
+            events: Vec::new(),
+            gains,
+            airframe: cfg.airframe,
+        }
+    }
+
+    /// Simulated time (s).
+    pub fn time_s(&self) -> f64 {
+        self.tick as f64 * self.rates.control_dt()
+    }
+
+    /// Simulated time (µs), exact.
+    pub fn time_us(&self) -> u64 {
+        self.tick * 1_000_000 / u64::from(self.rates.control_hz)
+    }
+
+    /// Control period (s).
+    pub fn control_dt(&self) -> f64 {
+        self.rates.control_dt()
+    }
+
+    /// Control ticks so far.
+    pub fn ticks(&self) -> u64 {
+        self.tick
+    }
+
+    /// The airframe file flown.
+    pub fn airframe(&self) -> &AirframeFile {
+        &self.airframe
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &ParamStore {
+        &self.params
+    }
+
+    /// The current flight mode.
+    pub fn mode(&self) -> FlightMode {
+        self.mode
+    }
+
+    /// Events since the last call.
+    pub fn take_events(&mut self) -> Vec<Event> {
+        std::mem::take(&mut self.events)
+    }
+
+    /// A snapshot for telemetry.
+    pub fn telemetry(&self) -> Telemetry {
+        Telemetry {
+            t: self.time_s(),
+            t_us: self.time_us(),
+            state: self.state,
+            reference: self.reference,
+            output: self.output,
+            mode: self.mode,
+            armed: self.armed,
+            landed: self.landed,
+            home: self.home,
+            controller: self.kind,
+            omega_max: self.airframe.airframe.omega_max().unwrap_or_else(|| 2.0 * self.airframe.airframe.hover_rotor_speed()),
+        }
+    }
+
+    /// True when an arming request would be accepted now.
+    pub fn armable(&self) -> bool {
+        !self.armed && self.landed == LandedState::OnGround
+    }
+
+    fn limits(&self) -> ShapeLimits {
+        let p = &self.params;
+        ShapeLimits {
+            xy_vel: f64::from(p.get("MPC_XY_VEL_MAX")),
+            z_up: f64::from(p.get("MPC_Z_VEL_MAX_UP")),
+            z_down: f64::from(p.get("MPC_Z_VEL_MAX_DN")),
+            acc_xy: f64::from(p.get("MPC_ACC_HOR")),
+            acc_z: f64::from(p.get("MPC_ACC_UP_MAX")),
+            jerk: f64::from(p.get("MPC_JERK_AUTO")),
+        }
+    }
+
+    fn set_mode_internal(&mut self, mode: FlightMode) {
+        if self.mode != mode {
+            self.mode = mode;
+            self.events.push(Event::Mode(mode));
+        }
+    }
+
+    /// Holds where the vehicle is now (the shaper brings the reference to rest there).
+    fn hold_here(&mut self) {
+        self.target = self.state.position;
+        self.target.z = self.target.z.max(0.0);
+        self.target_vel = Vector3::zeros();
+        self.target_acc = Vector3::zeros();
+        self.target_yaw = self.state.euler.z;
+        self.target_yaw_rate = 0.0;
+    }
+
+    /// Starts the shaper from the vehicle's current position and heading (at arming, or after a controller switch).
+    fn reset_reference(&mut self) {
+        self.shaper = Shaper::at(self.state.position);
+        self.yaw = YawShaper { yaw: self.state.euler.z, rate: 0.0, acc: 0.0 };
+        self.hold_here();
+    }
+
+    /// Arms. Refused in the air unless forced (PX4 allows arming only on the ground).
+    pub fn arm(&mut self, force: bool) -> Result<(), Reject> {
+        if self.armed {
+            return Ok(());
+        }
+        if self.landed != LandedState::OnGround && !force {
+            return Err(Reject::Denied("arming refused: not on the ground".into()));
+        }
+        if self.mode == FlightMode::Offboard && !self.setpoint_fresh() {
+            return Err(Reject::Denied("arming refused: OFFBOARD without a setpoint stream".into()));
+        }
+        self.armed = true;
+        self.armed_at = self.time_s();
+        self.home = Vector3::new(self.state.position.x, self.state.position.y, 0.0);
+        self.controller.reset();
+        self.reset_reference();
+        if self.mode == FlightMode::Offboard {
+            self.apply_setpoint_target();
+        }
+        self.events.push(Event::Armed);
+        Ok(())
+    }
+
+    /// Disarms. In the air only when forced (MAV_CMD_COMPONENT_ARM_DISARM param2 = 21196).
+    pub fn disarm(&mut self, force: bool) -> Result<(), Reject> {
+        if !self.armed {
+            return Ok(());
+        }
+        if self.landed != LandedState::OnGround && !force {
+            return Err(Reject::Denied("disarm refused: in the air (use force)".into()));
+        }
+        self.do_disarm("commanded");
+        Ok(())
+    }
+
+    fn do_disarm(&mut self, why: &'static str) {
+        self.armed = false;
+        self.controller.reset();
+        self.events.push(Event::Disarmed(why));
+        if matches!(self.mode, FlightMode::Land | FlightMode::Rtl | FlightMode::Takeoff) {
+            self.set_mode_internal(FlightMode::Loiter);
+        }
+    }
+
+    /// Switches mode (MAV_CMD_DO_SET_MODE, SET_MODE).
+    pub fn set_mode(&mut self, mode: FlightMode) -> Result<(), Reject> {
+        match mode {
+            FlightMode::Position | FlightMode::Loiter => {
+                self.hold_here();
+                self.set_mode_internal(mode);
+                Ok(())
+            }
+            FlightMode::Offboard => {
+                if !self.setpoint_fresh() {
+                    return Err(Reject::TemporarilyRejected(
+                        "OFFBOARD refused: no setpoint stream (send setpoints first)".into(),
+                    ));
+                }
+                self.set_mode_internal(FlightMode::Offboard);
+                self.apply_setpoint_target();
+                Ok(())
+            }
+            FlightMode::Takeoff => self.takeoff(None),
+            FlightMode::Land => self.land(),
+            FlightMode::Rtl => self.rtl(),
+            FlightMode::Mission => Err(Reject::Unsupported("AUTO.MISSION: no mission loaded".into())),
+        }
+    }
+
+    /// AUTO.TAKEOFF to `altitude_m` above home (default MIS_TAKEOFF_ALT). Needs the vehicle armed.
+    pub fn takeoff(&mut self, altitude_m: Option<f64>) -> Result<(), Reject> {
+        if !self.armed {
+            return Err(Reject::TemporarilyRejected("takeoff refused: disarmed".into()));
+        }
+        let alt = altitude_m.filter(|a| a.is_finite() && *a > 0.0).unwrap_or(f64::from(self.params.get("MIS_TAKEOFF_ALT")));
+        if alt > 150.0 {
+            return Err(Reject::Denied(format!("takeoff refused: altitude {alt:.1} m is above 150 m")));
+        }
+        self.hold_here();
+        self.target.z = self.home.z + alt;
+        self.set_mode_internal(FlightMode::Takeoff);
+        if self.landed == LandedState::OnGround {
+            self.landed = LandedState::TakingOff;
+            self.landed_since = None;
+        }
+        Ok(())
+    }
+
+    /// AUTO.LAND here.
+    pub fn land(&mut self) -> Result<(), Reject> {
+        if !self.armed {
+            return Err(Reject::TemporarilyRejected("land refused: disarmed".into()));
+        }
+        self.hold_here();
+        self.set_mode_internal(FlightMode::Land);
+        Ok(())
+    }
+
+    /// AUTO.RTL: climb to RTL_RETURN_ALT, fly home, land.
+    pub fn rtl(&mut self) -> Result<(), Reject> {
+        if !self.armed {
+            return Err(Reject::TemporarilyRejected("return refused: disarmed".into()));
+        }
+        self.hold_here();
+        self.rtl = RtlPhase::Climb;
+        self.set_mode_internal(FlightMode::Rtl);
+        Ok(())
+    }
+
+    /// AUTO.LOITER: hold here.
+    pub fn hold(&mut self) -> Result<(), Reject> {
+        self.set_mode(FlightMode::Loiter)
+    }
+
+    /// Sets home to `position` in the local frame (MAV_CMD_DO_SET_HOME).
+    pub fn set_home(&mut self, position: Vector3<f64>) {
+        self.home = position;
+    }
+
+    /// An OFFBOARD setpoint arrived. It is checked (finite, inside the flyable space) and, in OFFBOARD, becomes the
+    /// target on the next tick.
+    pub fn set_offboard_setpoint(&mut self, sp: Setpoint) -> Result<(), Reject> {
+        let finite = |v: &Option<Vector3<f64>>| v.is_none_or(|v| v.iter().all(|x| x.is_finite()));
+        if !finite(&sp.position) || !finite(&sp.velocity) || !finite(&sp.acceleration)
+            || !sp.yaw.is_none_or(f64::is_finite) || !sp.yaw_rate.is_none_or(f64::is_finite)
+        {
+            return Err(Reject::Denied("setpoint refused: NaN or infinite value in an unmasked field".into()));
+        }
+        if sp.position.is_none() {
+            return Err(Reject::Unsupported("setpoint refused: a position is required".into()));
+        }
+        if let Some(p) = sp.position {
+            let rel = p - self.home;
+            if rel.z < -0.5 || rel.z > 150.0 || rel.xy().norm() > 1000.0 {
+                return Err(Reject::Denied(format!(
+                    "setpoint refused: outside the flyable space (1 km around home, 0-150 m up), got {:.1} {:.1} {:.1}",
+                    p.x, p.y, p.z
+                )));
+            }
+        }
+        self.setpoint = Some((self.time_s(), sp));
+        if self.mode == FlightMode::Offboard {
+            self.apply_setpoint_target();
+        }
+        Ok(())
+    }
+
+    fn setpoint_fresh(&self) -> bool {
+        let timeout = f64::from(self.params.get("COM_OF_LOSS_T"));
+        self.setpoint.is_some_and(|(t, _)| self.time_s() - t <= timeout.max(self.control_dt()))
+    }
+
+    fn apply_setpoint_target(&mut self) {
+        let Some((_, sp)) = self.setpoint else { return };
+        if let Some(p) = sp.position {
+            self.target = Vector3::new(p.x, p.y, p.z.max(0.0));
+        }
+        self.target_vel = sp.velocity.unwrap_or_else(Vector3::zeros);
+        self.target_acc = sp.acceleration.unwrap_or_else(Vector3::zeros);
+        if let Some(y) = sp.yaw {
+            self.target_yaw = y;
+            self.target_yaw_rate = 0.0;
+        } else if let Some(r) = sp.yaw_rate {
+            self.target_yaw_rate = r;
+        }
+    }
+
+    /// Sets a parameter; returns the value now in force. Out-of-range or invalid values are refused and the value
+    /// in force is kept. Gains take effect on the next control tick; CTRL_TYPE switches the flying controller.
+    pub fn set_param(&mut self, name: &str, value: f32) -> Result<f32, (Reject, f32)> {
+        let current = self.params.find(name).map(|(_, p)| p.value);
+        let Some(current) = current else {
+            return Err((Reject::Param(format!("unknown parameter {name}")), f32::NAN));
+        };
+        let v = self.params.set(name, value).map_err(|e| {
+            let msg = match &e {
+                ParamError::OutOfRange { .. } | ParamError::Unknown(_) => e.to_string(),
+            };
+            (Reject::Param(msg), current)
+        })?;
+        if name == "CTRL_TYPE" {
+            let kind = ControllerKind::ALL[v as usize];
+            if kind != self.kind {
+                self.kind = kind;
+                self.controller = kind.build(&self.airframe.airframe, &self.gains);
+                self.events.push(Event::Controller(kind));
+            }
+            return Ok(v);
+        }
+        let gain = gain_params().into_iter().find(|(n, ..)| *n == name);
+        let touches_gains = gain.is_some() || name == "MPC_TILTMAX_AIR";
+        if touches_gains {
+            let mut g = self.gains.clone();
+            if let Some((_, get, ..)) = gain {
+                *get(&mut g) = f64::from(v);
+            } else {
+                g.limits.tilt_max_deg = f64::from(v);
+            }
+            if let Err((key, expected)) = g.validate() {
+                self.params.set(name, current).expect("the old value was valid");
+                return Err((Reject::Param(format!("{name} = {v} refused: gains.{key} must be {expected}")), current));
+            }
+            self.gains = g;
+            self.controller = self.kind.build(&self.airframe.airframe, &self.gains);
+        }
+        Ok(v)
+    }
+
+    /// One control tick: the mode logic picks the target, the shaper turns it into a reference, the controller
+    /// acts and the plant integrates until the next tick.
+    pub fn step(&mut self) {
+        let t = self.time_s();
+        let dt = self.control_dt();
+        self.mode_logic(t);
+        let lim = self.limits();
+        self.shaper.step(&self.target, &self.target_vel, &self.target_acc, &lim, dt);
+        // A moving target (an OFFBOARD position + velocity setpoint, a descent) advances with its velocity.
+        self.target += self.target_vel * dt;
+        self.target.z = self.target.z.max(GROUND_PRESS_M);
+        if self.target_yaw_rate != 0.0 && !self.setpoint.is_some_and(|(_, s)| s.yaw.is_some()) {
+            self.target_yaw += self.target_yaw_rate * dt;
+        }
+        let yaw_rate_max = f64::from(self.params.get("MPC_YAWRAUTO_MAX")).to_radians();
+        self.yaw.step(self.target_yaw, self.target_yaw_rate, yaw_rate_max, dt);
+        self.reference = Sample {
+            position: self.shaper.p,
+            velocity: self.shaper.v,
+            acceleration: self.shaper.a,
+            yaw: self.yaw.yaw,
+            yaw_rate: self.yaw.rate,
+            yaw_acceleration: self.yaw.acc,
+        };
+        self.output = if self.armed {
+            self.controller.update(&self.state, &self.reference, dt)
+        } else {
+            ControlOutput { u: [0.0; 4], sliding: [0.0; 6], attitude_target: Vector3::new(0.0, 0.0, self.state.euler.z) }
+        };
+        let substeps = self.rates.substeps();
+        let dt_p = self.rates.physics_dt();
+        for _ in 0..substeps {
+            self.plant.step(&mut self.state, &self.output.u, dt_p);
+        }
+        if !self.armed {
+            // Disarmed: the reference follows the vehicle so that arming starts from where it is.
+            self.reset_reference();
+        }
+        self.landing_logic(t + dt);
+        self.tick += 1;
+    }
+
+    fn mode_logic(&mut self, t: f64) {
+        match self.mode {
+            FlightMode::Offboard => {
+                if self.armed && !self.setpoint_fresh() {
+                    let action = self.params.get("COM_OBL_RC_ACT") as i32;
+                    let (mode, what) = match action {
+                        3 => (FlightMode::Rtl, "return"),
+                        4 => (FlightMode::Land, "land"),
+                        _ => (FlightMode::Loiter, "hold"),
+                    };
+                    self.events.push(Event::Failsafe(format!("offboard setpoint lost: {what}")));
+                    let _ = match mode {
+                        FlightMode::Rtl => self.rtl(),
+                        FlightMode::Land => self.land(),
+                        _ => self.hold(),
+                    };
+                }
+            }
+            FlightMode::Takeoff => {
+                if (self.state.position.z - self.target.z).abs() < 0.15 && self.state.velocity.z.abs() < 0.3 {
+                    self.events.push(Event::TakeoffComplete);
+                    self.set_mode_internal(FlightMode::Loiter);
+                }
+            }
+            FlightMode::Land => self.descend(),
+            FlightMode::Rtl => {
+                let ret = self.home.z + f64::from(self.params.get("RTL_RETURN_ALT"));
+                match self.rtl {
+                    RtlPhase::Climb => {
+                        self.target.z = self.target.z.max(ret);
+                        if self.state.position.z >= self.target.z - 0.3 {
+                            self.rtl = RtlPhase::Return;
+                            self.target.x = self.home.x;
+                            self.target.y = self.home.y;
+                        }
+                    }
+                    RtlPhase::Return => {
+                        if (self.state.position.xy() - self.home.xy()).norm() < 0.3 {
+                            self.rtl = RtlPhase::Descend;
+                        }
+                    }
+                    RtlPhase::Descend => self.descend(),
+                }
+            }
+            FlightMode::Position | FlightMode::Loiter | FlightMode::Mission => {}
+        }
+        let _ = t;
+    }
+
+    /// Lowers the target at MPC_LAND_SPEED down to a little below the ground, so the vehicle settles on it.
+    fn descend(&mut self) {
+        let speed = f64::from(self.params.get("MPC_LAND_SPEED"));
+        self.target_vel = if self.target.z > GROUND_PRESS_M { Vector3::new(0.0, 0.0, -speed) } else { Vector3::zeros() };
+    }
+
+    fn landing_logic(&mut self, t: f64) {
+        let on_ground = self.state.position.z <= 0.02 && self.state.velocity.norm() < 0.2;
+        let descending = matches!(self.mode, FlightMode::Land)
+            || (self.mode == FlightMode::Rtl && self.rtl == RtlPhase::Descend);
+        match self.landed {
+            LandedState::OnGround => {
+                if self.armed && self.state.position.z > 0.1 {
+                    self.landed = LandedState::InAir;
+                    self.landed_since = None;
+                } else if self.armed && self.mode == FlightMode::Takeoff {
+                    self.landed = LandedState::TakingOff;
+                }
+            }
+            LandedState::TakingOff => {
+                if self.state.position.z > 0.5 || self.mode != FlightMode::Takeoff {
+                    self.landed = LandedState::InAir;
+                }
+            }
+            LandedState::InAir | LandedState::Landing => {
+                self.landed = if descending { LandedState::Landing } else { LandedState::InAir };
+                if on_ground && (descending || self.target.z <= 0.05) {
+                    self.landed = LandedState::OnGround;
+                    self.landed_since = Some(t);
+                    self.events.push(Event::Landed);
+                    if descending {
+                        self.hold_here();
+                    }
+                }
+            }
+        }
+        if !self.armed {
+            return;
+        }
+        if let Some(since) = self.landed_since {
+            let delay = f64::from(self.params.get("COM_DISARM_LAND"));
+            let preflight = f64::from(self.params.get("COM_DISARM_PRFLT"));
+            let landed_long = delay > 0.0 && since > self.armed_at && t - since >= delay;
+            let idle_long = preflight > 0.0
+                && since <= self.armed_at
+                && t - self.armed_at >= preflight
+                && self.landed == LandedState::OnGround
+                && self.target.z <= 0.05;
+            if landed_long {
+                self.do_disarm("landed");
+            } else if idle_long {
+                self.do_disarm("no take-off after arming");
+            }
+        }
+    }
+}
