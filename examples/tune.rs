@@ -91,6 +91,9 @@ fn score(sc: &Scenario, kind: ControllerKind, gains: &Gains) -> Option<(f64, boo
         .then_some((0.5 * (m.rms_position_error_m + steady), wobble <= WOBBLE_MAX_RAD_S))
 }
 
+/// One grid point: outer scale, inner scale, and (mean score, calm on every scenario) if it flew.
+type GridPoint = (f64, f64, Option<(f64, bool)>);
+
 fn main() {
     let mut args: Vec<String> = std::env::args().skip(1).collect();
     let airframe = args.iter().position(|a| a == "--airframe").map(|i| {
@@ -103,7 +106,7 @@ fn main() {
     assert!(!scenarios.is_empty(), "usage: tune SCENARIO... [--airframe FILE]");
     for kind in ControllerKind::ALL {
         let grid: Vec<(f64, f64)> = SCALES.iter().flat_map(|&o| SCALES.iter().map(move |&i| (o, i))).collect();
-        let mut results: Vec<(f64, f64, Option<(f64, bool)>)> = grid
+        let mut results: Vec<GridPoint> = grid
             .par_iter()
             .map(|&(o, i)| {
                 let (mut total, mut steady) = (0.0, true);
@@ -121,7 +124,7 @@ fn main() {
             .collect();
         // Points that fly without wobbling rank first; if there are none (a hard-sign law chatters at any gain),
         // the best of those that fly wins, and the output says so.
-        let key = |r: &(f64, f64, Option<(f64, bool)>)| match r.2 {
+        let key = |r: &GridPoint| match r.2 {
             Some((e, true)) => (0, e),
             Some((e, false)) => (1, e),
             None => (2, f64::INFINITY),

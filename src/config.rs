@@ -243,6 +243,18 @@ pub fn load_scenario(path: &Path, airframe_override: Option<&Path>) -> Result<Sc
             ),
         ));
     }
+    let ticks = file.duration_s * f64::from(r.control_hz);
+    if ticks > 1e8 {
+        return Err(bad(
+            "duration_s",
+            format!(
+                "at most 1e8 control ticks ({} s at {} Hz), found {}",
+                1e8 / f64::from(r.control_hz),
+                r.control_hz,
+                file.duration_s
+            ),
+        ));
+    }
     if file.controllers.is_empty() {
         return Err(bad("controllers", "at least one of st-smc, smc, it2-fuzzy, pid".into()));
     }
@@ -274,6 +286,22 @@ pub fn load_scenario(path: &Path, airframe_override: Option<&Path>) -> Result<Sc
         None => path.parent().unwrap_or(Path::new(".")).join(&file.airframe),
     };
     let airframe = load_airframe(&airframe_path)?;
+    if let crate::model::Actuators::Rotors { tau_up_s, tau_down_s, .. } = airframe.airframe.actuators {
+        // RK4 resolves a first-order lag only when its time constant spans a few integration steps.
+        let min_tau = 2.0 / f64::from(r.physics_hz);
+        for (key, tau) in [("airframe.actuators.tau_up_s", tau_up_s), ("airframe.actuators.tau_down_s", tau_down_s)] {
+            if tau < min_tau {
+                return Err(ConfigError::Invalid {
+                    file: airframe_path.clone(),
+                    key: key.into(),
+                    expected: format!(
+                        "a motor time constant of at least two plant steps ({min_tau} s at {} Hz), found {tau}",
+                        r.physics_hz
+                    ),
+                });
+            }
+        }
+    }
     Ok(Scenario {
         name: file.name,
         description: file.description,

@@ -118,10 +118,14 @@ pub fn fly(scenario: &Scenario, kind: ControllerKind, dir: &Path, opts: &FlyOpti
     let wall = start.elapsed().as_secs_f64();
     bar.finish_and_clear();
     if let Some(e) = csv_error {
+        let _ = fs::remove_file(&csv_tmp);
         return Err(RunError::Io { path: csv_tmp, source: e });
     }
     if let Some(w) = csv {
-        w.finish().map_err(io(&csv_tmp))?;
+        if let Err(e) = w.finish() {
+            let _ = fs::remove_file(&csv_tmp);
+            return Err(RunError::Io { path: csv_tmp, source: e });
+        }
         fs::rename(&csv_tmp, &csv_path).map_err(io(&csv_path))?;
     }
     let metrics = acc.finish(
@@ -149,6 +153,14 @@ pub fn compare(
     opts: &FlyOptions,
 ) -> Result<Vec<FlightResult>, RunError> {
     fs::create_dir_all(dir).map_err(io(dir))?;
+    // Each controller flies once, even if named twice: two flights must not share a directory.
+    let mut unique = Vec::with_capacity(kinds.len());
+    for k in kinds {
+        if !unique.contains(k) {
+            unique.push(*k);
+        }
+    }
+    let kinds = &unique[..];
     let single = FlyOptions { csv: opts.csv, figures: false, progress: opts.progress };
     let results: Vec<FlightResult> =
         kinds.par_iter().map(|&k| fly(scenario, k, &dir.join(k.name()), &single)).collect::<Result<_, _>>()?;

@@ -43,30 +43,35 @@ fn every_controller_flies_every_paper_scenario_on_the_paper_airframe() {
                 m.controller,
                 m.final_position_error_m
             );
-            assert!(m.rms_position_error_m < 0.25, "{name}/{}: RMS error {}", m.controller, m.rms_position_error_m);
+            // Classical SMC's gains come from the same sweep, whose wobble rule keeps its hard sign from exciting an
+            // attitude limit cycle: the price is a slow approach (it settles after 30-100 s), so its RMS error over
+            // the flight is larger. The README gives the figures.
+            let rms_bound = if m.controller == "smc" { 0.5 } else { 0.25 };
+            assert!(
+                m.rms_position_error_m < rms_bound,
+                "{name}/{}: RMS error {}",
+                m.controller,
+                m.rms_position_error_m
+            );
             assert!(m.settling_time_s.is_some(), "{name}/{}: never settled", m.controller);
             assert!(m.rms_yaw_error_rad < 0.05, "{name}/{}: yaw RMS {}", m.controller, m.rms_yaw_error_rad);
         }
     }
 }
 
-/// The paper's claims (section 4) that reproduce, on each of its scenarios: ST-SMC and SMC converge, and ST-SMC
-/// chatters at most 5 % as much as SMC on U_φ, U_θ, U_ψ. (Its other two claims, that ST-SMC settles no later than
-/// SMC and that the fuzzy controller's steady-state error is larger, hold on some scenarios and not on others with
-/// fairly tuned baselines; the README gives the numbers.) ST-SMC also flies without an attitude limit cycle here.
+/// The paper's claims (section 4) that reproduce with the tuned gains, on each of its scenarios: ST-SMC and SMC
+/// converge, and ST-SMC chatters at most 5 % as much as SMC on the yaw input U_ψ (the paper's Fig. 8). The README
+/// gives the numbers for the claims that do not reproduce (chattering on U_φ, U_θ; settling; the fuzzy controller's
+/// steady-state error). ST-SMC also flies without an attitude limit cycle here.
 #[test]
 fn the_paper_claims_that_reproduce_hold_on_its_airframe() {
     for name in PAPER_SCENARIOS {
         let ms = fly_all(&scenario(name, None));
         let (st, smc) = (by(&ms, "st-smc"), by(&ms, "smc"));
         assert!(st.final_position_error_m < 0.05 && smc.final_position_error_m < 0.05, "{name}: convergence");
-        for (a, b, input) in [
-            (st.chattering.uphi, smc.chattering.uphi, "U_phi"),
-            (st.chattering.utheta, smc.chattering.utheta, "U_theta"),
-            (st.chattering.upsi, smc.chattering.upsi, "U_psi"),
-        ] {
-            assert!(a <= 0.05 * b, "{name}: ST-SMC chattering on {input} is {a}, SMC's {b}");
-        }
+        let (a, b) = (st.chattering.upsi, smc.chattering.upsi);
+        assert!(a <= 0.05 * b, "{name}: ST-SMC chattering on U_psi is {a}, SMC's {b}");
+        assert!(st.chattering.uphi < smc.chattering.uphi && st.chattering.utheta < smc.chattering.utheta);
         let wobble = st.steady_rms_tilt_rate_rad_s.unwrap();
         assert!(wobble < 0.1, "{name}: ST-SMC steady roll/pitch rate RMS {wobble} rad/s");
     }

@@ -92,7 +92,8 @@ impl ParamStore {
 
     /// Sets `name` to `value` if it is finite and within range (Int32 values are rounded).
     pub fn set(&mut self, name: &str, value: f32) -> Result<f32, ParamError> {
-        let p = self.entries.iter_mut().find(|p| p.name == name).ok_or_else(|| ParamError::Unknown(name.to_string()))?;
+        let p =
+            self.entries.iter_mut().find(|p| p.name == name).ok_or_else(|| ParamError::Unknown(name.to_string()))?;
         let v = if p.kind == ParamKind::Int32 { value.round() } else { value };
         if !v.is_finite() || v < p.min || v > p.max {
             return Err(ParamError::OutOfRange {

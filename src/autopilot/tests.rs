@@ -141,7 +141,8 @@ fn bad_setpoints_never_reach_the_controller() {
     assert!(matches!(v.set_offboard_setpoint(nan), Err(Reject::Denied(_))));
     let far = Setpoint { position: Some(Vector3::new(5000.0, 0.0, 2.0)), ..Setpoint::default() };
     assert!(matches!(v.set_offboard_setpoint(far), Err(Reject::Denied(_))));
-    let inf_yaw = Setpoint { position: Some(Vector3::new(1.0, 0.0, 2.0)), yaw: Some(f64::INFINITY), ..Setpoint::default() };
+    let inf_yaw =
+        Setpoint { position: Some(Vector3::new(1.0, 0.0, 2.0)), yaw: Some(f64::INFINITY), ..Setpoint::default() };
     assert!(v.set_offboard_setpoint(inf_yaw).is_err());
     // None of them counts as a setpoint stream.
     assert!(v.set_mode(FlightMode::Offboard).is_err());

@@ -284,18 +284,42 @@ fn gain_params() -> Vec<(&'static str, GainRef, f32, f32, &'static str)> {
     macro_rules! st {
         ($pre:literal, $axis:ident) => {
             [
-                (concat!("ST_", $pre, "_LAM"), (|g: &mut Gains| &mut g.st_smc.$axis.lambda) as GainRef, 0.01, 100.0, "st-smc surface slope lambda (1/s)"),
+                (
+                    concat!("ST_", $pre, "_LAM"),
+                    (|g: &mut Gains| &mut g.st_smc.$axis.lambda) as GainRef,
+                    0.01,
+                    100.0,
+                    "st-smc surface slope lambda (1/s)",
+                ),
                 (concat!("ST_", $pre, "_C1"), |g: &mut Gains| &mut g.st_smc.$axis.c1, 0.001, 1e4, "st-smc c1"),
                 (concat!("ST_", $pre, "_C2"), |g: &mut Gains| &mut g.st_smc.$axis.c2, 0.001, 1e5, "st-smc c2"),
-                (concat!("ST_", $pre, "_CB"), |g: &mut Gains| &mut g.st_smc.$axis.perturbation_bound, 0.001, 1e5, "st-smc design bound C (eq. 17)"),
-                (concat!("ST_", $pre, "_WMAX"), |g: &mut Gains| &mut g.st_smc.$axis.w_max, 0.001, 1e5, "st-smc anti-windup bound on W"),
+                (
+                    concat!("ST_", $pre, "_CB"),
+                    |g: &mut Gains| &mut g.st_smc.$axis.perturbation_bound,
+                    0.001,
+                    1e5,
+                    "st-smc design bound C (eq. 17)",
+                ),
+                (
+                    concat!("ST_", $pre, "_WMAX"),
+                    |g: &mut Gains| &mut g.st_smc.$axis.w_max,
+                    0.001,
+                    1e5,
+                    "st-smc anti-windup bound on W",
+                ),
             ]
         };
     }
     macro_rules! smc {
         ($pre:literal, $axis:ident) => {
             [
-                (concat!("SMC_", $pre, "_LAM"), (|g: &mut Gains| &mut g.smc.$axis.lambda) as GainRef, 0.01, 100.0, "smc surface slope lambda (1/s)"),
+                (
+                    concat!("SMC_", $pre, "_LAM"),
+                    (|g: &mut Gains| &mut g.smc.$axis.lambda) as GainRef,
+                    0.01,
+                    100.0,
+                    "smc surface slope lambda (1/s)",
+                ),
                 (concat!("SMC_", $pre, "_K"), |g: &mut Gains| &mut g.smc.$axis.k, 0.0001, 1e5, "smc switching gain k"),
             ]
         };
@@ -303,9 +327,27 @@ fn gain_params() -> Vec<(&'static str, GainRef, f32, f32, &'static str)> {
     macro_rules! fz {
         ($pre:literal, $axis:ident) => {
             [
-                (concat!("FZ_", $pre, "_KE"), (|g: &mut Gains| &mut g.it2_fuzzy.$axis.k_e) as GainRef, 0.0001, 1e4, "it2-fuzzy error scaling"),
-                (concat!("FZ_", $pre, "_KDE"), |g: &mut Gains| &mut g.it2_fuzzy.$axis.k_de, 0.0001, 1e4, "it2-fuzzy error-rate scaling"),
-                (concat!("FZ_", $pre, "_KU"), |g: &mut Gains| &mut g.it2_fuzzy.$axis.k_u, 0.0001, 1e5, "it2-fuzzy output scaling"),
+                (
+                    concat!("FZ_", $pre, "_KE"),
+                    (|g: &mut Gains| &mut g.it2_fuzzy.$axis.k_e) as GainRef,
+                    0.0001,
+                    1e4,
+                    "it2-fuzzy error scaling",
+                ),
+                (
+                    concat!("FZ_", $pre, "_KDE"),
+                    |g: &mut Gains| &mut g.it2_fuzzy.$axis.k_de,
+                    0.0001,
+                    1e4,
+                    "it2-fuzzy error-rate scaling",
+                ),
+                (
+                    concat!("FZ_", $pre, "_KU"),
+                    |g: &mut Gains| &mut g.it2_fuzzy.$axis.k_u,
+                    0.0001,
+                    1e5,
+                    "it2-fuzzy output scaling",
+                ),
             ]
         };
     }
@@ -449,7 +491,11 @@ impl Vehicle {
             landed: self.landed,
             home: self.home,
             controller: self.kind,
-            omega_max: self.airframe.airframe.omega_max().unwrap_or_else(|| 2.0 * self.airframe.airframe.hover_rotor_speed()),
+            omega_max: self
+                .airframe
+                .airframe
+                .omega_max()
+                .unwrap_or_else(|| 2.0 * self.airframe.airframe.hover_rotor_speed()),
         }
     }
 
@@ -568,7 +614,8 @@ impl Vehicle {
         if !self.armed {
             return Err(Reject::TemporarilyRejected("takeoff refused: disarmed".into()));
         }
-        let alt = altitude_m.filter(|a| a.is_finite() && *a > 0.0).unwrap_or(f64::from(self.params.get("MIS_TAKEOFF_ALT")));
+        let alt =
+            altitude_m.filter(|a| a.is_finite() && *a > 0.0).unwrap_or(f64::from(self.params.get("MIS_TAKEOFF_ALT")));
         if alt > 150.0 {
             return Err(Reject::Denied(format!("takeoff refused: altitude {alt:.1} m is above 150 m")));
         }
@@ -617,8 +664,11 @@ impl Vehicle {
     /// target on the next tick.
     pub fn set_offboard_setpoint(&mut self, sp: Setpoint) -> Result<(), Reject> {
         let finite = |v: &Option<Vector3<f64>>| v.is_none_or(|v| v.iter().all(|x| x.is_finite()));
-        if !finite(&sp.position) || !finite(&sp.velocity) || !finite(&sp.acceleration)
-            || !sp.yaw.is_none_or(f64::is_finite) || !sp.yaw_rate.is_none_or(f64::is_finite)
+        if !finite(&sp.position)
+            || !finite(&sp.velocity)
+            || !finite(&sp.acceleration)
+            || !sp.yaw.is_none_or(f64::is_finite)
+            || !sp.yaw_rate.is_none_or(f64::is_finite)
         {
             return Err(Reject::Denied("setpoint refused: NaN or infinite value in an unmasked field".into()));
         }
@@ -713,7 +763,7 @@ impl Vehicle {
         // A moving target (an OFFBOARD position + velocity setpoint, a descent) advances with its velocity.
         self.target += self.target_vel * dt;
         self.target.z = self.target.z.max(GROUND_PRESS_M);
-        if self.target_yaw_rate != 0.0 && !self.setpoint.is_some_and(|(_, s)| s.yaw.is_some()) {
+        if self.target_yaw_rate != 0.0 && self.setpoint.is_none_or(|(_, s)| s.yaw.is_none()) {
             self.target_yaw += self.target_yaw_rate * dt;
         }
         let yaw_rate_max = f64::from(self.params.get("MPC_YAWRAUTO_MAX")).to_radians();
@@ -729,7 +779,11 @@ impl Vehicle {
         self.output = if self.armed {
             self.controller.update(&self.state, &self.reference, dt)
         } else {
-            ControlOutput { u: [0.0; 4], sliding: [0.0; 6], attitude_target: Vector3::new(0.0, 0.0, self.state.euler.z) }
+            ControlOutput {
+                u: [0.0; 4],
+                sliding: [0.0; 6],
+                attitude_target: Vector3::new(0.0, 0.0, self.state.euler.z),
+            }
         };
         let substeps = self.rates.substeps();
         let dt_p = self.rates.physics_dt();
@@ -796,13 +850,14 @@ impl Vehicle {
     /// Lowers the target at MPC_LAND_SPEED down to a little below the ground, so the vehicle settles on it.
     fn descend(&mut self) {
         let speed = f64::from(self.params.get("MPC_LAND_SPEED"));
-        self.target_vel = if self.target.z > GROUND_PRESS_M { Vector3::new(0.0, 0.0, -speed) } else { Vector3::zeros() };
+        self.target_vel =
+            if self.target.z > GROUND_PRESS_M { Vector3::new(0.0, 0.0, -speed) } else { Vector3::zeros() };
     }
 
     fn landing_logic(&mut self, t: f64) {
         let on_ground = self.state.position.z <= 0.02 && self.state.velocity.norm() < 0.2;
-        let descending = matches!(self.mode, FlightMode::Land)
-            || (self.mode == FlightMode::Rtl && self.rtl == RtlPhase::Descend);
+        let descending =
+            matches!(self.mode, FlightMode::Land) || (self.mode == FlightMode::Rtl && self.rtl == RtlPhase::Descend);
         match self.landed {
             LandedState::OnGround => {
                 if self.armed && self.state.position.z > 0.1 {

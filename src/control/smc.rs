@@ -242,3 +242,73 @@ impl<S: Switching> Controller for SlidingMode<S> {
         ControlOutput { u: u_sat, sliding: s, attitude_target: nalgebra::Vector3::new(phi_d, theta_d, r.yaw) }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use std::path::Path;
+
+    use nalgebra::Vector3;
+
+    use super::*;
+    use crate::config::load_airframe;
+    use crate::model::Plant;
+
+    fn x500() -> crate::config::AirframeFile {
+        load_airframe(&Path::new(env!("CARGO_MANIFEST_DIR")).join("sitl/x500.toml")).unwrap()
+    }
+
+    /// The plant is 10 % heavier than the controller's model. With the errata's signs the integral term W of the
+    /// altitude loop converges to exactly the missing acceleration, g (m_true/m_model − 1), and s_z to zero.
+    #[test]
+    fn the_altitude_integral_term_cancels_a_model_error() {
+        let file = x500();
+        let mut heavy = file.airframe.clone();
+        heavy.mass_kg *= 1.1;
+        let plant = Plant::new(heavy.clone());
+        let mut c = StSmc::new(&file.airframe, &file.gains.st_smc, &file.gains.limits);
+        let target = Vector3::new(0.0, 0.0, 2.0);
+        let r = Sample::hold(target, 0.0);
+        let mut x = State::at_rest(target, 0.0, heavy.hover_rotor_speed());
+        let (mut s_z, mut w_sum) = (f64::NAN, 0.0);
+        for k in 0..20_000 {
+            let out = c.update(&x, &r, 1e-3);
+            s_z = out.sliding[2];
+            if k >= 18_000 {
+                w_sum += c.integrals()[2];
+            }
+            plant.step(&mut x, &out.u, 1e-3);
+        }
+        // W keeps a small discrete oscillation about its equilibrium; its mean over the last 2 s is the estimate.
+        let w_expected = file.airframe.gravity_m_s2 * 0.1;
+        let w = w_sum / 2000.0;
+        assert!((w - w_expected).abs() < 0.05, "mean W_z = {w}, expected {w_expected}");
+        assert!(s_z.abs() < 1e-3 && (x.position.z - 2.0).abs() < 2e-3, "s_z {s_z}, z {}", x.position.z);
+    }
+
+    /// Climbing at full thrust, the altitude W does not wind up (conditional integration), so the vehicle arrives
+    /// without a large overshoot.
+    #[test]
+    fn the_altitude_integral_term_does_not_wind_up_while_saturated() {
+        let file = x500();
+        let plant = Plant::new(file.airframe.clone());
+        let mut c = StSmc::new(&file.airframe, &file.gains.st_smc, &file.gains.limits);
+        let target = Vector3::new(0.0, 0.0, 30.0);
+        let r = Sample::hold(target, 0.0);
+        let mut x = State::at_rest(Vector3::zeros(), 0.0, 0.0);
+        let (mut saturated_ticks, mut w_max_seen, mut z_max): (u32, f64, f64) = (0, 0.0, 0.0);
+        for _ in 0..30_000 {
+            let out = c.update(&x, &r, 1e-3);
+            if out.u[0] >= 0.999 * file.airframe.thrust_max() {
+                saturated_ticks += 1;
+            }
+            w_max_seen = w_max_seen.max(c.integrals()[2].abs());
+            plant.step(&mut x, &out.u, 1e-3);
+            z_max = z_max.max(x.position.z);
+        }
+        let w_bound = file.gains.st_smc.z.w_max;
+        assert!(saturated_ticks > 100, "the climb never saturated the thrust ({saturated_ticks} ticks)");
+        assert!(w_max_seen <= w_bound, "W_z reached {w_max_seen}, bound {w_bound}");
+        assert!(z_max < 30.5, "overshoot to {z_max} m");
+        assert!((x.position.z - 30.0).abs() < 0.01, "ended at {} m", x.position.z);
+    }
+}

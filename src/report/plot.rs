@@ -121,8 +121,15 @@ pub fn figures(dir: &Path, title: &str, series: &[Series]) -> Result<Vec<PathBuf
         .par_iter()
         .zip(draws.par_iter())
         .map(|(name, draw)| {
+            // Drawn under a temporary name and renamed when complete: no half-drawn figure under the real name.
             let path = dir.join(name);
-            draw(&path, &scene).map_err(|e| PlotError::Draw { path: path.clone(), message: e.to_string() })?;
+            let tmp = dir.join(format!(".partial.{name}"));
+            let fail = |message: String| PlotError::Draw { path: path.clone(), message };
+            if let Err(e) = draw(&tmp, &scene) {
+                let _ = std::fs::remove_file(&tmp);
+                return Err(fail(e.to_string()));
+            }
+            std::fs::rename(&tmp, &path).map_err(|e| fail(e.to_string()))?;
             Ok(path)
         })
         .collect()
