@@ -15,12 +15,20 @@
 //! - [`sim`]: one vehicle stepping: plant + controller + reference at fixed rates, divergence detection, the flight
 //!   record. Pure and deterministic; no files, no clock.
 //! - [`report`]: the flight CSV, metrics JSON, comparison tables and PNG figures.
-//! - [`run`]: the headless shell: load a scenario, fly, write the results (the only module here that writes files).
+//! - [`run`]: the headless shell: load a scenario, fly, write the results (with [`daemon`], the only
+//!   modules that write files).
+//! - [`link`]: the MAVLink shell: tokio UDP endpoints with a peer table, frame decoding and encoding with garbage
+//!   counted, the `.tlog` recording.
+//! - [`daemon`]: the `sitl` shell: the simulation thread paced against wall-clock deadlines × speed, channels to the
+//!   links, clean shutdown, `flight.csv`.
 
 pub mod autopilot;
 pub mod config;
 pub mod control;
+pub mod daemon;
+pub mod link;
 pub mod model;
+pub mod protocol;
 pub mod reference;
 pub mod report;
 pub mod run;

@@ -5,9 +5,14 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
-use supertwist::config::{ConfigError, load_scenario};
+use supertwist::autopilot::VehicleConfig;
+use supertwist::config::{ConfigError, load_airframe, load_scenario};
 use supertwist::control::ControllerKind;
+use supertwist::daemon::{self, DaemonConfig, Speed};
+use supertwist::link::{BoundLink, LinkSpec};
+use supertwist::protocol::GeoHome;
 use supertwist::run::{self, FlyOptions};
+use supertwist::sim::Rates;
 
 /// Exit status for a configuration file that cannot be used.
 const EXIT_CONFIG: u8 = 2;
@@ -57,15 +62,78 @@ enum Command {
         #[arg(long)]
         no_figures: bool,
     },
+    /// Run the SITL daemon: fly live behind a PX4-compatible MAVLink endpoint until SIGINT or SIGTERM.
+    Sitl {
+        /// Airframe file (sitl/*.toml).
+        #[arg(long, default_value = "sitl/x500.toml")]
+        airframe: PathBuf,
+        /// Controller flying at start: st-smc, smc, it2-fuzzy or pid (parameter CTRL_TYPE changes it live).
+        #[arg(long, default_value = "st-smc")]
+        controller: ControllerKind,
+        /// Simulated seconds per wall-clock second, or `max` (unpaced).
+        #[arg(long, default_value = "1")]
+        speed: Speed,
+        /// Instance: system id 1+N and PX4's ports offset by N.
+        #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u16).range(0..=253))]
+        instance: u16,
+        /// MAVLink link, repeatable, replacing PX4's defaults: udpin:HOST:PORT (listen, answer every peer) or
+        /// udpout:HOST:PORT (send there).
+        #[arg(long = "mavlink", value_name = "URL")]
+        mavlink: Vec<LinkSpec>,
+        /// Home: latitude (deg), longitude (deg), altitude above mean sea level (m).
+        #[arg(long, default_value = "47.397742,8.545594,488", value_parser = parse_home)]
+        home: GeoHome,
+        /// Write flight.csv and mavlink.tlog here.
+        #[arg(long)]
+        log_dir: Option<PathBuf>,
+    },
+}
+
+/// Control and physics rates of the daemon (Hz).
+const SITL_RATES: Rates = Rates { physics_hz: 1000, control_hz: 1000 };
+
+fn parse_home(s: &str) -> Result<GeoHome, String> {
+    let v: Vec<f64> =
+        s.split(',').map(|x| x.trim().parse::<f64>()).collect::<Result<_, _>>().map_err(|e| e.to_string())?;
+    match v[..] {
+        [lat, lon, alt] if (-90.0..=90.0).contains(&lat) && (-180.0..=180.0).contains(&lon) && alt.is_finite() => {
+            Ok(GeoHome { lat_deg: lat, lon_deg: lon, alt_m: alt })
+        }
+        _ => Err(format!("`{s}`: expected LAT,LON,ALT with |LAT| <= 90, |LON| <= 180 (deg) and ALT in m")),
+    }
 }
 
 fn main() -> ExitCode {
     tracing_subscriber::fmt()
         .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()))
         .with_writer(std::io::stderr)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .init();
     let cli = Cli::parse();
     match cli.command {
+        Command::Sitl { airframe, controller, speed, instance, mavlink, home, log_dir } => {
+            let airframe = match load_airframe(&airframe) {
+                Ok(a) => a,
+                Err(e) => return config_error(&e),
+            };
+            let specs = if mavlink.is_empty() { LinkSpec::defaults(instance) } else { mavlink };
+            let links = match BoundLink::bind_all(specs) {
+                Ok(l) => l,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return ExitCode::from(EXIT_CONFIG);
+                }
+            };
+            let system_id = u8::try_from(instance + 1).expect("instance <= 253");
+            let config = DaemonConfig {
+                vehicle: VehicleConfig { airframe, controller, rates: SITL_RATES },
+                system_id,
+                speed,
+                home,
+                log_dir,
+            };
+            sitl(config, links)
+        }
         Command::Fly { scenario, controller, airframe, out, no_figures } => {
             let sc = match load_scenario(&scenario, airframe.as_deref()) {
                 Ok(s) => s,
@@ -112,6 +180,56 @@ fn main() -> ExitCode {
             }
         }
     }
+}
+
+/// Runs the daemon on a current-thread runtime (the links need little; the simulation has its own thread) until
+/// SIGINT or SIGTERM.
+fn sitl(config: DaemonConfig, links: Vec<BoundLink>) -> ExitCode {
+    let rt = match tokio::runtime::Builder::new_current_thread().enable_all().build() {
+        Ok(rt) => rt,
+        Err(e) => {
+            eprintln!("error: cannot start the tokio runtime: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    let result = rt.block_on(async {
+        let shutdown = match shutdown_signal() {
+            Ok(s) => s,
+            Err(e) => return Err(format!("cannot listen for signals: {e}")),
+        };
+        print!("{}", supertwist::link::connect_help(config.system_id, &links));
+        daemon::run(config, links, shutdown).await.map_err(|e| e.to_string())
+    });
+    match result {
+        Ok(_) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// Completes on the first SIGINT or SIGTERM. The handlers are installed before this returns, so a signal that
+/// arrives while the daemon starts is not lost.
+#[cfg(unix)]
+fn shutdown_signal() -> std::io::Result<impl std::future::Future<Output = ()>> {
+    use tokio::signal::unix::{SignalKind, signal};
+    let mut int = signal(SignalKind::interrupt())?;
+    let mut term = signal(SignalKind::terminate())?;
+    Ok(async move {
+        tokio::select! {
+            _ = int.recv() => tracing::info!("SIGINT: stopping"),
+            _ = term.recv() => tracing::info!("SIGTERM: stopping"),
+        }
+    })
+}
+
+#[cfg(not(unix))]
+fn shutdown_signal() -> std::io::Result<impl std::future::Future<Output = ()>> {
+    Ok(async {
+        let _ = tokio::signal::ctrl_c().await;
+        tracing::info!("Ctrl-C: stopping");
+    })
 }
 
 fn config_error(e: &ConfigError) -> ExitCode {

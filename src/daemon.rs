@@ -1,0 +1,410 @@
+//! The SITL daemon (shell): one simulation thread stepping the [`Vehicle`] and the [`Protocol`] at the fixed control
+//! rate, paced against absolute wall-clock deadlines × speed, and one tokio task per link, with channels between.
+//!
+//! Threads and channels:
+//!
+//! ```text
+//!   link task 0 ─┐  Inbound (bounded, try_send)          ┌─ sim thread: drain inbound → protocol.handle,
+//!   link task 1 ─┼───────────────────────────────────────▶│  vehicle.step(), protocol.tick, flight.csv row
+//!       ...      │  MavMessage per link (bounded, try_send)│
+//!                ◀────────────────────────────────────────┘
+//! ```
+//!
+//! The simulation thread never blocks on the network: a full queue drops the message and counts it. Tick `k` starts
+//! no earlier than `start + k × control_dt / speed`; a tick that wakes late does not change simulated time, which
+//! is always `k × control_dt`, so a slow tick is caught up by running the next ones back to back. `--speed max`
+//! runs unpaced.
+//!
+//! Shutdown: when the `shutdown` future completes the simulation thread is told to stop; it finishes its tick,
+//! flushes `flight.csv` and drops its senders; each link task then sends what is still queued and ends; the `.tlog`
+//! is flushed last.
+
+use std::fmt;
+use std::fs;
+use std::future::Future;
+use std::io::{self, BufWriter};
+use std::path::{Path, PathBuf};
+use std::str::FromStr;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use mavlink::dialects::common::MavMessage;
+use tokio::sync::{mpsc, oneshot};
+
+use crate::autopilot::{Vehicle, VehicleConfig};
+use crate::link::{self, BoundLink, Inbound, LinkStats, Tlog};
+use crate::protocol::{self, GeoHome, LinkId, Protocol};
+use crate::report::csv::CsvWriter;
+use crate::sim::Record;
+
+/// Messages queued from the links to the simulation thread before new ones are dropped.
+const INBOUND_QUEUE: usize = 1024;
+/// Messages queued from the simulation thread to each link before new ones are dropped.
+const OUTBOUND_QUEUE: usize = 4096;
+/// Lateness (wall time) above which the simulation counts as behind and says so, at most once per second.
+const BEHIND_WARN: Duration = Duration::from_millis(20);
+/// A sleep shorter than this is skipped: the thread runs the tick a little early rather than pay a wake-up.
+const MIN_SLEEP: Duration = Duration::from_micros(20);
+
+/// How fast simulated time runs against the wall clock.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Speed {
+    /// Simulated seconds per wall-clock second (> 0).
+    Factor(f64),
+    /// As fast as the machine can.
+    Max,
+}
+
+impl FromStr for Speed {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        if s.eq_ignore_ascii_case("max") {
+            return Ok(Speed::Max);
+        }
+        match s.parse::<f64>() {
+            Ok(f) if f.is_finite() && f > 0.0 => Ok(Speed::Factor(f)),
+            _ => Err(format!("`{s}` is not a speed: expected a factor > 0 (1 = real time) or `max`")),
+        }
+    }
+}
+
+impl fmt::Display for Speed {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Speed::Factor(x) => write!(f, "{x}x"),
+            Speed::Max => f.write_str("max"),
+        }
+    }
+}
+
+/// What the daemon flies and how.
+#[derive(Debug, Clone)]
+pub struct DaemonConfig {
+    /// The vehicle (airframe, controller, rates).
+    pub vehicle: VehicleConfig,
+    /// Our MAVLink system id (1 + instance).
+    pub system_id: u8,
+    /// Pace.
+    pub speed: Speed,
+    /// The local frame's origin on the planet.
+    pub home: GeoHome,
+    /// Where to write `flight.csv` and `mavlink.tlog` (none: no records).
+    pub log_dir: Option<PathBuf>,
+}
+
+/// Why the daemon could not run or did not end cleanly.
+#[derive(Debug, thiserror::Error)]
+pub enum DaemonError {
+    /// A record file could not be created or written.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The error.
+        source: io::Error,
+    },
+    /// A socket could not be handed to tokio.
+    #[error("link {name}: {source}")]
+    Link {
+        /// The link's name.
+        name: String,
+        /// The error.
+        source: io::Error,
+    },
+    /// The simulation thread could not be started.
+    #[error("cannot start the simulation thread: {0}")]
+    Thread(io::Error),
+    /// The simulation thread panicked.
+    #[error("the simulation thread panicked")]
+    SimPanicked,
+}
+
+/// What a run did, returned after a clean shutdown.
+#[derive(Debug, Clone)]
+pub struct Summary {
+    /// Control ticks stepped.
+    pub ticks: u64,
+    /// Simulated time reached (s).
+    pub sim_time_s: f64,
+    /// Wall time the simulation thread ran (s).
+    pub wall_s: f64,
+    /// Largest lateness of a tick against its deadline (wall s; 0 unpaced).
+    pub max_late_s: f64,
+    /// Ticks that started more than [`BEHIND_WARN`] late.
+    pub late_ticks: u64,
+    /// Per link (in the order given): name and counters.
+    pub links: Vec<(String, LinkStats)>,
+    /// Messages the simulation produced for a link whose queue was full, per link.
+    pub outbound_dropped: Vec<u64>,
+    /// What the protocol refused.
+    pub protocol: protocol::Counters,
+}
+
+/// What the simulation thread hands back when it stops.
+struct SimReport {
+    ticks: u64,
+    sim_time_s: f64,
+    wall_s: f64,
+    max_late_s: f64,
+    late_ticks: u64,
+    outbound_dropped: Vec<u64>,
+    protocol: protocol::Counters,
+    csv: Option<io::Result<()>>,
+}
+
+type Csv = CsvWriter<BufWriter<fs::File>>;
+
+/// Runs the daemon on already bound `links` until `shutdown` completes, then stops cleanly and returns what it did.
+/// Must be called inside a tokio runtime (any flavour).
+///
+/// # Errors
+///
+/// A record file in `log_dir` that cannot be created or written, a socket tokio cannot take, or a panic in the
+/// simulation thread.
+pub async fn run(
+    config: DaemonConfig,
+    links: Vec<BoundLink>,
+    shutdown: impl Future<Output = ()>,
+) -> Result<Summary, DaemonError> {
+    let io_err = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| DaemonError::Io { path, source }
+    };
+    let (csv, tlog) = match &config.log_dir {
+        Some(dir) => {
+            fs::create_dir_all(dir).map_err(io_err(dir))?;
+            let csv_path = dir.join("flight.csv");
+            let file = fs::File::create(&csv_path).map_err(io_err(&csv_path))?;
+            let csv = CsvWriter::new(BufWriter::with_capacity(1 << 20, file)).map_err(io_err(&csv_path))?;
+            let tlog_path = dir.join("mavlink.tlog");
+            let tlog = Tlog::create(&tlog_path).map_err(io_err(&tlog_path))?;
+            (Some(csv), Some(Arc::new(Mutex::new(tlog))))
+        }
+        None => (None, None),
+    };
+
+    let (in_tx, in_rx) = mpsc::channel(INBOUND_QUEUE);
+    let mut out_txs = Vec::with_capacity(links.len());
+    let mut tasks = Vec::with_capacity(links.len());
+    let mut names = Vec::with_capacity(links.len());
+    for (id, link) in links.into_iter().enumerate() {
+        let (tx, rx) = mpsc::channel(OUTBOUND_QUEUE);
+        out_txs.push(tx);
+        names.push(link.spec().name.clone());
+        tasks.push(tokio::spawn(link::serve(link, id, config.system_id, in_tx.clone(), rx, tlog.clone())));
+    }
+    drop(in_tx);
+
+    let stop = Arc::new(AtomicBool::new(false));
+    let (done_tx, done_rx) = oneshot::channel();
+    let sim = {
+        let stop = Arc::clone(&stop);
+        let config = config.clone();
+        std::thread::Builder::new()
+            .name("sim".into())
+            .spawn(move || {
+                let report = sim_loop(&config, in_rx, out_txs, &stop, csv);
+                let _ = done_tx.send(report);
+            })
+            .map_err(DaemonError::Thread)?
+    };
+    tracing::info!(speed = %config.speed, system_id = config.system_id, "simulation running");
+
+    let mut done_rx = done_rx;
+    let early = tokio::select! {
+        () = shutdown => None,
+        r = &mut done_rx => Some(r),
+    };
+    stop.store(true, Ordering::Relaxed);
+    sim.thread().unpark();
+    let report = match early {
+        Some(r) => r,
+        None => done_rx.await,
+    };
+    let joined = sim.join();
+    let report = match (report, joined) {
+        (Ok(r), Ok(())) => Ok(r),
+        _ => Err(DaemonError::SimPanicked),
+    };
+
+    let mut links = Vec::with_capacity(tasks.len());
+    let mut link_err = None;
+    for (task, name) in tasks.into_iter().zip(names) {
+        match task.await {
+            Ok(Ok(stats)) => links.push((name, stats)),
+            Ok(Err(source)) => link_err = link_err.or(Some(DaemonError::Link { name, source })),
+            Err(_) => {
+                link_err = link_err.or(Some(DaemonError::Link { name, source: io::Error::other("link task panicked") }))
+            }
+        }
+    }
+    let tlog_result = tlog.map(|t| t.lock().unwrap_or_else(|p| p.into_inner()).flush());
+    let report = report?;
+    if let Some(e) = link_err {
+        return Err(e);
+    }
+    if let (Some(Err(source)), Some(dir)) = (report.csv, &config.log_dir) {
+        return Err(DaemonError::Io { path: dir.join("flight.csv"), source });
+    }
+    if let (Some(Err(source)), Some(dir)) = (tlog_result, &config.log_dir) {
+        return Err(DaemonError::Io { path: dir.join("mavlink.tlog"), source });
+    }
+
+    let summary = Summary {
+        ticks: report.ticks,
+        sim_time_s: report.sim_time_s,
+        wall_s: report.wall_s,
+        max_late_s: report.max_late_s,
+        late_ticks: report.late_ticks,
+        links,
+        outbound_dropped: report.outbound_dropped,
+        protocol: report.protocol,
+    };
+    log_summary(&summary);
+    Ok(summary)
+}
+
+fn log_summary(s: &Summary) {
+    tracing::info!(
+        "stopped after {:.3} s simulated in {:.3} s wall ({:.1}x real time, {} ticks; worst start {:.2} ms after \
+         its deadline, {} ticks more than {} ms late)",
+        s.sim_time_s,
+        s.wall_s,
+        if s.wall_s > 0.0 { s.sim_time_s / s.wall_s } else { 0.0 },
+        s.ticks,
+        s.max_late_s * 1e3,
+        s.late_ticks,
+        BEHIND_WARN.as_millis()
+    );
+    for (i, (name, stats)) in s.links.iter().enumerate() {
+        let dropped = s.outbound_dropped.get(i).copied().unwrap_or(0);
+        tracing::info!("link {name}: {stats}; {dropped} dropped on a full queue");
+    }
+    let p = s.protocol;
+    tracing::info!(
+        "protocol: {} not for us, {} unhandled, {} commands refused, {} setpoints refused",
+        p.not_for_us,
+        p.unhandled,
+        p.commands_refused,
+        p.setpoints_refused
+    );
+}
+
+/// Sleeps until `deadline` or until told to stop (the thread is unparked then). Returns how late it woke.
+fn wait_until(deadline: Instant, stop: &AtomicBool) -> Duration {
+    loop {
+        let now = Instant::now();
+        if now >= deadline {
+            return now - deadline;
+        }
+        let left = deadline - now;
+        if left < MIN_SLEEP || stop.load(Ordering::Relaxed) {
+            return Duration::ZERO;
+        }
+        std::thread::park_timeout(left);
+    }
+}
+
+/// The simulation thread's loop: one control tick per iteration until `stop`.
+fn sim_loop(
+    config: &DaemonConfig,
+    mut inbound: mpsc::Receiver<Inbound>,
+    outbound: Vec<mpsc::Sender<MavMessage>>,
+    stop: &AtomicBool,
+    mut csv: Option<Csv>,
+) -> SimReport {
+    let mut vehicle = Vehicle::new(config.vehicle.clone());
+    let mut protocol = Protocol::new(config.system_id, outbound.len(), config.home);
+    let dt = vehicle.control_dt();
+    let period_ns = match config.speed {
+        Speed::Factor(s) => Some(dt / s * 1e9),
+        Speed::Max => None,
+    };
+    let mut out: Vec<(LinkId, MavMessage)> = Vec::new();
+    let mut dropped = vec![0u64; outbound.len()];
+    let mut csv_error = None;
+    let mut max_late = Duration::ZERO;
+    let mut late_ticks = 0u64;
+    let mut last_warn: Option<Instant> = None;
+    let start = Instant::now();
+    let mut k: u64 = 0;
+    while !stop.load(Ordering::Relaxed) {
+        if let Some(p) = period_ns {
+            // Absolute deadline: start + k × period, never "last wake-up + period".
+            let deadline = start + Duration::from_nanos((k as f64 * p) as u64);
+            let late = wait_until(deadline, stop);
+            max_late = max_late.max(late);
+            if late > BEHIND_WARN {
+                late_ticks += 1;
+                if last_warn.is_none_or(|t| t.elapsed() >= Duration::from_secs(1)) {
+                    tracing::warn!(
+                        "simulation behind the wall clock by {:.1} ms at {} (simulated t = {:.3} s): the machine \
+                         cannot keep up; catching up",
+                        late.as_secs_f64() * 1e3,
+                        config.speed,
+                        vehicle.time_s()
+                    );
+                    last_warn = Some(Instant::now());
+                }
+            }
+        }
+        while let Ok(m) = inbound.try_recv() {
+            protocol.handle(&mut vehicle, m.link, &m.header, &m.message, &mut out);
+        }
+        let before = csv.is_some().then(|| vehicle.telemetry());
+        vehicle.step();
+        if let (Some(w), Some(b)) = (csv.as_mut(), before)
+            && csv_error.is_none()
+        {
+            let after = vehicle.telemetry();
+            let rec = Record { t: b.t, state: b.state, reference: after.reference, output: after.output };
+            if let Err(e) = w.write(&rec) {
+                tracing::error!("flight.csv: {e}; no more rows are written");
+                csv_error = Some(e);
+            }
+        }
+        protocol.tick(&mut vehicle, &mut out);
+        for (link, msg) in out.drain(..) {
+            match outbound.get(link) {
+                Some(tx) => {
+                    if tx.try_send(msg).is_err() {
+                        dropped[link] += 1;
+                    }
+                }
+                None => tracing::warn!("protocol produced a message for link {link}, which does not exist"),
+            }
+        }
+        k += 1;
+    }
+    let wall_s = start.elapsed().as_secs_f64();
+    let csv = csv.map(|w| match csv_error {
+        Some(e) => Err(e),
+        None => w.finish().map(|_| ()),
+    });
+    SimReport {
+        ticks: vehicle.ticks(),
+        sim_time_s: vehicle.time_s(),
+        wall_s,
+        max_late_s: max_late.as_secs_f64(),
+        late_ticks,
+        outbound_dropped: dropped,
+        protocol: protocol.counters(),
+        csv,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn speeds_parse() {
+        assert_eq!("max".parse::<Speed>(), Ok(Speed::Max));
+        assert_eq!("20".parse::<Speed>(), Ok(Speed::Factor(20.0)));
+        assert_eq!("0.5".parse::<Speed>(), Ok(Speed::Factor(0.5)));
+        for bad in ["0", "-1", "inf", "NaN", "fast", ""] {
+            assert!(bad.parse::<Speed>().is_err(), "{bad}");
+        }
+    }
+}

@@ -1,0 +1,377 @@
+//! COMMAND_LONG and COMMAND_INT: each answered with a COMMAND_ACK on the link it came from.
+
+use mavlink::MavlinkVersion;
+use mavlink::MessageData;
+use mavlink::dialects::common::*;
+use mavlink::error::ParserError;
+use nalgebra::Vector3;
+
+use super::telemetry::Stream;
+use super::{LinkId, Protocol, modes, reject_result, reject_text, statustext};
+use crate::autopilot::{FlightMode, Reject, Vehicle};
+
+/// MAV_CMD_COMPONENT_ARM_DISARM param2 that forces arming or disarming.
+const FORCE_MAGIC: f32 = 21196.0;
+
+/// A command from either message, with COMMAND_INT's coordinates unpacked.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Cmd {
+    command: MavCmd,
+    /// param1…param7; for COMMAND_INT, param5/6 are x/y as floats and param7 is z.
+    p: [f32; 7],
+    /// Latitude and longitude (deg) of param5/param6 (COMMAND_LONG) or x/y in degE7 (COMMAND_INT).
+    lat_lon: (f64, f64),
+    /// The altitude frame: GLOBAL (AMSL) for COMMAND_LONG.
+    frame: MavFrame,
+}
+
+impl Cmd {
+    pub(super) fn from_long(d: &COMMAND_LONG_DATA) -> Cmd {
+        Cmd {
+            command: d.command,
+            p: [d.param1, d.param2, d.param3, d.param4, d.param5, d.param6, d.param7],
+            lat_lon: (f64::from(d.param5), f64::from(d.param6)),
+            frame: MavFrame::MAV_FRAME_GLOBAL,
+        }
+    }
+
+    pub(super) fn from_int(d: &COMMAND_INT_DATA) -> Cmd {
+        Cmd {
+            command: d.command,
+            p: [d.param1, d.param2, d.param3, d.param4, d.x as f32, d.y as f32, d.z],
+            lat_lon: (f64::from(d.x) * 1e-7, f64::from(d.y) * 1e-7),
+            frame: d.frame,
+        }
+    }
+
+    /// The legacy SET_MODE message as the DO_SET_MODE it means.
+    pub(super) fn set_mode(base_mode: MavModeFlag, custom_mode: u32) -> Cmd {
+        let main = ((custom_mode >> 16) & 0xff) as f32;
+        let sub = ((custom_mode >> 24) & 0xff) as f32;
+        Cmd {
+            command: MavCmd::MAV_CMD_DO_SET_MODE,
+            p: [f32::from(base_mode.bits()), main, sub, 0.0, 0.0, 0.0, 0.0],
+            lat_lon: (0.0, 0.0),
+            frame: MavFrame::MAV_FRAME_GLOBAL,
+        }
+    }
+
+    fn relative_alt(&self) -> bool {
+        matches!(self.frame, MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT | MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
+    }
+}
+
+/// What a command handler decided.
+enum Outcome {
+    Accepted,
+    Refused(MavResult, String),
+}
+
+impl From<Result<(), Reject>> for Outcome {
+    fn from(r: Result<(), Reject>) -> Self {
+        match r {
+            Ok(()) => Outcome::Accepted,
+            Err(e) => Outcome::Refused(reject_result(&e), reject_text(&e).to_string()),
+        }
+    }
+}
+
+fn refused(result: MavResult, why: impl Into<String>) -> Outcome {
+    Outcome::Refused(result, why.into())
+}
+
+/// The capabilities AUTOPILOT_VERSION announces.
+fn capabilities() -> MavProtocolCapability {
+    #[allow(deprecated)]
+    let param_float = MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT;
+    MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MAVLINK2
+        | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MISSION_INT
+        | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+        | param_float
+        | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+        | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+        | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
+}
+
+/// AUTOPILOT_VERSION. The flight software version is the PX4 release whose MAVLink behaviour this follows (1.15.0,
+/// official), so that ground stations enable their PX4 features; this crate's own version is in
+/// `flight_custom_version`.
+fn autopilot_version(system_id: u8) -> MavMessage {
+    let mut custom = [0u8; 8];
+    let ours = env!("CARGO_PKG_VERSION").as_bytes();
+    let n = ours.len().min(8);
+    custom[..n].copy_from_slice(&ours[..n]);
+    MavMessage::AUTOPILOT_VERSION(AUTOPILOT_VERSION_DATA {
+        capabilities: capabilities(),
+        uid: 0x5354_0000_0000_0000 | u64::from(system_id),
+        flight_sw_version: (1 << 24) | (15 << 16) | 255,
+        middleware_sw_version: 0,
+        os_sw_version: 0,
+        board_version: 0,
+        vendor_id: 0,
+        product_id: 0,
+        flight_custom_version: custom,
+        middleware_custom_version: [0; 8],
+        os_custom_version: [0; 8],
+    })
+}
+
+impl Protocol {
+    pub(super) fn command(
+        &mut self,
+        vehicle: &mut Vehicle,
+        link: LinkId,
+        cmd: &Cmd,
+        out: &mut Vec<(LinkId, MavMessage)>,
+    ) {
+        // Messages a command asks for go out after its ACK.
+        let mut follow: Vec<MavMessage> = Vec::new();
+        let outcome = self.run(vehicle, link, cmd, &mut follow, out);
+        let result = match &outcome {
+            Outcome::Accepted => MavResult::MAV_RESULT_ACCEPTED,
+            Outcome::Refused(r, _) => *r,
+        };
+        out.push((link, MavMessage::COMMAND_ACK(COMMAND_ACK_DATA { command: cmd.command, result })));
+        if let Outcome::Refused(_, why) = outcome {
+            self.counters.commands_refused += 1;
+            if !why.is_empty() {
+                statustext(link, MavSeverity::MAV_SEVERITY_WARNING, &why, out);
+            }
+        }
+        out.extend(follow.into_iter().map(|m| (link, m)));
+    }
+
+    fn run(
+        &mut self,
+        vehicle: &mut Vehicle,
+        link: LinkId,
+        cmd: &Cmd,
+        follow: &mut Vec<MavMessage>,
+        out: &mut Vec<(LinkId, MavMessage)>,
+    ) -> Outcome {
+        let p = &cmd.p;
+        match cmd.command {
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM => {
+                let force = p[1] == FORCE_MAGIC;
+                if p[0] == 1.0 {
+                    vehicle.arm(force).into()
+                } else if p[0] == 0.0 {
+                    vehicle.disarm(force).into()
+                } else {
+                    refused(MavResult::MAV_RESULT_DENIED, format!("arm/disarm: param1 must be 0 or 1, got {}", p[0]))
+                }
+            }
+            MavCmd::MAV_CMD_NAV_TAKEOFF => {
+                let tm = vehicle.telemetry();
+                let alt = f64::from(p[6]);
+                let relative = if !alt.is_finite() || alt == 0.0 {
+                    None
+                } else if cmd.relative_alt() {
+                    Some(alt)
+                } else {
+                    let rel = alt - self.home.amsl(&tm.home);
+                    if rel <= 0.0 {
+                        let text = format!("takeoff: {alt:.1} m AMSL is not above home, using MIS_TAKEOFF_ALT");
+                        statustext(link, MavSeverity::MAV_SEVERITY_WARNING, &text, out);
+                        None
+                    } else {
+                        Some(rel)
+                    }
+                };
+                let r: Outcome = vehicle.takeoff(relative).into();
+                if matches!(r, Outcome::Accepted) {
+                    self.failsafe = false;
+                }
+                r
+            }
+            MavCmd::MAV_CMD_NAV_LAND => self.mode_command(vehicle.land()),
+            MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH => self.mode_command(vehicle.rtl()),
+            MavCmd::MAV_CMD_NAV_LOITER_UNLIM => self.mode_command(vehicle.hold()),
+            MavCmd::MAV_CMD_MISSION_START => match vehicle.set_mode(FlightMode::Mission) {
+                // The command is understood; what is missing is a mission.
+                Err(Reject::Unsupported(why)) => refused(MavResult::MAV_RESULT_DENIED, why),
+                r => self.mode_command(r),
+            },
+            MavCmd::MAV_CMD_DO_SET_MODE => {
+                let base = MavModeFlag::from_bits_retain(p[0] as u8);
+                if !base.contains(MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED) {
+                    return refused(
+                        MavResult::MAV_RESULT_UNSUPPORTED,
+                        "set mode: only PX4 custom modes (base mode with CUSTOM_MODE_ENABLED)",
+                    );
+                }
+                match modes::from_main_sub(p[1] as u8, p[2] as u8) {
+                    Ok(mode) => self.mode_command(vehicle.set_mode(mode)),
+                    Err(e) => refused(MavResult::MAV_RESULT_UNSUPPORTED, e.text()),
+                }
+            }
+            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => {
+                let id = p[0];
+                let Some(stream) = (id >= 0.0).then(|| Stream::from_message_id(id as u32)).flatten() else {
+                    return refused(MavResult::MAV_RESULT_UNSUPPORTED, format!("message {id} is not streamed"));
+                };
+                let interval = p[1];
+                let interval_us = if interval == -1.0 {
+                    None
+                } else if interval == 0.0 {
+                    stream.default_interval_us()
+                } else if interval > 0.0 && interval.is_finite() {
+                    Some(interval as u64)
+                } else {
+                    return refused(MavResult::MAV_RESULT_DENIED, format!("message interval {interval} us is invalid"));
+                };
+                let now = vehicle.time_us();
+                self.link_mut(link).schedule.set_interval(stream, interval_us, now);
+                Outcome::Accepted
+            }
+            MavCmd::MAV_CMD_GET_MESSAGE_INTERVAL => {
+                let id = p[0];
+                let stream = (id >= 0.0).then(|| Stream::from_message_id(id as u32)).flatten();
+                let interval_us = match stream {
+                    None => 0,
+                    Some(s) => {
+                        self.link_mut(link).schedule.interval_us(s).map_or(-1, |i| i.min(i32::MAX as u64) as i32)
+                    }
+                };
+                follow.push(MavMessage::MESSAGE_INTERVAL(MESSAGE_INTERVAL_DATA {
+                    interval_us,
+                    message_id: id.clamp(0.0, 65_535.0) as u16,
+                }));
+                Outcome::Accepted
+            }
+            MavCmd::MAV_CMD_REQUEST_MESSAGE => {
+                let id = p[0];
+                match id as i64 {
+                    148 => follow.push(autopilot_version(self.system_id)),
+                    i if i >= 0 && Stream::from_message_id(i as u32).is_some() => {
+                        let s = Stream::from_message_id(i as u32).expect("checked");
+                        follow.extend(self.build_now(vehicle, s));
+                    }
+                    _ => {
+                        return refused(MavResult::MAV_RESULT_UNSUPPORTED, format!("message {id} cannot be requested"));
+                    }
+                }
+                Outcome::Accepted
+            }
+            MavCmd::MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES => {
+                follow.push(autopilot_version(self.system_id));
+                Outcome::Accepted
+            }
+            MavCmd::MAV_CMD_GET_HOME_POSITION => {
+                follow.extend(self.build_now(vehicle, Stream::HomePosition));
+                Outcome::Accepted
+            }
+            MavCmd::MAV_CMD_DO_SET_HOME => {
+                let here = vehicle.telemetry().state.position;
+                let home = if p[0] == 1.0 {
+                    here
+                } else {
+                    let (lat, lon) = cmd.lat_lon;
+                    let alt = f64::from(p[6]);
+                    if !(lat.is_finite() && lon.is_finite() && alt.is_finite()) || lat.abs() > 90.0 || lon.abs() > 180.0
+                    {
+                        return refused(MavResult::MAV_RESULT_DENIED, "set home: invalid latitude/longitude/altitude");
+                    }
+                    let mut h = self.home.to_local(lat, lon);
+                    h.z = if cmd.relative_alt() { vehicle.telemetry().home.z + alt } else { alt - self.home.alt_m };
+                    h
+                };
+                if (home - Vector3::new(here.x, here.y, home.z)).xy().norm() > 10_000.0 {
+                    return refused(MavResult::MAV_RESULT_DENIED, "set home: more than 10 km away");
+                }
+                vehicle.set_home(home);
+                self.last_home = Some(home);
+                let msgs = self.build_now(vehicle, Stream::HomePosition);
+                for l in 0..self.links.len() {
+                    out.extend(msgs.iter().cloned().map(|m| (l, m)));
+                }
+                Outcome::Accepted
+            }
+            other => refused(MavResult::MAV_RESULT_UNSUPPORTED, format!("command {} is not supported", other as u32)),
+        }
+    }
+
+    /// A mode-changing command: success clears the failsafe state.
+    fn mode_command(&mut self, r: Result<(), Reject>) -> Outcome {
+        if r.is_ok() {
+            self.failsafe = false;
+        }
+        r.into()
+    }
+}
+
+/// A COMMAND_ACK for a command id the dialect's `MavCmd` does not know. rust-mavlink cannot decode a COMMAND_LONG
+/// or COMMAND_INT carrying such an id (the whole message fails with `InvalidEnum`), nor encode a COMMAND_ACK
+/// with it; the link layer can still answer it with this, serialised with
+/// `MAVLinkV2MessageRaw::serialize_message_data`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RawCommandAck {
+    /// The command id, as received.
+    pub command: u16,
+    /// MAV_RESULT.
+    pub result: u8,
+}
+
+impl MessageData for RawCommandAck {
+    type Message = MavMessage;
+    const ID: u32 = COMMAND_ACK_DATA::ID;
+    const NAME: &'static str = COMMAND_ACK_DATA::NAME;
+    const EXTRA_CRC: u8 = COMMAND_ACK_DATA::EXTRA_CRC;
+    const ENCODED_LEN: usize = COMMAND_ACK_DATA::ENCODED_LEN;
+
+    fn ser(&self, version: MavlinkVersion, payload: &mut [u8]) -> usize {
+        let [lo, hi] = self.command.to_le_bytes();
+        payload[..3].copy_from_slice(&[lo, hi, self.result]);
+        match version {
+            // MAVLink 2 drops trailing zero bytes (keeping at least one).
+            MavlinkVersion::V2 => payload[..3].iter().rposition(|b| *b != 0).map_or(1, |i| i + 1),
+            MavlinkVersion::V1 => 3,
+        }
+    }
+
+    fn deser(_version: MavlinkVersion, payload: &[u8]) -> Result<Self, ParserError> {
+        let mut b = [0u8; 3];
+        let n = payload.len().min(3);
+        b[..n].copy_from_slice(&payload[..n]);
+        Ok(RawCommandAck { command: u16::from_le_bytes([b[0], b[1]]), result: b[2] })
+    }
+}
+
+/// For a frame the dialect could not decode: if it is a COMMAND_LONG (76) or COMMAND_INT (75) addressed to
+/// `system_id` (or 0) and component 1 (or 0), the UNSUPPORTED acknowledgement it is owed. `payload` is the frame's
+/// payload as received (MAVLink 2 may have truncated trailing zeros).
+pub fn ack_for_undecodable(system_id: u8, message_id: u32, payload: &[u8]) -> Option<RawCommandAck> {
+    if message_id != COMMAND_LONG_DATA::ID && message_id != COMMAND_INT_DATA::ID {
+        return None;
+    }
+    // Both messages put the command at bytes 28–29 and the target system and component at 30 and 31.
+    let byte = |i: usize| payload.get(i).copied().unwrap_or(0);
+    let command = u16::from_le_bytes([byte(28), byte(29)]);
+    let (ts, tc) = (byte(30), byte(31));
+    let for_us = (ts == 0 || ts == system_id) && (tc == 0 || tc == super::COMPONENT_ID);
+    for_us.then_some(RawCommandAck { command, result: MavResult::MAV_RESULT_UNSUPPORTED as u8 })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn undecodable_commands_get_unsupported() {
+        let mut payload = vec![0u8; 33];
+        payload[28..30].copy_from_slice(&54_321u16.to_le_bytes());
+        payload[30] = 1;
+        payload[31] = 1;
+        let ack = ack_for_undecodable(1, 76, &payload).unwrap();
+        assert_eq!(ack, RawCommandAck { command: 54_321, result: 3 });
+        // The rust-mavlink frame round-trips through the real COMMAND_ACK layout.
+        let mut buf = [0u8; 3];
+        let n = ack.ser(MavlinkVersion::V2, &mut buf);
+        assert_eq!(&buf[..n], &[0x31, 0xd4, 3]);
+        payload[30] = 7;
+        assert_eq!(ack_for_undecodable(1, 76, &payload), None);
+        assert_eq!(ack_for_undecodable(1, 0, &payload), None);
+        // Truncated payloads read as zeros: target 0 (everyone).
+        assert!(ack_for_undecodable(1, 75, &payload[..30]).is_some());
+    }
+}

@@ -1,0 +1,422 @@
+//! MAVLink ⇄ autopilot: the pure mapping between MAVLink messages and the [`crate::autopilot::Vehicle`] — commands
+//! and their COMMAND_ACKs, PX4 mode encoding, OFFBOARD setpoints in every frame (NED ⇄ the local NWU frame), the
+//! parameter protocol, telemetry streams scheduled in simulated time per link, STATUSTEXT for events. It never
+//! touches a socket: the link layer hands it decoded messages and sends what it returns.
+//!
+//! # Layout
+//!
+//! - [`frames`]: NWU ⇄ NED, Euler angles, quaternions, the planet projection around [`GeoHome`].
+//! - [`modes`]: PX4's `custom_mode` / `base_mode` encoding.
+//! - [`telemetry`]: the streams, their default rates, the per-link schedule and the message builders.
+//! - [`setpoints`]: SET_POSITION_TARGET_* → [`crate::autopilot::Setpoint`].
+//! - [`params`]: PARAM_VALUE and PX4's bytewise INT32 encoding.
+//! - `commands`: COMMAND_LONG / COMMAND_INT.
+//!
+//! # Choices where PX4 leaves room
+//!
+//! - Replies (COMMAND_ACK, the message a command asked for, refusal STATUSTEXTs, PARAM_VALUE of a read or a refused
+//!   set) go to the link the request came from; events, accepted PARAM_SETs and home changes go to every link.
+//! - A refused setpoint's STATUSTEXT is said at most once per second of simulated time per link and reason, so a
+//!   50 Hz stream of bad setpoints does not flood the ground station; each refusal is counted.
+//! - An integer PARAM_SET is decoded bytewise (PX4) unless its float is a normal number, then C-cast.
+//! - NAMED_VALUE_FLOAT carries the sliding variables and inputs in the paper's frame (NWU), not NED.
+
+// The messages, frames and commands that PX4-era tools still send (SET_MODE, BODY_NED, GLOBAL_RELATIVE_ALT_INT,
+// GET_HOME_POSITION, …) are deprecated in the current dialect; they are handled on purpose.
+#![allow(deprecated)]
+
+mod commands;
+pub mod frames;
+pub mod modes;
+pub mod params;
+pub mod setpoints;
+pub mod telemetry;
+
+#[cfg(test)]
+mod tests;
+
+use mavlink::dialects::common::*;
+use mavlink::{MavHeader, Message};
+
+use crate::autopilot::{Event, Reject, Vehicle};
+use telemetry::{Schedule, Snapshot, Stream};
+
+pub use commands::{RawCommandAck, ack_for_undecodable};
+
+/// Index of a link (an endpoint with its peers) in the daemon.
+pub type LinkId = usize;
+
+/// Our component id (MAV_COMP_ID_AUTOPILOT1).
+pub const COMPONENT_ID: u8 = 1;
+
+/// Parameters sent per tick while answering PARAM_REQUEST_LIST (paced in simulated time, kind to UDP).
+const PARAMS_PER_TICK: usize = 4;
+
+/// The shortest gap between two identical setpoint-refusal STATUSTEXTs on a link (µs, simulated).
+const REFUSAL_TEXT_GAP_US: u64 = 1_000_000;
+
+/// Home position on the planet: the origin of the local frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GeoHome {
+    /// Latitude (deg).
+    pub lat_deg: f64,
+    /// Longitude (deg).
+    pub lon_deg: f64,
+    /// Altitude above mean sea level (m).
+    pub alt_m: f64,
+}
+
+impl Default for GeoHome {
+    /// PX4 SITL's default home.
+    fn default() -> Self {
+        GeoHome { lat_deg: 47.397742, lon_deg: 8.545594, alt_m: 488.0 }
+    }
+}
+
+/// Counters of what the protocol refused or could not use.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Counters {
+    /// Messages addressed to another system or component, dropped.
+    pub not_for_us: u64,
+    /// Messages this vehicle does not handle, dropped.
+    pub unhandled: u64,
+    /// Commands answered with something other than ACCEPTED.
+    pub commands_refused: u64,
+    /// Setpoints refused.
+    pub setpoints_refused: u64,
+}
+
+/// What one link has asked for.
+#[derive(Debug, Clone, Default)]
+struct LinkState {
+    schedule: Schedule,
+    /// Next parameter index to send in answer to PARAM_REQUEST_LIST.
+    param_cursor: Option<usize>,
+    /// The last setpoint refusal said, and when (µs).
+    last_refusal: Option<(String, u64)>,
+}
+
+/// The protocol state: per-link stream schedules, parameter streaming, and what has been said.
+#[derive(Debug)]
+pub struct Protocol {
+    system_id: u8,
+    home: GeoHome,
+    counters: Counters,
+    links: Vec<LinkState>,
+    /// A failsafe acted and no command has taken over since: HEARTBEAT says CRITICAL.
+    failsafe: bool,
+    /// Home as last reported (local frame, m): a change (arming, DO_SET_HOME) is sent at once, as PX4 does.
+    last_home: Option<nalgebra::Vector3<f64>>,
+    due: Vec<Stream>,
+    scratch: Vec<MavMessage>,
+}
+
+impl Protocol {
+    /// A protocol for system `system_id` (component 1) over `links` links, with the local origin at `home`.
+    pub fn new(system_id: u8, links: usize, home: GeoHome) -> Self {
+        Protocol {
+            system_id,
+            home,
+            counters: Counters::default(),
+            links: vec![LinkState::default(); links],
+            failsafe: false,
+            last_home: None,
+            due: Vec::new(),
+            scratch: Vec::new(),
+        }
+    }
+
+    /// Our system id.
+    pub fn system_id(&self) -> u8 {
+        self.system_id
+    }
+
+    /// The local origin on the planet.
+    pub fn home(&self) -> GeoHome {
+        self.home
+    }
+
+    /// What was refused so far.
+    pub fn counters(&self) -> Counters {
+        self.counters
+    }
+
+    /// The interval (µs) of the stream carrying message `message_id` on `link`; `None` when off or not streamed.
+    pub fn stream_interval_us(&self, link: LinkId, message_id: u32) -> Option<u64> {
+        let s = Stream::from_message_id(message_id)?;
+        self.links.get(link)?.schedule.interval_us(s)
+    }
+
+    fn link_mut(&mut self, link: LinkId) -> &mut LinkState {
+        if link >= self.links.len() {
+            self.links.resize_with(link + 1, LinkState::default);
+        }
+        &mut self.links[link]
+    }
+
+    fn is_for_us(&self, msg: &MavMessage) -> bool {
+        let system_ok = msg.target_system_id().is_none_or(|s| s == 0 || s == self.system_id);
+        let component_ok = msg.target_component_id().is_none_or(|c| c == 0 || c == COMPONENT_ID);
+        system_ok && component_ok
+    }
+
+    /// Handles one message received on `link`; replies are pushed to `out` as (link, message).
+    pub fn handle(
+        &mut self,
+        vehicle: &mut Vehicle,
+        link: LinkId,
+        header: &MavHeader,
+        msg: &MavMessage,
+        out: &mut Vec<(LinkId, MavMessage)>,
+    ) {
+        if !self.is_for_us(msg) {
+            self.counters.not_for_us += 1;
+            return;
+        }
+        self.link_mut(link);
+        match msg {
+            MavMessage::HEARTBEAT(_) => {}
+            MavMessage::COMMAND_LONG(d) => self.command(vehicle, link, &commands::Cmd::from_long(d), out),
+            MavMessage::COMMAND_INT(d) => self.command(vehicle, link, &commands::Cmd::from_int(d), out),
+            MavMessage::SET_MODE(d) => {
+                // Legacy SET_MODE has no acknowledgement of its own; PX4 answers it with a COMMAND_ACK for
+                // DO_SET_MODE, which pymavlink and QGroundControl accept.
+                let cmd = commands::Cmd::set_mode(d.base_mode, d.custom_mode);
+                self.command(vehicle, link, &cmd, out);
+            }
+            MavMessage::SET_POSITION_TARGET_LOCAL_NED(d) => {
+                let state = vehicle.telemetry().state;
+                let sp = setpoints::from_local_ned(d, &state);
+                self.setpoint(vehicle, link, sp, out);
+            }
+            MavMessage::SET_POSITION_TARGET_GLOBAL_INT(d) => {
+                let home_z = vehicle.telemetry().home.z;
+                let sp = setpoints::from_global_int(d, &self.home, home_z);
+                self.setpoint(vehicle, link, sp, out);
+            }
+            MavMessage::PARAM_REQUEST_LIST(_) => self.link_mut(link).param_cursor = Some(0),
+            MavMessage::PARAM_REQUEST_READ(d) => {
+                let store = vehicle.params();
+                let found = if d.param_index >= 0 {
+                    store.at(d.param_index as usize).map(|p| (d.param_index as usize, p))
+                } else {
+                    d.param_id.to_str().ok().and_then(|name| store.find(name))
+                };
+                match found {
+                    Some((i, p)) => out.push((link, params::param_value(i, store.len(), p))),
+                    None => self.counters.unhandled += 1,
+                }
+            }
+            MavMessage::PARAM_SET(d) => self.param_set(vehicle, link, d, out),
+            MavMessage::MISSION_REQUEST_LIST(_) => {
+                // No mission is stored yet: an empty list, so ground stations finish their download.
+                out.push((
+                    link,
+                    MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+                        count: 0,
+                        target_system: header.system_id as u8,
+                        target_component: header.component_id,
+                    }),
+                ));
+            }
+            MavMessage::MISSION_CLEAR_ALL(_) => out.push((
+                link,
+                MavMessage::MISSION_ACK(MISSION_ACK_DATA {
+                    target_system: header.system_id as u8,
+                    target_component: header.component_id,
+                    mavtype: MavMissionResult::MAV_MISSION_ACCEPTED,
+                }),
+            )),
+            _ => self.counters.unhandled += 1,
+        }
+    }
+
+    fn setpoint(
+        &mut self,
+        vehicle: &mut Vehicle,
+        link: LinkId,
+        sp: Result<crate::autopilot::Setpoint, String>,
+        out: &mut Vec<(LinkId, MavMessage)>,
+    ) {
+        let why = match sp {
+            Ok(sp) => match vehicle.set_offboard_setpoint(sp) {
+                Ok(()) => return,
+                Err(r) => reject_text(&r).to_string(),
+            },
+            Err(e) => format!("setpoint refused: {e}"),
+        };
+        self.counters.setpoints_refused += 1;
+        let now = vehicle.time_us();
+        let state = self.link_mut(link);
+        let repeat = state.last_refusal.as_ref().is_some_and(|(t, at)| *t == why && now < at + REFUSAL_TEXT_GAP_US);
+        if !repeat {
+            statustext(link, MavSeverity::MAV_SEVERITY_WARNING, &why, out);
+            state.last_refusal = Some((why, now));
+        }
+    }
+
+    fn param_set(
+        &mut self,
+        vehicle: &mut Vehicle,
+        link: LinkId,
+        d: &PARAM_SET_DATA,
+        out: &mut Vec<(LinkId, MavMessage)>,
+    ) {
+        let Ok(name) = d.param_id.to_str() else {
+            statustext(link, MavSeverity::MAV_SEVERITY_WARNING, "parameter name is not valid UTF-8", out);
+            return;
+        };
+        let Some((index, p)) = vehicle.params().find(name) else {
+            statustext(link, MavSeverity::MAV_SEVERITY_WARNING, &format!("unknown parameter {name}"), out);
+            return;
+        };
+        let p = p.clone();
+        let value = params::decode_set(p.kind, d.param_type, d.param_value);
+        let count = vehicle.params().len();
+        match vehicle.set_param(name, value) {
+            Ok(v) => {
+                let msg = params::param_value_with(index, count, &p, v);
+                for l in 0..self.links.len() {
+                    out.push((l, msg.clone()));
+                }
+            }
+            Err((why, in_force)) => {
+                let in_force = if in_force.is_finite() { in_force } else { p.value };
+                out.push((link, params::param_value_with(index, count, &p, in_force)));
+                statustext(link, MavSeverity::MAV_SEVERITY_WARNING, reject_text(&why), out);
+            }
+        }
+    }
+
+    fn snapshot<'a>(&'a self, vehicle: &Vehicle, tm: &'a crate::autopilot::Telemetry) -> Snapshot<'a> {
+        Snapshot {
+            tm,
+            geo: &self.home,
+            thrust_max: vehicle.airframe().airframe.thrust_max(),
+            armable: vehicle.armable(),
+            failsafe: self.failsafe,
+        }
+    }
+
+    /// Builds the message(s) of one stream now.
+    fn build_now(&mut self, vehicle: &Vehicle, stream: Stream) -> Vec<MavMessage> {
+        let tm = vehicle.telemetry();
+        let mut msgs = Vec::new();
+        telemetry::build(stream, &self.snapshot(vehicle, &tm), &mut msgs);
+        msgs
+    }
+
+    /// Called after every vehicle step: pushes the telemetry due at the vehicle's simulated time on each link and
+    /// a STATUSTEXT for each new event.
+    pub fn tick(&mut self, vehicle: &mut Vehicle, out: &mut Vec<(LinkId, MavMessage)>) {
+        for event in vehicle.take_events() {
+            let (severity, text) = match &event {
+                Event::Mode(m) => (MavSeverity::MAV_SEVERITY_INFO, format!("Mode: {}", m.name())),
+                Event::Armed => (MavSeverity::MAV_SEVERITY_INFO, "Armed".to_string()),
+                Event::Disarmed(why) => {
+                    self.failsafe = false;
+                    (MavSeverity::MAV_SEVERITY_INFO, format!("Disarmed ({why})"))
+                }
+                Event::TakeoffComplete => (MavSeverity::MAV_SEVERITY_INFO, "Takeoff complete".to_string()),
+                Event::Landed => (MavSeverity::MAV_SEVERITY_INFO, "Landing detected".to_string()),
+                Event::Failsafe(what) => {
+                    self.failsafe = true;
+                    (MavSeverity::MAV_SEVERITY_CRITICAL, format!("Failsafe: {what}"))
+                }
+                Event::Controller(k) => (MavSeverity::MAV_SEVERITY_NOTICE, format!("Controller: {}", k.name())),
+            };
+            for l in 0..self.links.len() {
+                statustext(l, severity, &text, out);
+            }
+        }
+
+        let tm = vehicle.telemetry();
+        let snap = Snapshot {
+            tm: &tm,
+            geo: &self.home,
+            thrust_max: vehicle.airframe().airframe.thrust_max(),
+            armable: vehicle.armable(),
+            failsafe: self.failsafe,
+        };
+        let store = vehicle.params();
+        let home_moved = self.last_home.is_some_and(|h| h != tm.home);
+        self.last_home = Some(tm.home);
+        for (l, state) in self.links.iter_mut().enumerate() {
+            if home_moved && state.schedule.interval_us(Stream::HomePosition).is_some() {
+                out.push((l, telemetry::home_position(&snap)));
+            }
+            self.due.clear();
+            state.schedule.due(tm.t_us, &mut self.due);
+            for s in &self.due {
+                self.scratch.clear();
+                telemetry::build(*s, &snap, &mut self.scratch);
+                out.extend(self.scratch.drain(..).map(|m| (l, m)));
+            }
+            if let Some(cursor) = state.param_cursor {
+                let end = (cursor + PARAMS_PER_TICK).min(store.len());
+                for i in cursor..end {
+                    if let Some(p) = store.at(i) {
+                        out.push((l, params::param_value(i, store.len(), p)));
+                    }
+                }
+                state.param_cursor = (end < store.len()).then_some(end);
+            }
+        }
+    }
+}
+
+/// The reason inside a [`Reject`], for a STATUSTEXT.
+fn reject_text(r: &Reject) -> &str {
+    match r {
+        Reject::Denied(s) | Reject::TemporarilyRejected(s) | Reject::Unsupported(s) | Reject::Param(s) => s,
+    }
+}
+
+/// The MAV_RESULT of a [`Reject`].
+fn reject_result(r: &Reject) -> MavResult {
+    match r {
+        Reject::Denied(_) | Reject::Param(_) => MavResult::MAV_RESULT_DENIED,
+        Reject::TemporarilyRejected(_) => MavResult::MAV_RESULT_TEMPORARILY_REJECTED,
+        Reject::Unsupported(_) => MavResult::MAV_RESULT_UNSUPPORTED,
+    }
+}
+
+/// STATUSTEXT carries 50 characters; a longer text is split at spaces into several (at most 4).
+fn statustext(link: LinkId, severity: MavSeverity, text: &str, out: &mut Vec<(LinkId, MavMessage)>) {
+    for chunk in split_text(text, 50).into_iter().take(4) {
+        out.push((link, MavMessage::STATUSTEXT(STATUSTEXT_DATA { severity, text: chunk.as_str().into() })));
+    }
+}
+
+fn split_text(text: &str, width: usize) -> Vec<String> {
+    let mut chunks = Vec::new();
+    let mut line = String::new();
+    for word in text.split_whitespace() {
+        let mut word = word;
+        loop {
+            let sep = usize::from(!line.is_empty());
+            if line.len() + sep + word.len() <= width {
+                if sep == 1 {
+                    line.push(' ');
+                }
+                line.push_str(word);
+                break;
+            }
+            if !line.is_empty() {
+                chunks.push(std::mem::take(&mut line));
+                continue;
+            }
+            // A single word longer than a line: cut it at a character boundary.
+            let mut cut = width;
+            while !word.is_char_boundary(cut) {
+                cut -= 1;
+            }
+            chunks.push(word[..cut].to_string());
+            word = &word[cut..];
+        }
+    }
+    if !line.is_empty() || chunks.is_empty() {
+        chunks.push(line);
+    }
+    chunks
+}

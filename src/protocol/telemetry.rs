@@ -1,0 +1,508 @@
+//! Telemetry: the streamed messages, their default rates, the per-link schedule in simulated time, and how each
+//! message is built from a [`Telemetry`] snapshot (NWU → NED at this boundary, see [`super::frames`]).
+
+use mavlink::dialects::common::*;
+
+use super::GeoHome;
+use super::frames::{euler_to_ned, heading_cdeg, nwu_to_ned, quaternion, rates_to_frd, wrap_pi};
+use super::modes;
+use crate::autopilot::{LandedState, Telemetry};
+
+/// A message streamed at a rate.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stream {
+    /// HEARTBEAT (#0).
+    Heartbeat,
+    /// SYS_STATUS (#1).
+    SysStatus,
+    /// EXTENDED_SYS_STATE (#245).
+    ExtendedSysState,
+    /// HOME_POSITION (#242).
+    HomePosition,
+    /// GPS_RAW_INT (#24).
+    GpsRawInt,
+    /// ATTITUDE (#30).
+    Attitude,
+    /// ATTITUDE_QUATERNION (#31).
+    AttitudeQuaternion,
+    /// LOCAL_POSITION_NED (#32).
+    LocalPositionNed,
+    /// GLOBAL_POSITION_INT (#33).
+    GlobalPositionInt,
+    /// POSITION_TARGET_LOCAL_NED (#85): the reference being tracked.
+    PositionTargetLocalNed,
+    /// ATTITUDE_TARGET (#83).
+    AttitudeTarget,
+    /// SERVO_OUTPUT_RAW (#36): motor commands as PWM.
+    ServoOutputRaw,
+    /// ESC_STATUS (#291): rotor speeds (rpm).
+    EscStatus,
+    /// ACTUATOR_OUTPUT_STATUS (#375): rotor speeds as a fraction of the largest.
+    ActuatorOutputStatus,
+    /// VFR_HUD (#74).
+    VfrHud,
+    /// NAMED_VALUE_FLOAT (#251): sliding variables s_x … s_psi and inputs u_z … u_psi, one message each.
+    NamedValueFloat,
+}
+
+impl Stream {
+    /// Every stream, in the order they go out when due together.
+    pub const ALL: [Stream; 16] = [
+        Stream::Heartbeat,
+        Stream::SysStatus,
+        Stream::ExtendedSysState,
+        Stream::HomePosition,
+        Stream::GpsRawInt,
+        Stream::Attitude,
+        Stream::AttitudeQuaternion,
+        Stream::LocalPositionNed,
+        Stream::GlobalPositionInt,
+        Stream::PositionTargetLocalNed,
+        Stream::AttitudeTarget,
+        Stream::ServoOutputRaw,
+        Stream::EscStatus,
+        Stream::ActuatorOutputStatus,
+        Stream::VfrHud,
+        Stream::NamedValueFloat,
+    ];
+
+    /// The MAVLink message id.
+    pub fn message_id(self) -> u32 {
+        match self {
+            Stream::Heartbeat => 0,
+            Stream::SysStatus => 1,
+            Stream::ExtendedSysState => 245,
+            Stream::HomePosition => 242,
+            Stream::GpsRawInt => 24,
+            Stream::Attitude => 30,
+            Stream::AttitudeQuaternion => 31,
+            Stream::LocalPositionNed => 32,
+            Stream::GlobalPositionInt => 33,
+            Stream::PositionTargetLocalNed => 85,
+            Stream::AttitudeTarget => 83,
+            Stream::ServoOutputRaw => 36,
+            Stream::EscStatus => 291,
+            Stream::ActuatorOutputStatus => 375,
+            Stream::VfrHud => 74,
+            Stream::NamedValueFloat => 251,
+        }
+    }
+
+    /// The stream carrying message `id`.
+    pub fn from_message_id(id: u32) -> Option<Stream> {
+        Stream::ALL.into_iter().find(|s| s.message_id() == id)
+    }
+
+    /// Default interval (µs); `None`: off until requested.
+    pub fn default_interval_us(self) -> Option<u64> {
+        match self {
+            Stream::Heartbeat | Stream::SysStatus | Stream::ExtendedSysState => Some(1_000_000),
+            Stream::HomePosition => Some(2_000_000),
+            Stream::GpsRawInt => Some(200_000),
+            Stream::VfrHud => Some(250_000),
+            Stream::ActuatorOutputStatus | Stream::NamedValueFloat => None,
+            _ => Some(20_000),
+        }
+    }
+
+    fn index(self) -> usize {
+        Stream::ALL.iter().position(|s| *s == self).expect("every stream is in ALL")
+    }
+}
+
+/// One stream's schedule on one link.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Slot {
+    interval_us: Option<u64>,
+    next_due_us: u64,
+}
+
+/// The streams of one link, each due at `next_due += interval` in simulated time so that rates are exact at any
+/// speed.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Schedule {
+    slots: [Slot; Stream::ALL.len()],
+}
+
+impl Default for Schedule {
+    fn default() -> Self {
+        let mut slots = [Slot { interval_us: None, next_due_us: 0 }; Stream::ALL.len()];
+        for (slot, s) in slots.iter_mut().zip(Stream::ALL) {
+            slot.interval_us = s.default_interval_us();
+        }
+        Schedule { slots }
+    }
+}
+
+impl Schedule {
+    /// Sets a stream's interval (µs; `None`: off), first due at `now_us`.
+    pub fn set_interval(&mut self, stream: Stream, interval_us: Option<u64>, now_us: u64) {
+        let slot = &mut self.slots[stream.index()];
+        slot.interval_us = interval_us.map(|i| i.max(1));
+        slot.next_due_us = now_us;
+    }
+
+    /// A stream's interval (µs), `None` when off.
+    pub fn interval_us(&self, stream: Stream) -> Option<u64> {
+        self.slots[stream.index()].interval_us
+    }
+
+    /// The streams due at `now_us`, advancing their due times (a late call sends each once and catches up).
+    pub fn due(&mut self, now_us: u64, out: &mut Vec<Stream>) {
+        for (slot, s) in self.slots.iter_mut().zip(Stream::ALL) {
+            let Some(interval) = slot.interval_us else { continue };
+            if now_us >= slot.next_due_us {
+                out.push(s);
+                slot.next_due_us += interval;
+                if slot.next_due_us <= now_us {
+                    let behind = (now_us - slot.next_due_us) / interval + 1;
+                    slot.next_due_us += behind * interval;
+                }
+            }
+        }
+    }
+}
+
+/// Everything a telemetry message is built from.
+#[derive(Debug, Clone, Copy)]
+pub struct Snapshot<'a> {
+    /// The vehicle's telemetry.
+    pub tm: &'a Telemetry,
+    /// The local origin on the planet.
+    pub geo: &'a GeoHome,
+    /// Largest collective thrust (N), to normalise U_z.
+    pub thrust_max: f64,
+    /// An arming request would be accepted now.
+    pub armable: bool,
+    /// A failsafe is acting (HEARTBEAT says CRITICAL).
+    pub failsafe: bool,
+}
+
+impl Snapshot<'_> {
+    fn time_boot_ms(&self) -> u32 {
+        (self.tm.t_us / 1000) as u32
+    }
+
+    fn thrust(&self) -> f64 {
+        if self.thrust_max > 0.0 { (self.tm.output.u[0] / self.thrust_max).clamp(0.0, 1.0) } else { 0.0 }
+    }
+
+    fn rotor_fraction(&self, i: usize) -> f64 {
+        let w = self.tm.state.rotor_speeds[i];
+        if self.tm.omega_max > 0.0 { (w / self.tm.omega_max).clamp(0.0, 1.0) } else { 0.0 }
+    }
+}
+
+/// The sensors SYS_STATUS reports as present, enabled and healthy.
+fn sensors() -> MavSysStatusSensor {
+    MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_GYRO
+        | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_ACCEL
+        | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_MAG
+        | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+        | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_GPS
+        | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
+        | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+        | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_YAW_POSITION
+        | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
+        | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
+        | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+        | MavSysStatusSensor::MAV_SYS_STATUS_AHRS
+        | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_BATTERY
+}
+
+/// Builds the message of `stream`; NAMED_VALUE_FLOAT pushes several.
+pub fn build(stream: Stream, s: &Snapshot<'_>, out: &mut Vec<MavMessage>) {
+    let tm = s.tm;
+    let st = &tm.state;
+    let ms = s.time_boot_ms();
+    match stream {
+        Stream::Heartbeat => out.push(heartbeat(s)),
+        Stream::SysStatus => {
+            let present = sensors() | MavSysStatusSensor::MAV_SYS_STATUS_PREARM_CHECK;
+            let mut health = sensors();
+            if s.armable || tm.armed {
+                health |= MavSysStatusSensor::MAV_SYS_STATUS_PREARM_CHECK;
+            }
+            out.push(MavMessage::SYS_STATUS(SYS_STATUS_DATA {
+                onboard_control_sensors_present: present,
+                onboard_control_sensors_enabled: present,
+                onboard_control_sensors_health: health,
+                load: 100,
+                voltage_battery: 16_200,
+                current_battery: -1,
+                drop_rate_comm: 0,
+                errors_comm: 0,
+                errors_count1: 0,
+                errors_count2: 0,
+                errors_count3: 0,
+                errors_count4: 0,
+                battery_remaining: 100,
+            }));
+        }
+        Stream::ExtendedSysState => out.push(MavMessage::EXTENDED_SYS_STATE(EXTENDED_SYS_STATE_DATA {
+            vtol_state: MavVtolState::MAV_VTOL_STATE_UNDEFINED,
+            landed_state: match tm.landed {
+                LandedState::OnGround => MavLandedState::MAV_LANDED_STATE_ON_GROUND,
+                LandedState::TakingOff => MavLandedState::MAV_LANDED_STATE_TAKEOFF,
+                LandedState::InAir => MavLandedState::MAV_LANDED_STATE_IN_AIR,
+                LandedState::Landing => MavLandedState::MAV_LANDED_STATE_LANDING,
+            },
+        })),
+        Stream::HomePosition => out.push(home_position(s)),
+        Stream::GpsRawInt => {
+            let (lat, lon) = s.geo.to_geo_e7(&st.position);
+            let v = nwu_to_ned(&st.velocity);
+            let ground = v.xy().norm();
+            out.push(MavMessage::GPS_RAW_INT(GPS_RAW_INT_DATA {
+                time_usec: tm.t_us,
+                lat,
+                lon,
+                alt: (s.geo.amsl(&st.position) * 1000.0).round() as i32,
+                eph: 100,
+                epv: 100,
+                vel: (ground * 100.0).round().min(65_534.0) as u16,
+                cog: if ground > 0.1 { heading_cdeg(v.y.atan2(v.x)) } else { 0 },
+                fix_type: GpsFixType::GPS_FIX_TYPE_3D_FIX,
+                satellites_visible: 12,
+            }));
+        }
+        Stream::Attitude => {
+            let e = euler_to_ned(&st.euler);
+            let w = rates_to_frd(&st.body_rates);
+            out.push(MavMessage::ATTITUDE(ATTITUDE_DATA {
+                time_boot_ms: ms,
+                roll: e.x as f32,
+                pitch: e.y as f32,
+                yaw: e.z as f32,
+                rollspeed: w.x as f32,
+                pitchspeed: w.y as f32,
+                yawspeed: w.z as f32,
+            }));
+        }
+        Stream::AttitudeQuaternion => {
+            let e = euler_to_ned(&st.euler);
+            let q = quaternion(e.x, e.y, e.z);
+            let w = rates_to_frd(&st.body_rates);
+            out.push(MavMessage::ATTITUDE_QUATERNION(ATTITUDE_QUATERNION_DATA {
+                time_boot_ms: ms,
+                q1: q[0] as f32,
+                q2: q[1] as f32,
+                q3: q[2] as f32,
+                q4: q[3] as f32,
+                rollspeed: w.x as f32,
+                pitchspeed: w.y as f32,
+                yawspeed: w.z as f32,
+            }));
+        }
+        Stream::LocalPositionNed => {
+            let p = nwu_to_ned(&st.position);
+            let v = nwu_to_ned(&st.velocity);
+            out.push(MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
+                time_boot_ms: ms,
+                x: p.x as f32,
+                y: p.y as f32,
+                z: p.z as f32,
+                vx: v.x as f32,
+                vy: v.y as f32,
+                vz: v.z as f32,
+            }));
+        }
+        Stream::GlobalPositionInt => {
+            let (lat, lon) = s.geo.to_geo_e7(&st.position);
+            let v = nwu_to_ned(&st.velocity) * 100.0;
+            let cms = |x: f64| x.round().clamp(-32_767.0, 32_767.0) as i16;
+            out.push(MavMessage::GLOBAL_POSITION_INT(GLOBAL_POSITION_INT_DATA {
+                time_boot_ms: ms,
+                lat,
+                lon,
+                alt: (s.geo.amsl(&st.position) * 1000.0).round() as i32,
+                relative_alt: ((st.position.z - tm.home.z) * 1000.0).round() as i32,
+                vx: cms(v.x),
+                vy: cms(v.y),
+                vz: cms(v.z),
+                hdg: heading_cdeg(euler_to_ned(&st.euler).z),
+            }));
+        }
+        Stream::PositionTargetLocalNed => out.push(position_target(s)),
+        Stream::AttitudeTarget => {
+            let a = &tm.output.attitude_target;
+            let e = euler_to_ned(a);
+            let q = quaternion(e.x, e.y, e.z);
+            out.push(MavMessage::ATTITUDE_TARGET(ATTITUDE_TARGET_DATA {
+                time_boot_ms: ms,
+                q: q.map(|x| x as f32),
+                body_roll_rate: 0.0,
+                body_pitch_rate: 0.0,
+                body_yaw_rate: 0.0,
+                thrust: s.thrust() as f32,
+                type_mask: AttitudeTargetTypemask::ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
+                    | AttitudeTargetTypemask::ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE
+                    | AttitudeTargetTypemask::ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE,
+            }));
+        }
+        Stream::ServoOutputRaw => {
+            let pwm = |i: usize| (1000.0 + 1000.0 * s.rotor_fraction(i)).round() as u16;
+            out.push(MavMessage::SERVO_OUTPUT_RAW(SERVO_OUTPUT_RAW_DATA {
+                time_usec: tm.t_us as u32,
+                servo1_raw: pwm(0),
+                servo2_raw: pwm(1),
+                servo3_raw: pwm(2),
+                servo4_raw: pwm(3),
+                servo5_raw: 0,
+                servo6_raw: 0,
+                servo7_raw: 0,
+                servo8_raw: 0,
+                port: 0,
+            }));
+        }
+        Stream::EscStatus => {
+            let rpm = st.rotor_speeds.map(|w| (w * 60.0 / std::f64::consts::TAU).round() as i32);
+            out.push(MavMessage::ESC_STATUS(ESC_STATUS_DATA {
+                time_usec: tm.t_us,
+                rpm,
+                voltage: [16.2; 4],
+                current: [0.0; 4],
+                index: 0,
+            }));
+        }
+        Stream::ActuatorOutputStatus => {
+            let mut actuator = [0.0f32; 32];
+            for (i, a) in actuator.iter_mut().take(4).enumerate() {
+                *a = s.rotor_fraction(i) as f32;
+            }
+            out.push(MavMessage::ACTUATOR_OUTPUT_STATUS(ACTUATOR_OUTPUT_STATUS_DATA {
+                time_usec: tm.t_us,
+                active: 4,
+                actuator,
+            }));
+        }
+        Stream::VfrHud => {
+            let speed = st.velocity.xy().norm();
+            out.push(MavMessage::VFR_HUD(VFR_HUD_DATA {
+                airspeed: speed as f32,
+                groundspeed: speed as f32,
+                alt: s.geo.amsl(&st.position) as f32,
+                climb: st.velocity.z as f32,
+                heading: (heading_cdeg(euler_to_ned(&st.euler).z) / 100) as i16,
+                throttle: (s.thrust() * 100.0).round() as u16,
+            }));
+        }
+        Stream::NamedValueFloat => {
+            const NAMES: [&str; 10] =
+                ["s_x", "s_y", "s_z", "s_phi", "s_theta", "s_psi", "u_z", "u_phi", "u_theta", "u_psi"];
+            let o = &tm.output;
+            let values = o.sliding.iter().chain(o.u.iter());
+            for (name, v) in NAMES.iter().zip(values) {
+                if v.is_finite() {
+                    out.push(MavMessage::NAMED_VALUE_FLOAT(NAMED_VALUE_FLOAT_DATA {
+                        time_boot_ms: ms,
+                        value: *v as f32,
+                        name: (*name).into(),
+                    }));
+                }
+            }
+        }
+    }
+}
+
+/// HEARTBEAT in PX4's encoding.
+pub fn heartbeat(s: &Snapshot<'_>) -> MavMessage {
+    let tm = s.tm;
+    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        custom_mode: modes::custom_mode(tm.mode),
+        mavtype: MavType::MAV_TYPE_QUADROTOR,
+        autopilot: MavAutopilot::MAV_AUTOPILOT_PX4,
+        base_mode: modes::base_mode(tm.mode, tm.armed),
+        system_status: if s.failsafe && tm.armed {
+            MavState::MAV_STATE_CRITICAL
+        } else if tm.armed {
+            MavState::MAV_STATE_ACTIVE
+        } else {
+            MavState::MAV_STATE_STANDBY
+        },
+        mavlink_version: 3,
+    })
+}
+
+/// HOME_POSITION: home on the planet and in local NED.
+pub fn home_position(s: &Snapshot<'_>) -> MavMessage {
+    let home = &s.tm.home;
+    let (latitude, longitude) = s.geo.to_geo_e7(home);
+    let h = nwu_to_ned(home);
+    MavMessage::HOME_POSITION(HOME_POSITION_DATA {
+        latitude,
+        longitude,
+        altitude: (s.geo.amsl(home) * 1000.0).round() as i32,
+        x: h.x as f32,
+        y: h.y as f32,
+        z: h.z as f32,
+        q: [1.0, 0.0, 0.0, 0.0],
+        approach_x: 0.0,
+        approach_y: 0.0,
+        approach_z: 0.0,
+    })
+}
+
+/// POSITION_TARGET_LOCAL_NED: the shaped reference the controller is tracking now.
+fn position_target(s: &Snapshot<'_>) -> MavMessage {
+    let r = &s.tm.reference;
+    let p = nwu_to_ned(&r.position);
+    let v = nwu_to_ned(&r.velocity);
+    let a = nwu_to_ned(&r.acceleration);
+    MavMessage::POSITION_TARGET_LOCAL_NED(POSITION_TARGET_LOCAL_NED_DATA {
+        time_boot_ms: s.time_boot_ms(),
+        x: p.x as f32,
+        y: p.y as f32,
+        z: p.z as f32,
+        vx: v.x as f32,
+        vy: v.y as f32,
+        vz: v.z as f32,
+        afx: a.x as f32,
+        afy: a.y as f32,
+        afz: a.z as f32,
+        yaw: wrap_pi(-r.yaw) as f32,
+        yaw_rate: -r.yaw_rate as f32,
+        type_mask: PositionTargetTypemask::empty(),
+        coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn schedule_is_exact_in_sim_time() {
+        let mut s = Schedule::default();
+        let mut out = Vec::new();
+        let mut attitude = 0;
+        let mut heartbeat = 0;
+        for tick in 0..=10_000u64 {
+            out.clear();
+            s.due(tick * 1000, &mut out);
+            attitude += out.iter().filter(|m| **m == Stream::Attitude).count();
+            heartbeat += out.iter().filter(|m| **m == Stream::Heartbeat).count();
+        }
+        // 10 s inclusive of both ends: 501 ATTITUDE, 11 HEARTBEAT.
+        assert_eq!(attitude, 501);
+        assert_eq!(heartbeat, 11);
+        assert_eq!(Stream::from_message_id(30), Some(Stream::Attitude));
+        assert_eq!(s.interval_us(Stream::NamedValueFloat), None);
+    }
+
+    #[test]
+    fn a_late_call_catches_up_without_a_burst() {
+        let mut s = Schedule::default();
+        let mut out = Vec::new();
+        s.due(0, &mut out);
+        out.clear();
+        s.due(1_000_000, &mut out);
+        assert_eq!(out.iter().filter(|m| **m == Stream::Attitude).count(), 1);
+        out.clear();
+        s.due(1_010_000, &mut out);
+        assert!(!out.contains(&Stream::Attitude));
+        out.clear();
+        s.due(1_020_000, &mut out);
+        assert!(out.contains(&Stream::Attitude));
+    }
+}

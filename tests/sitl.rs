@@ -1,0 +1,628 @@
+//! End-to-end tests of the SITL daemon: started in-process on `127.0.0.1:0` at high speed through
+//! [`daemon::run`] with a shutdown future, driven over a real UDP socket with the mavlink crate; the link layer's
+//! peer table through [`link::serve`]; and the `sitl` command itself (exit statuses, SIGTERM, records). No test
+//! sleeps for a result: each loops receiving (or polling a counter) until the condition holds or a deadline passes.
+
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::Arc;
+use std::time::Duration;
+
+use mavlink::Message;
+use mavlink::dialects::common::{
+    COMMAND_LONG_DATA, HEARTBEAT_DATA, MavAutopilot, MavCmd, MavFrame, MavLandedState, MavMessage, MavModeFlag,
+    MavResult, MavSeverity, MavState, MavType, PARAM_REQUEST_READ_DATA, PositionTargetTypemask,
+    SET_POSITION_TARGET_LOCAL_NED_DATA, STATUSTEXT_DATA,
+};
+use mavlink::{MavHeader, MavlinkReader};
+use tokio::net::UdpSocket;
+use tokio::sync::{mpsc, oneshot};
+use tokio::task::JoinHandle;
+use tokio::time::{Instant, timeout};
+
+use supertwist::autopilot::VehicleConfig;
+use supertwist::config::load_airframe;
+use supertwist::control::ControllerKind;
+use supertwist::daemon::{self, DaemonConfig, DaemonError, Speed, Summary};
+use supertwist::link::{self, BoundLink, LinkCounters, LinkError, LinkSpec, LinkStats};
+use supertwist::protocol::GeoHome;
+use supertwist::sim::Rates;
+
+const BIN: &str = env!("CARGO_BIN_EXE_supertwist");
+/// Longest wait for anything the daemon should do (wall time); generous for loaded CI machines.
+const PATIENCE: Duration = Duration::from_secs(20);
+/// Our system id in these tests (instance 0).
+const SYSTEM_ID: u8 = 1;
+
+fn manifest_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn config(speed: Speed, log_dir: Option<PathBuf>) -> DaemonConfig {
+    let airframe = load_airframe(&manifest_dir().join("sitl/x500.toml")).expect("sitl/x500.toml loads");
+    DaemonConfig {
+        vehicle: VehicleConfig {
+            airframe,
+            controller: ControllerKind::StSmc,
+            rates: Rates { physics_hz: 1000, control_hz: 1000 },
+        },
+        system_id: SYSTEM_ID,
+        speed,
+        home: GeoHome::default(),
+        log_dir,
+    }
+}
+
+/// A daemon running in this process on one `udpin:127.0.0.1:0` link.
+struct Daemon {
+    addr: SocketAddr,
+    counters: Arc<LinkCounters>,
+    stop: Option<oneshot::Sender<()>>,
+    task: JoinHandle<Result<Summary, DaemonError>>,
+}
+
+impl Daemon {
+    fn start(speed: Speed, log_dir: Option<PathBuf>) -> Daemon {
+        let link = BoundLink::bind(LinkSpec::parse("udpin:127.0.0.1:0").unwrap()).unwrap();
+        let addr = link.local_addr();
+        let counters = link.counters();
+        let (stop, stopped) = oneshot::channel::<()>();
+        let task = tokio::spawn(daemon::run(config(speed, log_dir), vec![link], async {
+            let _ = stopped.await;
+        }));
+        Daemon { addr, counters, stop: Some(stop), task }
+    }
+
+    async fn stop(mut self) -> Summary {
+        let _ = self.stop.take().unwrap().send(());
+        timeout(PATIENCE, self.task).await.expect("the daemon stops").expect("no panic").expect("clean shutdown")
+    }
+
+    /// Polls the link's counters until `cond` holds.
+    async fn wait_for(&self, what: &str, cond: impl Fn(&LinkStats) -> bool) -> LinkStats {
+        let deadline = Instant::now() + PATIENCE;
+        loop {
+            let s = self.counters.snapshot();
+            if cond(&s) {
+                return s;
+            }
+            assert!(Instant::now() < deadline, "timed out waiting for {what}; counters: {s}");
+            tokio::time::sleep(Duration::from_millis(2)).await;
+        }
+    }
+}
+
+/// A ground station's heartbeat.
+fn gcs_heartbeat() -> MavMessage {
+    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        custom_mode: 0,
+        mavtype: MavType::MAV_TYPE_GCS,
+        autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+        base_mode: MavModeFlag::empty(),
+        system_status: MavState::MAV_STATE_ACTIVE,
+        mavlink_version: 3,
+    })
+}
+
+fn frame(msg: &MavMessage, sequence: u8) -> Vec<u8> {
+    let mut buf = Vec::new();
+    let header = MavHeader { system_id: 255, component_id: 190, sequence };
+    mavlink::write_v2_msg(&mut buf, header, msg).unwrap();
+    buf
+}
+
+/// Every message in one datagram.
+fn decode(buf: &[u8]) -> Vec<(MavHeader, MavMessage)> {
+    let mut reader = MavlinkReader::new(buf);
+    let mut out = Vec::new();
+    while let Ok(m) = reader.read_any_message::<MavMessage>() {
+        out.push(m);
+    }
+    out
+}
+
+/// Sends a heartbeat every 100 ms (as a ground station does) and receives until a message matching `want` arrives
+/// from our system.
+async fn heartbeat_until(
+    sock: &UdpSocket,
+    to: SocketAddr,
+    want: impl Fn(&MavMessage) -> bool,
+) -> (MavHeader, MavMessage) {
+    let deadline = Instant::now() + PATIENCE;
+    let mut buf = vec![0u8; 65_536];
+    let mut seq = 0u8;
+    let mut next_beat = Instant::now();
+    loop {
+        let now = Instant::now();
+        assert!(now < deadline, "timed out waiting for a message from the daemon");
+        if now >= next_beat {
+            sock.send_to(&frame(&gcs_heartbeat(), seq), to).await.unwrap();
+            seq = seq.wrapping_add(1);
+            next_beat = now + Duration::from_millis(100);
+        }
+        if let Ok(Ok((n, _))) = timeout(next_beat - Instant::now(), sock.recv_from(&mut buf)).await {
+            for (h, m) in decode(&buf[..n]) {
+                if h.system_id == u32::from(SYSTEM_ID) && want(&m) {
+                    return (h, m);
+                }
+            }
+        }
+    }
+}
+
+async fn client() -> UdpSocket {
+    UdpSocket::bind("127.0.0.1:0").await.unwrap()
+}
+
+#[tokio::test]
+async fn answers_a_heartbeat_with_its_own() {
+    let d = Daemon::start(Speed::Factor(20.0), None);
+    let sock = client().await;
+    let (h, m) = heartbeat_until(&sock, d.addr, |m| matches!(m, MavMessage::HEARTBEAT(_))).await;
+    assert_eq!(h.component_id, 1);
+    let MavMessage::HEARTBEAT(hb) = m else { unreachable!() };
+    assert_eq!(hb.mavtype, MavType::MAV_TYPE_QUADROTOR);
+    assert_eq!(hb.autopilot, MavAutopilot::MAV_AUTOPILOT_PX4);
+    let s = d.stop().await;
+    assert!(s.links[0].1.messages_in >= 1);
+    assert!(s.links[0].1.messages_out >= 1);
+}
+
+#[tokio::test]
+async fn malformed_bytes_are_counted_and_dropped() {
+    let d = Daemon::start(Speed::Max, None);
+    let sock = client().await;
+    let good = frame(&gcs_heartbeat(), 1);
+    let mut bad_crc = good.clone();
+    let n = bad_crc.len();
+    bad_crc[n - 2] ^= 0x55;
+    let truncated = good[..good.len() - 3].to_vec();
+    let mut mixed = b"\x00\x01garbage\xfd".to_vec();
+    mixed.extend(&good);
+    mixed.extend(&good[..5]);
+    for datagram in [b"not mavlink at all".to_vec(), bad_crc, truncated, vec![0xfe], vec![0xfd; 300], mixed] {
+        sock.send_to(&datagram, d.addr).await.unwrap();
+    }
+    let s = d.wait_for("six datagrams", |s| s.datagrams_in >= 6).await;
+    assert_eq!(s.messages_in, 1, "{s}");
+    assert_eq!(s.datagrams_without_message, 5, "{s}");
+    assert!(s.garbage >= 2, "{s}");
+    assert!(s.bad_crc >= 1, "{s}");
+    assert!(s.truncated >= 3, "{s}");
+    // Still decoding after all that: a clean frame is taken.
+    sock.send_to(&frame(&gcs_heartbeat(), 2), d.addr).await.unwrap();
+    d.wait_for("the clean frame", |s| s.messages_in >= 2).await;
+    let s = d.stop().await;
+    assert_eq!(s.links[0].1.messages_in, 2);
+}
+
+#[tokio::test]
+async fn keeps_answering_after_malformed_bytes() {
+    let d = Daemon::start(Speed::Factor(20.0), None);
+    let sock = client().await;
+    let good = frame(&gcs_heartbeat(), 1);
+    let mut bad_crc = good.clone();
+    bad_crc[12] ^= 0xff;
+    for datagram in [b"\xfd\xfe\xfd garbage".to_vec(), bad_crc, good[..6].to_vec()] {
+        sock.send_to(&datagram, d.addr).await.unwrap();
+    }
+    heartbeat_until(&sock, d.addr, |m| matches!(m, MavMessage::HEARTBEAT(_))).await;
+    let s = d.stop().await;
+    assert!(s.links[0].1.dropped() >= 3, "{}", s.links[0].1);
+}
+
+#[test]
+fn bad_urls_are_refused_with_a_reason() {
+    for (url, says) in [
+        ("tcp:127.0.0.1:5760", "unknown scheme"),
+        ("udpin:127.0.0.1", "no port"),
+        ("udpin:127.0.0.1:70000", "not a port"),
+        ("udpout:127.0.0.1:0", "udpout needs"),
+        ("udpin::14550", "no host"),
+        ("14550", "no scheme"),
+    ] {
+        match LinkSpec::parse(url) {
+            Err(e @ LinkError::BadUrl { .. }) => {
+                let text = e.to_string();
+                assert!(text.contains(url) && text.contains(says), "{url}: {text}");
+            }
+            other => panic!("{url}: {other:?}"),
+        }
+    }
+}
+
+#[test]
+fn a_busy_port_is_an_error_that_names_it() {
+    let taken = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let addr = taken.local_addr().unwrap();
+    let spec = LinkSpec::parse(&format!("udpin:{addr}")).unwrap();
+    let err = BoundLink::bind(spec).unwrap_err();
+    assert!(matches!(err, LinkError::Bind { .. }));
+    assert!(err.to_string().contains(&addr.to_string()), "{err}");
+}
+
+#[test]
+fn the_command_exits_2_on_a_bad_url_or_a_busy_port() {
+    let out = Command::new(BIN)
+        .current_dir(manifest_dir())
+        .args(["sitl", "--mavlink", "udpin:127.0.0.1:0", "--mavlink", "bogus:1"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("bogus:1"));
+
+    let taken = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let addr = taken.local_addr().unwrap();
+    let out = Command::new(BIN)
+        .current_dir(manifest_dir())
+        .args(["sitl", "--mavlink", &format!("udpin:{addr}")])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains(&addr.to_string()), "{err}");
+}
+
+#[tokio::test]
+async fn log_dir_gets_a_tlog_and_a_flight_csv() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = Daemon::start(Speed::Factor(20.0), Some(tmp.path().to_path_buf()));
+    let sock = client().await;
+    let t0 = link::unix_time_us();
+    for seq in 0..3 {
+        sock.send_to(&frame(&gcs_heartbeat(), seq), d.addr).await.unwrap();
+    }
+    d.wait_for("three messages", |s| s.messages_in >= 3).await;
+    let s = d.stop().await;
+    let t1 = link::unix_time_us();
+
+    let tlog = std::fs::read(tmp.path().join("mavlink.tlog")).unwrap();
+    let records = link::read_tlog(&tlog).expect("every record is a timestamp and a frame");
+    let ours = s.links[0].1.messages_out as usize;
+    assert_eq!(records.len(), 3 + ours);
+    for (ts, _, _) in &records {
+        assert!((t0..=t1).contains(ts), "timestamp {ts} outside [{t0}, {t1}]");
+    }
+    let from_gcs: Vec<u8> = records.iter().filter(|(_, h, _)| h.system_id == 255).map(|(_, h, _)| h.sequence).collect();
+    assert_eq!(from_gcs, [0, 1, 2]);
+    assert!(records.windows(2).all(|w| w[0].0 <= w[1].0), "timestamps in order");
+
+    let csv = std::fs::read_to_string(tmp.path().join("flight.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(lines.next(), Some(supertwist::report::csv::HEADER));
+    let rows: Vec<&str> = lines.collect();
+    assert_eq!(rows.len() as u64, s.ticks);
+    assert!(rows.first().is_some_and(|r| r.starts_with("0.0,")), "{:?}", rows.first());
+}
+
+/// The link layer alone: a udpin link answers every peer heard from; a udpout link sends to its target unasked.
+#[tokio::test]
+async fn links_send_to_every_peer() {
+    let listen = BoundLink::bind(LinkSpec::parse("udpin:127.0.0.1:0").unwrap()).unwrap();
+    let addr = listen.local_addr();
+    let (a, b, c) = (client().await, client().await, client().await);
+    let out_link = BoundLink::bind(LinkSpec::parse(&format!("udpout:{}", c.local_addr().unwrap())).unwrap()).unwrap();
+    let counters = listen.counters();
+    let (in_tx, mut in_rx) = mpsc::channel(16);
+    let (out_tx, out_rx) = mpsc::channel(16);
+    let (out2_tx, out2_rx) = mpsc::channel(16);
+    let serve = tokio::spawn(link::serve(listen, 0, SYSTEM_ID, in_tx.clone(), out_rx, None));
+    let serve2 = tokio::spawn(link::serve(out_link, 1, SYSTEM_ID, in_tx, out2_rx, None));
+
+    a.send_to(&frame(&gcs_heartbeat(), 0), addr).await.unwrap();
+    b.send_to(&frame(&gcs_heartbeat(), 0), addr).await.unwrap();
+    for _ in 0..2 {
+        let m = timeout(PATIENCE, in_rx.recv()).await.unwrap().unwrap();
+        assert_eq!(m.link, 0);
+        assert_eq!(m.header.system_id, 255);
+    }
+    let text =
+        MavMessage::STATUSTEXT(STATUSTEXT_DATA { severity: MavSeverity::MAV_SEVERITY_INFO, text: "hello".into() });
+    out_tx.send(text.clone()).await.unwrap();
+    out_tx.send(text.clone()).await.unwrap();
+    out2_tx.send(text).await.unwrap();
+    let mut buf = vec![0u8; 2048];
+    for (name, sock, expect) in [("a", &a, 2), ("b", &b, 2), ("c", &c, 1)] {
+        let mut seqs = Vec::new();
+        while seqs.len() < expect {
+            let (n, from) = timeout(PATIENCE, sock.recv_from(&mut buf)).await.expect(name).unwrap();
+            let msgs = decode(&buf[..n]);
+            assert_eq!(msgs.len(), 1);
+            let (h, m) = &msgs[0];
+            assert_eq!((h.system_id, h.component_id), (1, 1));
+            assert!(matches!(m, MavMessage::STATUSTEXT(_)));
+            if name != "c" {
+                assert_eq!(from, addr);
+            }
+            seqs.push(h.sequence);
+        }
+        if expect == 2 {
+            assert_eq!(seqs[1], seqs[0].wrapping_add(1), "sequence per link");
+        }
+    }
+    drop((out_tx, out2_tx));
+    let stats = timeout(PATIENCE, serve).await.unwrap().unwrap().unwrap();
+    assert_eq!(stats.messages_out, 2);
+    assert_eq!(stats.datagrams_out, 4);
+    assert_eq!(stats.peers, 2);
+    assert_eq!(counters.snapshot(), stats);
+    timeout(PATIENCE, serve2).await.unwrap().unwrap().unwrap();
+}
+
+/// The real command: prints how to connect, runs until SIGTERM, exits 0 and leaves its records flushed.
+#[cfg(unix)]
+#[test]
+fn sigterm_stops_the_command_cleanly() {
+    use std::io::{BufRead, BufReader};
+    let tmp = tempfile::tempdir().unwrap();
+    let mut child = Command::new(BIN)
+        .current_dir(manifest_dir())
+        .args(["sitl", "--speed", "20", "--mavlink", "udpin:127.0.0.1:0", "--log-dir"])
+        .arg(tmp.path())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut stdout = BufReader::new(child.stdout.take().unwrap());
+    let mut text = String::new();
+    while !text.contains("MAVSDK") {
+        assert!(stdout.read_line(&mut text).unwrap() > 0, "stdout ended: {text}");
+    }
+    assert!(text.contains("system 1"), "{text}");
+    assert!(text.contains("mavutil.mavlink_connection('udpout:127.0.0.1:"), "{text}");
+    let status = Command::new("kill").args(["-TERM", &child.id().to_string()]).status().unwrap();
+    assert!(status.success());
+    let deadline = std::time::Instant::now() + PATIENCE;
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        assert!(std::time::Instant::now() < deadline, "the daemon did not stop on SIGTERM");
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    assert_eq!(status.code(), Some(0));
+    let csv = std::fs::read_to_string(tmp.path().join("flight.csv")).unwrap();
+    assert!(csv.lines().count() > 1);
+    link::read_tlog(&std::fs::read(tmp.path().join("mavlink.tlog")).unwrap()).unwrap();
+    assert!(Path::new(&tmp.path().join("mavlink.tlog")).exists());
+}
+
+/// A scripted ground station: heartbeats at 10 Hz and, while set, a setpoint stream at 200 Hz (wall time).
+struct Gcs {
+    sock: UdpSocket,
+    to: SocketAddr,
+    seq: u8,
+    setpoint: Option<MavMessage>,
+    next_beat: Instant,
+    next_setpoint: Instant,
+    buf: Vec<u8>,
+}
+
+impl Gcs {
+    async fn new(to: SocketAddr) -> Gcs {
+        let now = Instant::now();
+        Gcs {
+            sock: client().await,
+            to,
+            seq: 0,
+            setpoint: None,
+            next_beat: now,
+            next_setpoint: now,
+            buf: vec![0; 65_536],
+        }
+    }
+
+    async fn send(&mut self, msg: &MavMessage) {
+        self.sock.send_to(&frame(msg, self.seq), self.to).await.unwrap();
+        self.seq = self.seq.wrapping_add(1);
+    }
+
+    /// Receives (keeping the heartbeat and setpoint streams going) until `pick` accepts a message from our system.
+    async fn until<T>(&mut self, what: &str, mut pick: impl FnMut(&MavMessage) -> Option<T>) -> T {
+        let deadline = Instant::now() + PATIENCE;
+        loop {
+            let now = Instant::now();
+            assert!(now < deadline, "timed out waiting for {what}");
+            if now >= self.next_beat {
+                self.send(&gcs_heartbeat()).await;
+                self.next_beat = now + Duration::from_millis(100);
+            }
+            if now >= self.next_setpoint
+                && let Some(sp) = self.setpoint.clone()
+            {
+                self.send(&sp).await;
+                self.next_setpoint = now + Duration::from_millis(5);
+            }
+            let wake = if self.setpoint.is_some() { self.next_beat.min(self.next_setpoint) } else { self.next_beat };
+            if let Ok(Ok((n, _))) =
+                timeout(wake.saturating_duration_since(Instant::now()), self.sock.recv_from(&mut self.buf)).await
+            {
+                for (h, m) in decode(&self.buf[..n]) {
+                    if h.system_id == u32::from(SYSTEM_ID)
+                        && let Some(t) = pick(&m)
+                    {
+                        return t;
+                    }
+                }
+            }
+        }
+    }
+
+    /// Sends a COMMAND_LONG and returns the result of its COMMAND_ACK.
+    async fn command(&mut self, command: MavCmd, p: [f32; 7]) -> MavResult {
+        self.send(&command_long(command, p)).await;
+        self.until(&format!("the ACK of {command:?}"), |m| match m {
+            MavMessage::COMMAND_ACK(a) if a.command == command => Some(a.result),
+            _ => None,
+        })
+        .await
+    }
+}
+
+fn command_long(command: MavCmd, p: [f32; 7]) -> MavMessage {
+    MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+        param1: p[0],
+        param2: p[1],
+        param3: p[2],
+        param4: p[3],
+        param5: p[4],
+        param6: p[5],
+        param7: p[6],
+        command,
+        target_system: SYSTEM_ID,
+        target_component: 1,
+        confirmation: 0,
+    })
+}
+
+/// A LOCAL_NED position setpoint (velocity, acceleration, yaw and yaw rate masked out, as pymavlink sends it).
+fn position_setpoint(north: f32, east: f32, down: f32) -> MavMessage {
+    MavMessage::SET_POSITION_TARGET_LOCAL_NED(SET_POSITION_TARGET_LOCAL_NED_DATA {
+        time_boot_ms: 0,
+        x: north,
+        y: east,
+        z: down,
+        vx: 0.0,
+        vy: 0.0,
+        vz: 0.0,
+        afx: 0.0,
+        afy: 0.0,
+        afz: 0.0,
+        yaw: 0.0,
+        yaw_rate: 0.0,
+        type_mask: PositionTargetTypemask::from_bits_retain(0b1101_1111_1000),
+        target_system: SYSTEM_ID,
+        target_component: 1,
+        coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
+    })
+}
+
+/// PX4's custom_mode of a main mode and sub mode.
+const fn px4_mode(main: u32, sub: u32) -> u32 {
+    (main << 16) | (sub << 24)
+}
+
+/// Arm, take off, OFFBOARD 5 m north, hold when the setpoints stop, land, auto-disarm: over UDP at 20x.
+#[tokio::test]
+async fn flies_offboard_over_udp_and_lands() {
+    let d = Daemon::start(Speed::Factor(20.0), None);
+    let mut gcs = Gcs::new(d.addr).await;
+    gcs.until("a heartbeat", |m| matches!(m, MavMessage::HEARTBEAT(_)).then_some(())).await;
+
+    assert_eq!(
+        gcs.command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, [1.0, 0., 0., 0., 0., 0., 0.]).await,
+        MavResult::MAV_RESULT_ACCEPTED
+    );
+    let takeoff = [0., 0., 0., f32::NAN, f32::NAN, f32::NAN, 488.0 + 2.5];
+    assert_eq!(gcs.command(MavCmd::MAV_CMD_NAV_TAKEOFF, takeoff).await, MavResult::MAV_RESULT_ACCEPTED);
+    gcs.until("2.3 m up", |m| match m {
+        MavMessage::LOCAL_POSITION_NED(p) if p.z < -2.3 => Some(()),
+        _ => None,
+    })
+    .await;
+
+    // OFFBOARD needs the setpoint stream first, as PX4's does.
+    gcs.setpoint = Some(position_setpoint(5.0, 0.0, -2.5));
+    let offboard = [f32::from(1u8), 6.0, 0., 0., 0., 0., 0.];
+    let deadline = Instant::now() + PATIENCE;
+    while gcs.command(MavCmd::MAV_CMD_DO_SET_MODE, offboard).await != MavResult::MAV_RESULT_ACCEPTED {
+        assert!(Instant::now() < deadline, "OFFBOARD never accepted");
+        gcs.until("a heartbeat", |m| matches!(m, MavMessage::HEARTBEAT(_)).then_some(())).await;
+    }
+    gcs.until("OFFBOARD in the heartbeat", |m| match m {
+        MavMessage::HEARTBEAT(h) if h.custom_mode == px4_mode(6, 0) => Some(()),
+        _ => None,
+    })
+    .await;
+    let p = gcs
+        .until("5 m north", |m| match m {
+            MavMessage::LOCAL_POSITION_NED(p) if (p.x - 5.0).abs() < 0.2 && p.y.abs() < 0.2 => Some(p.clone()),
+            _ => None,
+        })
+        .await;
+    assert!((p.z + 2.5).abs() < 0.3, "{p:?}");
+
+    // Setpoints stop: hold (AUTO.LOITER) after COM_OF_LOSS_T.
+    gcs.setpoint = None;
+    gcs.until("the setpoint-loss hold", |m| match m {
+        MavMessage::HEARTBEAT(h) if h.custom_mode == px4_mode(4, 3) => Some(()),
+        _ => None,
+    })
+    .await;
+
+    assert_eq!(gcs.command(MavCmd::MAV_CMD_NAV_LAND, [0.; 7]).await, MavResult::MAV_RESULT_ACCEPTED);
+    gcs.until("landed", |m| match m {
+        MavMessage::EXTENDED_SYS_STATE(s) if s.landed_state == MavLandedState::MAV_LANDED_STATE_ON_GROUND => Some(()),
+        _ => None,
+    })
+    .await;
+    gcs.until("auto-disarm", |m| match m {
+        MavMessage::HEARTBEAT(h) if !h.base_mode.contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED) => Some(()),
+        _ => None,
+    })
+    .await;
+    let s = d.stop().await;
+    assert_eq!(s.protocol.setpoints_refused, 0);
+    assert_eq!(s.links[0].1.dropped(), 0);
+}
+
+/// A COMMAND_LONG frame whose command id the dialect's enum does not know, with a valid checksum.
+fn unknown_command_frame(command: u16) -> Vec<u8> {
+    let mut payload = vec![0u8; 33];
+    payload[28..30].copy_from_slice(&command.to_le_bytes());
+    payload[30] = SYSTEM_ID;
+    payload[31] = 1;
+    let mut f = vec![0xfd, payload.len() as u8, 0, 0, 0, 255, 190, 76, 0, 0];
+    f.extend(&payload);
+    let crc = mavlink::calculate_crc(&f[1..], MavMessage::extra_crc(76));
+    f.extend(crc.to_le_bytes());
+    f
+}
+
+/// Unknown commands (known to the enum or not) get UNSUPPORTED; a parameter reads back.
+#[tokio::test]
+async fn unknown_commands_are_unsupported_and_parameters_read() {
+    let d = Daemon::start(Speed::Factor(20.0), None);
+    let mut gcs = Gcs::new(d.addr).await;
+    gcs.until("a heartbeat", |m| matches!(m, MavMessage::HEARTBEAT(_)).then_some(())).await;
+    let r = gcs.command(MavCmd::MAV_CMD_DO_FLIGHTTERMINATION, [0.; 7]).await;
+    assert!(matches!(r, MavResult::MAV_RESULT_UNSUPPORTED | MavResult::MAV_RESULT_DENIED), "{r:?}");
+
+    // The ACK of a command the enum does not know cannot be decoded by the crate either: read its bytes.
+    gcs.sock.send_to(&unknown_command_frame(54_321), d.addr).await.unwrap();
+    let deadline = Instant::now() + PATIENCE;
+    let mut buf = vec![0u8; 65_536];
+    'wait: loop {
+        assert!(Instant::now() < deadline, "no ACK for the unknown command");
+        let (n, _) = timeout(PATIENCE, gcs.sock.recv_from(&mut buf)).await.unwrap().unwrap();
+        let mut i = 0;
+        while i + 12 <= n {
+            let len = usize::from(buf[i + 1]);
+            if buf[i] == 0xfd && buf[i + 7] == 77 && buf[i + 8] == 0 && buf[i + 9] == 0 {
+                assert_eq!(&buf[i + 10..i + 10 + len.min(3)], &[0x31, 0xd4, 3][..len.min(3)]);
+                break 'wait;
+            }
+            i += 12 + len;
+        }
+    }
+
+    gcs.send(&MavMessage::PARAM_REQUEST_READ(PARAM_REQUEST_READ_DATA {
+        param_index: -1,
+        target_system: SYSTEM_ID,
+        target_component: 1,
+        param_id: "MIS_TAKEOFF_ALT".into(),
+    }))
+    .await;
+    let v = gcs
+        .until("PARAM_VALUE", |m| match m {
+            MavMessage::PARAM_VALUE(p) if p.param_id.to_str().is_ok_and(|s| s == "MIS_TAKEOFF_ALT") => {
+                Some(p.param_value)
+            }
+            _ => None,
+        })
+        .await;
+    assert_eq!(v, 2.5);
+    let s = d.stop().await;
+    assert_eq!(s.links[0].1.undecodable, 1);
+}
