@@ -34,8 +34,11 @@ use tokio::sync::{mpsc, oneshot};
 
 use crate::autopilot::{Vehicle, VehicleConfig};
 use crate::link::{self, BoundLink, Inbound, LinkStats, Tlog};
+use crate::mission::Mission;
 use crate::protocol::{self, GeoHome, LinkId, Protocol};
 use crate::report::csv::CsvWriter;
+use crate::report::metrics::MetricsAccumulator;
+use crate::report::mission::{MissionAccumulator, MissionMetrics};
 use crate::sim::Record;
 
 /// Messages queued from the links to the simulation thread before new ones are dropped.
@@ -91,6 +94,13 @@ pub struct DaemonConfig {
     pub home: GeoHome,
     /// Where to write `flight.csv` and `mavlink.tlog` (none: no records).
     pub log_dir: Option<PathBuf>,
+    /// A mission to load before the first tick (`--mission`).
+    pub mission: Option<Mission>,
+    /// Arm and start the loaded mission at once (`--auto-start`).
+    pub auto_start: bool,
+    /// Stop once the vehicle has flown and is disarmed on the ground again (`--exit-on-land`), writing the
+    /// mission's metrics.
+    pub exit_on_land: bool,
 }
 
 /// Why the daemon could not run or did not end cleanly.
@@ -139,6 +149,8 @@ pub struct Summary {
     pub outbound_dropped: Vec<u64>,
     /// What the protocol refused.
     pub protocol: protocol::Counters,
+    /// With `--exit-on-land`: the mission's metrics (also written to `metrics.json` in the log directory).
+    pub mission: Option<MissionMetrics>,
 }
 
 /// What the simulation thread hands back when it stops.
@@ -151,6 +163,7 @@ struct SimReport {
     outbound_dropped: Vec<u64>,
     protocol: protocol::Counters,
     csv: Option<io::Result<()>>,
+    mission: Option<MissionMetrics>,
 }
 
 type Csv = CsvWriter<BufWriter<fs::File>>;
@@ -251,6 +264,13 @@ pub async fn run(
         return Err(DaemonError::Io { path: dir.join("mavlink.tlog"), source });
     }
 
+    if let (Some(m), Some(dir)) = (&report.mission, &config.log_dir) {
+        let path = dir.join("metrics.json");
+        let tmp = dir.join(".metrics.json.partial");
+        let mut text = serde_json::to_string_pretty(m).expect("metrics serialise");
+        text.push('\n');
+        fs::write(&tmp, text).and_then(|()| fs::rename(&tmp, &path)).map_err(io_err(&path))?;
+    }
     let summary = Summary {
         ticks: report.ticks,
         sim_time_s: report.sim_time_s,
@@ -260,6 +280,7 @@ pub async fn run(
         links,
         outbound_dropped: report.outbound_dropped,
         protocol: report.protocol,
+        mission: report.mission,
     };
     log_summary(&summary);
     Ok(summary)
@@ -315,7 +336,25 @@ fn sim_loop(
     mut csv: Option<Csv>,
 ) -> SimReport {
     let mut vehicle = Vehicle::new(config.vehicle.clone());
+    vehicle.set_geo_origin(config.home);
     let mut protocol = Protocol::new(config.system_id, outbound.len(), config.home);
+    if let Some(m) = &config.mission {
+        match vehicle.set_mission(m.clone()) {
+            Ok(()) => tracing::info!("mission loaded: {} items", m.len()),
+            Err(e) => tracing::error!("mission refused: {e}"),
+        }
+    }
+    if config.auto_start {
+        let started = vehicle.start_mission(None).and_then(|()| vehicle.arm(false));
+        match started {
+            Ok(()) => tracing::info!("mission started"),
+            Err(e) => tracing::error!("mission not started: {e}"),
+        }
+    }
+    // With --exit-on-land: the mission's metrics, and the flight's against its reference.
+    let mut verdict = config.exit_on_land.then(|| {
+        (MissionAccumulator::for_vehicle(&vehicle), MetricsAccumulator::new(0.0, vehicle.control_dt()), false)
+    });
     let dt = vehicle.control_dt();
     let period_ns = match config.speed {
         Speed::Factor(s) => Some(dt / s * 1e9),
@@ -349,22 +388,36 @@ fn sim_loop(
                 }
             }
         }
+        // The mission protocol's timeouts run on the wall clock: at `--speed max` simulated time outruns any
+        // ground station.
+        let wall_us = start.elapsed().as_micros() as u64;
         while let Ok(m) = inbound.try_recv() {
-            protocol.handle(&mut vehicle, m.link, &m.header, &m.message, &mut out);
+            protocol.handle(&mut vehicle, m.link, &m.header, &m.message, wall_us, &mut out);
         }
-        let before = csv.is_some().then(|| vehicle.telemetry());
+        let before = (csv.is_some() || verdict.is_some()).then(|| vehicle.telemetry());
         vehicle.step();
-        if let (Some(w), Some(b)) = (csv.as_mut(), before)
-            && csv_error.is_none()
-        {
+        if let Some(b) = before {
             let after = vehicle.telemetry();
             let rec = Record { t: b.t, state: b.state, reference: after.reference, output: after.output };
-            if let Err(e) = w.write(&rec) {
+            if let Some(w) = csv.as_mut()
+                && csv_error.is_none()
+                && let Err(e) = w.write(&rec)
+            {
                 tracing::error!("flight.csv: {e}; no more rows are written");
                 csv_error = Some(e);
             }
+            if let Some((mission, flight, flew)) = verdict.as_mut() {
+                flight.push(&rec);
+                mission.push(&after, vehicle.mission_finished());
+                *flew |= after.landed == crate::autopilot::LandedState::InAir;
+                let down = *flew && !after.armed && after.landed == crate::autopilot::LandedState::OnGround;
+                if mission.ended() || down {
+                    tracing::info!("landed and disarmed at t = {:.3} s: stopping (--exit-on-land)", after.t);
+                    stop.store(true, Ordering::Relaxed);
+                }
+            }
         }
-        protocol.tick(&mut vehicle, &mut out);
+        protocol.tick(&mut vehicle, wall_us, &mut out);
         for (link, msg) in out.drain(..) {
             match outbound.get(link) {
                 Some(tx) => {
@@ -378,6 +431,18 @@ fn sim_loop(
         k += 1;
     }
     let wall_s = start.elapsed().as_secs_f64();
+    let mission = verdict.map(|(mission, flight, _)| {
+        let substeps = u64::from(config.vehicle.rates.substeps());
+        let f = flight.finish(
+            config.vehicle.controller.name(),
+            &config.vehicle.airframe.airframe.name,
+            "sitl",
+            vehicle.ticks() * substeps,
+            None,
+            wall_s,
+        );
+        mission.finish(f, vehicle.mission_reached())
+    });
     let csv = csv.map(|w| match csv_error {
         Some(e) => Err(e),
         None => w.finish().map(|_| ()),
@@ -391,6 +456,7 @@ fn sim_loop(
         outbound_dropped: dropped,
         protocol: protocol.counters(),
         csv,
+        mission,
     }
 }
 

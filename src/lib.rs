@@ -11,12 +11,13 @@
 //!   helix. No feedback.
 //! - [`autopilot`]: arming, flight modes, take-off / hold / land / return, OFFBOARD setpoints and their failsafe,
 //!   the parameter store, around one simulated vehicle. Pure: it advances only when stepped.
+//! - [`mission`]: mission items, their validation, and the `.plan` / `.waypoints` files.
 //! - [`config`]: airframe and scenario files (TOML), validated once, with errors that name the file and the key.
 //! - [`sim`]: one vehicle stepping: plant + controller + reference at fixed rates, divergence detection, the flight
 //!   record. Pure and deterministic; no files, no clock.
 //! - [`report`]: the flight CSV, metrics JSON, comparison tables and PNG figures.
-//! - [`run`]: the headless shell: load a scenario, fly, write the results (with [`daemon`], the only
-//!   modules that write files).
+//! - [`run`]: the headless shell: load a scenario or a mission, fly, write the results (with [`daemon`] and
+//!   [`mission::save`], the only code that writes files).
 //! - [`link`]: the MAVLink shell: tokio UDP endpoints with a peer table, frame decoding and encoding with garbage
 //!   counted, the `.tlog` recording.
 //! - [`daemon`]: the `sitl` shell: the simulation thread paced against wall-clock deadlines × speed, channels to the
@@ -27,6 +28,7 @@ pub mod config;
 pub mod control;
 pub mod daemon;
 pub mod link;
+pub mod mission;
 pub mod model;
 pub mod protocol;
 pub mod reference;

@@ -28,14 +28,14 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Fly one controller on a scenario headless: writes flight.csv, metrics.json and figures.
+    /// Fly one controller on a scenario, or a mission file, headless: writes flight.csv, metrics.json and figures.
     Fly {
-        /// Scenario file (mission/*.toml).
+        /// Scenario file (mission/*.toml), or a mission: QGroundControl .plan or QGC WPL 110 .waypoints.
         scenario: PathBuf,
-        /// Controller: st-smc, smc, it2-fuzzy or pid (default: the scenario's first).
+        /// Controller: st-smc, smc, it2-fuzzy or pid (default: the scenario's first; st-smc for a mission).
         #[arg(long)]
         controller: Option<ControllerKind>,
-        /// Airframe file to fly instead of the scenario's (sitl/*.toml).
+        /// Airframe file to fly instead of the scenario's (sitl/*.toml; a mission's default: sitl/x500.toml).
         #[arg(long)]
         airframe: Option<PathBuf>,
         /// Output directory (default: out/<scenario>-<controller>).
@@ -80,12 +80,23 @@ enum Command {
         /// udpout:HOST:PORT (send there).
         #[arg(long = "mavlink", value_name = "URL")]
         mavlink: Vec<LinkSpec>,
-        /// Home: latitude (deg), longitude (deg), altitude above mean sea level (m).
-        #[arg(long, default_value = "47.397742,8.545594,488", value_parser = parse_home)]
-        home: GeoHome,
-        /// Write flight.csv and mavlink.tlog here.
+        /// Home, the local origin: latitude (deg), longitude (deg), altitude above mean sea level (m) [default: a
+        /// --mission file's planned home, else PX4 SITL's 47.397742,8.545594,488].
+        #[arg(long, value_parser = parse_home)]
+        home: Option<GeoHome>,
+        /// Write flight.csv and mavlink.tlog here (and metrics.json with --exit-on-land).
         #[arg(long)]
         log_dir: Option<PathBuf>,
+        /// Preload a mission: QGroundControl .plan or QGC WPL 110 .waypoints.
+        #[arg(long, value_name = "FILE")]
+        mission: Option<PathBuf>,
+        /// Arm and start the preloaded mission at once, with no client.
+        #[arg(long, requires = "mission")]
+        auto_start: bool,
+        /// Exit once the vehicle has flown and is disarmed on the ground again: status 0 if the mission completed,
+        /// 4 if not; metrics.json in --log-dir.
+        #[arg(long)]
+        exit_on_land: bool,
     },
 }
 
@@ -111,11 +122,35 @@ fn main() -> ExitCode {
         .init();
     let cli = Cli::parse();
     match cli.command {
-        Command::Sitl { airframe, controller, speed, instance, mavlink, home, log_dir } => {
+        Command::Sitl {
+            airframe,
+            controller,
+            speed,
+            instance,
+            mavlink,
+            home,
+            log_dir,
+            mission,
+            auto_start,
+            exit_on_land,
+        } => {
             let airframe = match load_airframe(&airframe) {
                 Ok(a) => a,
                 Err(e) => return config_error(&e),
             };
+            let mission = match mission.as_deref().map(supertwist::mission::load).transpose() {
+                Ok(m) => m,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return ExitCode::from(EXIT_CONFIG);
+                }
+            };
+            let planned_home = mission.as_ref().and_then(|m| m.home).map(|h| GeoHome {
+                lat_deg: h.lat_deg,
+                lon_deg: h.lon_deg,
+                alt_m: h.alt_m,
+            });
+            let home = home.or(planned_home).unwrap_or_default();
             let specs = if mavlink.is_empty() { LinkSpec::defaults(instance) } else { mavlink };
             let links = match BoundLink::bind_all(specs) {
                 Ok(l) => l,
@@ -131,8 +166,14 @@ fn main() -> ExitCode {
                 speed,
                 home,
                 log_dir,
+                mission: mission.map(|m| m.mission),
+                auto_start,
+                exit_on_land,
             };
             sitl(config, links)
+        }
+        Command::Fly { scenario, controller, airframe, out, no_figures } if is_mission_file(&scenario) => {
+            fly_mission(&scenario, controller, airframe, out, no_figures)
         }
         Command::Fly { scenario, controller, airframe, out, no_figures } => {
             let sc = match load_scenario(&scenario, airframe.as_deref()) {
@@ -182,6 +223,57 @@ fn main() -> ExitCode {
     }
 }
 
+/// Exit status of a mission flight that did not complete.
+const EXIT_INCOMPLETE: u8 = 4;
+
+fn is_mission_file(path: &std::path::Path) -> bool {
+    path.extension().is_some_and(|e| e == "plan" || e == "waypoints")
+}
+
+fn fly_mission(
+    path: &std::path::Path,
+    controller: Option<ControllerKind>,
+    airframe: Option<PathBuf>,
+    out: Option<PathBuf>,
+    no_figures: bool,
+) -> ExitCode {
+    let file = match supertwist::mission::load(path) {
+        Ok(f) => f,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(EXIT_CONFIG);
+        }
+    };
+    let airframe = match load_airframe(&airframe.unwrap_or_else(|| PathBuf::from("sitl/x500.toml"))) {
+        Ok(a) => a,
+        Err(e) => return config_error(&e),
+    };
+    let kind = controller.unwrap_or(ControllerKind::StSmc);
+    let name = path.file_stem().map_or("mission".to_string(), |s| s.to_string_lossy().into_owned());
+    let dir = out.unwrap_or_else(|| PathBuf::from(format!("out/{name}-{}", kind.name())));
+    let opts = FlyOptions { csv: true, figures: !no_figures, progress: true };
+    match run::fly_mission(&name, &file, &airframe, kind, &dir, &opts) {
+        Ok(r) => {
+            println!("{}", run::mission_summary(&r.metrics, &r.dir));
+            if r.metrics.flight.diverged {
+                ExitCode::from(EXIT_DIVERGED)
+            } else if !r.metrics.completed {
+                ExitCode::from(EXIT_INCOMPLETE)
+            } else {
+                ExitCode::SUCCESS
+            }
+        }
+        Err(e @ run::RunError::Mission { .. }) => {
+            eprintln!("error: {e}");
+            ExitCode::from(EXIT_CONFIG)
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
 /// Runs the daemon on a current-thread runtime (the links need little; the simulation has its own thread) until
 /// SIGINT or SIGTERM.
 fn sitl(config: DaemonConfig, links: Vec<BoundLink>) -> ExitCode {
@@ -201,7 +293,21 @@ fn sitl(config: DaemonConfig, links: Vec<BoundLink>) -> ExitCode {
         daemon::run(config, links, shutdown).await.map_err(|e| e.to_string())
     });
     match result {
-        Ok(_) => ExitCode::SUCCESS,
+        Ok(summary) => match summary.mission {
+            Some(m) => {
+                println!(
+                    "mission: {} of {} items reached{}, mission time {}, path error RMS {:.3} m, max {:.3} m",
+                    m.items_reached.len(),
+                    m.items_total,
+                    if m.completed { ", completed" } else { ", NOT completed" },
+                    m.mission_time_s.map_or("-".to_string(), |t| format!("{t:.1} s")),
+                    m.path_rms_error_m,
+                    m.path_max_error_m
+                );
+                if m.completed { ExitCode::SUCCESS } else { ExitCode::from(EXIT_INCOMPLETE) }
+            }
+            None => ExitCode::SUCCESS,
+        },
         Err(e) => {
             eprintln!("error: {e}");
             ExitCode::FAILURE

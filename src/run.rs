@@ -10,11 +10,15 @@ use std::time::Instant;
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 
-use crate::config::Scenario;
+use crate::autopilot::{Vehicle, VehicleConfig};
+use crate::config::{AirframeFile, Scenario};
 use crate::control::ControllerKind;
+use crate::mission::{MissionError, MissionFile};
 use crate::model::Plant;
+use crate::protocol::GeoHome;
 use crate::report::csv::CsvWriter;
 use crate::report::metrics::{Metrics, MetricsAccumulator};
+use crate::report::mission::{MissionAccumulator, MissionMetrics};
 use crate::report::plot::{self, Series};
 use crate::report::table::comparison_markdown;
 use crate::sim::{Flight, Record};
@@ -33,6 +37,17 @@ pub enum RunError {
     /// A figure could not be drawn.
     #[error("{0}")]
     Plot(#[from] plot::PlotError),
+    /// A mission that the vehicle cannot fly.
+    #[error("{name}: {source}")]
+    Mission {
+        /// The mission's name (its file).
+        name: String,
+        /// What is wrong.
+        source: MissionError,
+    },
+    /// The vehicle refused to start.
+    #[error("{0}")]
+    Refused(String),
 }
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> RunError + '_ {
@@ -207,6 +222,133 @@ pub fn summary(m: &Metrics, dir: &Path) -> String {
         m.plant_steps,
         m.wall_time_s,
         m.steps_per_second / 1e6,
+        dir.display()
+    )
+}
+
+/// The longest a mission flight may take before it counts as not completed (s, simulated).
+pub const MISSION_TIME_LIMIT_S: f64 = 3600.0;
+
+/// Control and physics rates of mission flights (Hz), the daemon's.
+pub const MISSION_RATES: crate::sim::Rates = crate::sim::Rates { physics_hz: 1000, control_hz: 1000 };
+
+/// A position farther than this from home is a divergence in a mission flight (m).
+const MISSION_BOUND_M: f64 = 5000.0;
+
+/// What flying a mission produced.
+#[derive(Debug, Clone)]
+pub struct MissionFlightResult {
+    /// The metrics (also in `metrics.json`).
+    pub metrics: MissionMetrics,
+    /// Every control tick, for figures.
+    pub records: Vec<Record>,
+    /// The directory written.
+    pub dir: PathBuf,
+}
+
+/// A vehicle ready to fly `file`: the local origin at the file's planned home (else PX4 SITL's default), the
+/// mission loaded. Shared by `fly` and by `sitl --mission`.
+pub fn vehicle_for_mission(
+    file: &MissionFile,
+    airframe: &AirframeFile,
+    kind: ControllerKind,
+    default_home: GeoHome,
+) -> Result<Vehicle, MissionError> {
+    let mut vehicle =
+        Vehicle::new(VehicleConfig { airframe: airframe.clone(), controller: kind, rates: MISSION_RATES });
+    let home = file.home.map_or(default_home, |h| GeoHome { lat_deg: h.lat_deg, lon_deg: h.lon_deg, alt_m: h.alt_m });
+    vehicle.set_geo_origin(home);
+    vehicle.set_mission(file.mission.clone())?;
+    Ok(vehicle)
+}
+
+/// Flies the mission of `file` headless with `kind` on `airframe`: arms on the ground at home, starts
+/// AUTO.MISSION, and flies until the mission has ended (landed and disarmed, or its last item done), the flight
+/// diverges, or [`MISSION_TIME_LIMIT_S`] pass. Writes `flight.csv`, `metrics.json` and figures into `dir`.
+pub fn fly_mission(
+    name: &str,
+    file: &MissionFile,
+    airframe: &AirframeFile,
+    kind: ControllerKind,
+    dir: &Path,
+    opts: &FlyOptions,
+) -> Result<MissionFlightResult, RunError> {
+    fs::create_dir_all(dir).map_err(io(dir))?;
+    let mut vehicle = vehicle_for_mission(file, airframe, kind, GeoHome::default())
+        .map_err(|e| RunError::Mission { name: name.to_string(), source: e })?;
+    vehicle.start_mission(None).map_err(|e| RunError::Refused(e.to_string()))?;
+    vehicle.arm(false).map_err(|e| RunError::Refused(e.to_string()))?;
+    let mut mission_acc = MissionAccumulator::for_vehicle(&vehicle);
+
+    let csv_path = dir.join("flight.csv");
+    let csv_tmp = dir.join(".flight.csv.partial");
+    let mut csv = if opts.csv {
+        let f = File::create(&csv_tmp).map_err(io(&csv_tmp))?;
+        Some(CsvWriter::new(BufWriter::with_capacity(1 << 20, f)).map_err(io(&csv_tmp))?)
+    } else {
+        None
+    };
+    let dt = vehicle.control_dt();
+    let mut acc = MetricsAccumulator::new(MISSION_TIME_LIMIT_S, dt);
+    let mut records = Vec::new();
+    let mut divergence = None;
+    let start = Instant::now();
+    let max_ticks = (MISSION_TIME_LIMIT_S / dt).round() as u64;
+    for _ in 0..max_ticks {
+        let before = vehicle.telemetry();
+        vehicle.step();
+        vehicle.take_events();
+        let after = vehicle.telemetry();
+        let rec = Record { t: before.t, state: before.state, reference: after.reference, output: after.output };
+        acc.push(&rec);
+        if let Some(w) = csv.as_mut()
+            && let Err(e) = w.write(&rec)
+        {
+            let _ = fs::remove_file(&csv_tmp);
+            return Err(RunError::Io { path: csv_tmp, source: e });
+        }
+        records.push(rec);
+        mission_acc.push(&after, vehicle.mission_finished());
+        divergence = crate::sim::divergence(&after.state, MISSION_BOUND_M);
+        if divergence.is_some() || mission_acc.ended() {
+            break;
+        }
+    }
+    let wall = start.elapsed().as_secs_f64();
+    if let Some(w) = csv {
+        if let Err(e) = w.finish() {
+            let _ = fs::remove_file(&csv_tmp);
+            return Err(RunError::Io { path: csv_tmp, source: e });
+        }
+        fs::rename(&csv_tmp, &csv_path).map_err(io(&csv_path))?;
+    }
+    let substeps = u64::from(MISSION_RATES.substeps());
+    let flight =
+        acc.finish(kind.name(), &airframe.airframe.name, name, records.len() as u64 * substeps, divergence, wall);
+    let metrics = mission_acc.finish(flight, vehicle.mission_reached());
+    write_json(&dir.join("metrics.json"), &metrics)?;
+    if opts.figures {
+        let title = format!("mission {name} on {}: {}", airframe.airframe.name, kind.name());
+        plot::figures(dir, &title, &[Series { label: kind.name(), records: &records }])?;
+    }
+    Ok(MissionFlightResult { metrics, records, dir: dir.to_path_buf() })
+}
+
+/// A one-line summary of a mission flight for the terminal.
+pub fn mission_summary(m: &MissionMetrics, dir: &Path) -> String {
+    let time = m.mission_time_s.map_or("did not end".to_string(), |t| format!("{t:.1} s"));
+    format!(
+        "{} on mission {} ({}): {} of {} items reached{}, mission time {time}, path error RMS {:.3} m max {:.3} m, \
+         reference error RMS {:.4} m -> {}",
+        m.flight.controller,
+        m.flight.scenario,
+        m.flight.airframe,
+        m.items_reached.len(),
+        m.items_total,
+        if m.completed { ", completed" } else { ", NOT completed" },
+        m.path_rms_error_m,
+        m.path_max_error_m,
+        m.flight.rms_position_error_m,
         dir.display()
     )
 }

@@ -51,6 +51,9 @@ fn config(speed: Speed, log_dir: Option<PathBuf>) -> DaemonConfig {
         speed,
         home: GeoHome::default(),
         log_dir,
+        mission: None,
+        auto_start: false,
+        exit_on_land: false,
     }
 }
 

@@ -8,7 +8,10 @@ mod params;
 mod vehicle;
 
 pub use params::{ParamError, ParamKind, ParamStore, ParamValue};
-pub use vehicle::{Event, FlightMode, LandedState, Reject, Setpoint, Telemetry, Vehicle, VehicleConfig};
+pub use vehicle::{Event, FlightMode, LandedState, Reject, Setpoint, Telemetry, Vehicle, VehicleConfig, path_distance};
 
 #[cfg(test)]
 mod tests;
+
+#[cfg(test)]
+mod mission_tests;

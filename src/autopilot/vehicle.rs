@@ -8,6 +8,15 @@ use crate::model::{Plant, State};
 use crate::reference::Sample;
 use crate::sim::Rates;
 
+use crate::mission::{Mission, MissionError};
+use crate::protocol::GeoHome;
+
+#[path = "auto.rs"]
+mod auto;
+
+use auto::Auto;
+pub use auto::path_distance;
+
 use super::params::{ParamError, ParamKind, ParamStore, ParamValue};
 
 /// How far below the ground a landing target goes, so that the vehicle settles on the ground (m).
@@ -110,6 +119,12 @@ pub enum Event {
     Failsafe(String),
     /// The flying controller changed.
     Controller(ControllerKind),
+    /// The mission's current item changed (MISSION_CURRENT).
+    MissionCurrent(u16),
+    /// A mission item was reached (MISSION_ITEM_REACHED).
+    MissionItemReached(u16),
+    /// The last item of the mission is done.
+    MissionFinished,
 }
 
 /// A snapshot of everything telemetry reports.
@@ -161,13 +176,13 @@ struct Shaper {
 
 /// Limits for the shaper, from the MPC_* parameters.
 #[derive(Debug, Clone, Copy)]
-struct ShapeLimits {
-    xy_vel: f64,
-    z_up: f64,
-    z_down: f64,
-    acc_xy: f64,
-    acc_z: f64,
-    jerk: f64,
+pub(super) struct ShapeLimits {
+    pub(super) xy_vel: f64,
+    pub(super) z_up: f64,
+    pub(super) z_down: f64,
+    pub(super) acc_xy: f64,
+    pub(super) acc_z: f64,
+    pub(super) jerk: f64,
 }
 
 impl Shaper {
@@ -251,6 +266,15 @@ pub struct Vehicle {
     reference: Sample,
     output: ControlOutput,
     events: Vec<Event>,
+    /// The local origin on the planet: missions' coordinates are projected around it.
+    geo: GeoHome,
+    /// The mission stored (as uploaded), and the index of its current item.
+    mission: Mission,
+    mission_current: usize,
+    /// The mission executor's state.
+    auto: Auto,
+    /// Items reached since the mission last started, in order.
+    mission_reached: Vec<u16>,
 }
 
 /// The parameter table: name, default, range, kind, doc. Gains are read from and written to [`Gains`].
@@ -433,6 +457,11 @@ impl Vehicle {
             reference,
             output: ControlOutput { u: [0.0; 4], sliding: [0.0; 6], attitude_target: Vector3::zeros() },
             events: Vec::new(),
+            geo: GeoHome::default(),
+            mission: Mission::default(),
+            mission_current: 0,
+            auto: Auto::new(),
+            mission_reached: Vec::new(),
             gains,
             airframe: cfg.airframe,
         }
@@ -504,7 +533,7 @@ impl Vehicle {
         !self.armed && self.landed == LandedState::OnGround
     }
 
-    fn limits(&self) -> ShapeLimits {
+    pub(super) fn limits(&self) -> ShapeLimits {
         let p = &self.params;
         ShapeLimits {
             xy_vel: f64::from(p.get("MPC_XY_VEL_MAX")),
@@ -523,9 +552,14 @@ impl Vehicle {
         }
     }
 
-    /// Holds where the vehicle is now (the shaper brings the reference to rest there).
+    /// Holds where the vehicle comes to rest: its position plus the distance the reference needs to brake from its
+    /// velocity at the acceleration limits (so a hold from cruise stops ahead instead of turning back).
     fn hold_here(&mut self) {
-        self.target = self.state.position;
+        let lim = self.limits();
+        let brake = |v: f64, a: f64| v * v.abs() / (2.0 * a * 0.6);
+        let v = self.shaper.v;
+        self.target =
+            self.state.position + Vector3::new(brake(v.x, lim.acc_xy), brake(v.y, lim.acc_xy), brake(v.z, lim.acc_z));
         self.target.z = self.target.z.max(0.0);
         self.target_vel = Vector3::zeros();
         self.target_acc = Vector3::zeros();
@@ -559,6 +593,9 @@ impl Vehicle {
         if self.mode == FlightMode::Offboard {
             self.apply_setpoint_target();
         }
+        if self.mode == FlightMode::Mission {
+            self.mission_resumed();
+        }
         self.events.push(Event::Armed);
         Ok(())
     }
@@ -579,7 +616,7 @@ impl Vehicle {
         self.armed = false;
         self.controller.reset();
         self.events.push(Event::Disarmed(why));
-        if matches!(self.mode, FlightMode::Land | FlightMode::Rtl | FlightMode::Takeoff) {
+        if matches!(self.mode, FlightMode::Land | FlightMode::Rtl | FlightMode::Takeoff | FlightMode::Mission) {
             self.set_mode_internal(FlightMode::Loiter);
         }
     }
@@ -605,7 +642,7 @@ impl Vehicle {
             FlightMode::Takeoff => self.takeoff(None),
             FlightMode::Land => self.land(),
             FlightMode::Rtl => self.rtl(),
-            FlightMode::Mission => Err(Reject::Unsupported("AUTO.MISSION: no mission loaded".into())),
+            FlightMode::Mission => self.start_mission(None),
         }
     }
 
@@ -658,6 +695,92 @@ impl Vehicle {
     /// Sets home to `position` in the local frame (MAV_CMD_DO_SET_HOME).
     pub fn set_home(&mut self, position: Vector3<f64>) {
         self.home = position;
+    }
+
+    /// Places the local origin on the planet (default PX4 SITL's home). Missions are projected around it.
+    pub fn set_geo_origin(&mut self, geo: GeoHome) {
+        self.geo = geo;
+    }
+
+    /// The local origin on the planet.
+    pub fn geo_origin(&self) -> GeoHome {
+        self.geo
+    }
+
+    /// The mission stored, as uploaded.
+    pub fn mission(&self) -> &Mission {
+        &self.mission
+    }
+
+    /// The items reached since the mission last started from its first item, in order.
+    pub fn mission_reached(&self) -> &[u16] {
+        &self.mission_reached
+    }
+
+    /// True once the mission's last item is done (until it starts again).
+    pub fn mission_finished(&self) -> bool {
+        self.auto.finished
+    }
+
+    /// Index of the mission's current item (0 when there is none).
+    pub fn mission_current(&self) -> u16 {
+        self.mission_current as u16
+    }
+
+    /// Replaces the stored mission, whole, once it is valid; otherwise keeps the old one and says why. The current
+    /// item goes back to the first. Flying AUTO.MISSION, the vehicle goes on with the new mission from its first
+    /// item.
+    pub fn set_mission(&mut self, mission: Mission) -> Result<(), MissionError> {
+        mission.validate()?;
+        self.check_mission_range(&mission)?;
+        self.mission = mission;
+        self.set_mission_current_internal(0);
+        self.mission_replaced();
+        Ok(())
+    }
+
+    /// Removes the stored mission (MISSION_CLEAR_ALL). Flying AUTO.MISSION, the vehicle holds where it is.
+    pub fn clear_mission(&mut self) {
+        self.mission = Mission::default();
+        self.set_mission_current_internal(0);
+        self.mission_replaced();
+    }
+
+    /// Makes item `seq` the current one (MISSION_SET_CURRENT, MAV_CMD_DO_SET_MISSION_CURRENT).
+    pub fn set_mission_current(&mut self, seq: u16) -> Result<(), Reject> {
+        if usize::from(seq) >= self.mission.len() {
+            return Err(Reject::Denied(format!(
+                "mission item {seq} does not exist (the mission has {} items)",
+                self.mission.len()
+            )));
+        }
+        self.set_mission_current_internal(usize::from(seq));
+        self.mission_jumped();
+        Ok(())
+    }
+
+    /// AUTO.MISSION from the current item, or from `first` (MAV_CMD_MISSION_START, switching to AUTO.MISSION). A
+    /// vehicle on the ground starts when armed; a paused mission resumes where it was.
+    pub fn start_mission(&mut self, first: Option<u16>) -> Result<(), Reject> {
+        if self.mission.is_empty() {
+            return Err(Reject::Denied("AUTO.MISSION refused: no mission loaded".into()));
+        }
+        if let Some(seq) = first {
+            self.set_mission_current(seq)?;
+        } else if self.auto.finished {
+            // A finished mission starts again from its first item.
+            self.set_mission_current_internal(0);
+        }
+        self.set_mode_internal(FlightMode::Mission);
+        self.mission_resumed();
+        Ok(())
+    }
+
+    fn set_mission_current_internal(&mut self, seq: usize) {
+        if self.mission_current != seq || self.mission.is_empty() {
+            self.mission_current = seq;
+        }
+        self.events.push(Event::MissionCurrent(seq as u16));
     }
 
     /// An OFFBOARD setpoint arrived. It is checked (finite, inside the flyable space) and, in OFFBOARD, becomes the
@@ -842,7 +965,12 @@ impl Vehicle {
                     RtlPhase::Descend => self.descend(),
                 }
             }
-            FlightMode::Position | FlightMode::Loiter | FlightMode::Mission => {}
+            FlightMode::Mission => {
+                if self.armed {
+                    self.mission_logic(t, self.control_dt());
+                }
+            }
+            FlightMode::Position | FlightMode::Loiter => {}
         }
         let _ = t;
     }
@@ -856,8 +984,9 @@ impl Vehicle {
 
     fn landing_logic(&mut self, t: f64) {
         let on_ground = self.state.position.z <= 0.02 && self.state.velocity.norm() < 0.2;
-        let descending =
-            matches!(self.mode, FlightMode::Land) || (self.mode == FlightMode::Rtl && self.rtl == RtlPhase::Descend);
+        let descending = matches!(self.mode, FlightMode::Land)
+            || (self.mode == FlightMode::Rtl && self.rtl == RtlPhase::Descend)
+            || self.mission_descending();
         match self.landed {
             LandedState::OnGround => {
                 if self.armed && self.state.position.z > 0.1 {

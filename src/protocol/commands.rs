@@ -187,11 +187,21 @@ impl Protocol {
             MavCmd::MAV_CMD_NAV_LAND => self.mode_command(vehicle.land()),
             MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH => self.mode_command(vehicle.rtl()),
             MavCmd::MAV_CMD_NAV_LOITER_UNLIM => self.mode_command(vehicle.hold()),
-            MavCmd::MAV_CMD_MISSION_START => match vehicle.set_mode(FlightMode::Mission) {
-                // The command is understood; what is missing is a mission.
-                Err(Reject::Unsupported(why)) => refused(MavResult::MAV_RESULT_DENIED, why),
-                r => self.mode_command(r),
-            },
+            MavCmd::MAV_CMD_MISSION_START => self.mission_start(vehicle, link, p, out),
+            MavCmd::MAV_CMD_DO_SET_MISSION_CURRENT => {
+                // param2 (reset) restores jump counters and a completed mission's state; there are none here.
+                let seq = p[0];
+                if seq == -1.0 {
+                    return Outcome::Accepted;
+                }
+                if !(seq.is_finite() && seq >= 0.0 && seq.fract() == 0.0 && seq <= f32::from(u16::MAX)) {
+                    return refused(
+                        MavResult::MAV_RESULT_DENIED,
+                        format!("set mission current: {seq} is not an item number"),
+                    );
+                }
+                vehicle.set_mission_current(seq as u16).into()
+            }
             MavCmd::MAV_CMD_DO_SET_MODE => {
                 let base = MavModeFlag::from_bits_retain(p[0] as u8);
                 if !base.contains(MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED) {
@@ -201,6 +211,12 @@ impl Protocol {
                     );
                 }
                 match modes::from_main_sub(p[1] as u8, p[2] as u8) {
+                    // PX4's commander answers a mode it cannot enter now (AUTO.MISSION without a mission)
+                    // TEMPORARILY_REJECTED: it may be possible once a mission is uploaded.
+                    Ok(FlightMode::Mission) => match vehicle.set_mode(FlightMode::Mission) {
+                        Err(Reject::Denied(why)) => refused(MavResult::MAV_RESULT_TEMPORARILY_REJECTED, why),
+                        r => self.mode_command(r),
+                    },
                     Ok(mode) => self.mode_command(vehicle.set_mode(mode)),
                     Err(e) => refused(MavResult::MAV_RESULT_UNSUPPORTED, e.text()),
                 }
@@ -288,6 +304,44 @@ impl Protocol {
                 Outcome::Accepted
             }
             other => refused(MavResult::MAV_RESULT_UNSUPPORTED, format!("command {} is not supported", other as u32)),
+        }
+    }
+
+    /// MAV_CMD_MISSION_START as PX4 runs it: AUTO.MISSION from item param1 (−1 or NaN: the current item), then arm.
+    /// DENIED without a mission or for a first item past its end; TEMPORARILY_REJECTED when arming is refused.
+    /// param2 (the last item) is not honoured: the mission runs to its end, and a STATUSTEXT says so when param2
+    /// asks to stop early.
+    fn mission_start(
+        &mut self,
+        vehicle: &mut Vehicle,
+        link: LinkId,
+        p: &[f32; 7],
+        out: &mut Vec<(LinkId, MavMessage)>,
+    ) -> Outcome {
+        let count = vehicle.mission().len();
+        let first = if count > 0 && p[0].is_finite() && p[0] >= 0.0 {
+            if p[0].fract() != 0.0 || p[0] as usize >= count {
+                return refused(
+                    MavResult::MAV_RESULT_DENIED,
+                    format!("mission start: first item {} does not exist (the mission has {count} items)", p[0]),
+                );
+            }
+            Some(p[0] as u16)
+        } else {
+            None
+        };
+        if let Err(r) = vehicle.start_mission(first) {
+            return Err(r).into();
+        }
+        self.failsafe = false;
+        let last = p[1];
+        if last.is_finite() && last > 0.0 && (last as usize) < count.saturating_sub(1) {
+            let text = format!("mission start: last item {last} is not honoured; flying to the end");
+            statustext(link, MavSeverity::MAV_SEVERITY_NOTICE, &text, out);
+        }
+        match vehicle.arm(false) {
+            Ok(()) => Outcome::Accepted,
+            Err(r) => refused(MavResult::MAV_RESULT_TEMPORARILY_REJECTED, reject_text(&r)),
         }
     }
 

@@ -1,7 +1,8 @@
 //! MAVLink ⇄ autopilot: the pure mapping between MAVLink messages and the [`crate::autopilot::Vehicle`] — commands
 //! and their COMMAND_ACKs, PX4 mode encoding, OFFBOARD setpoints in every frame (NED ⇄ the local NWU frame), the
-//! parameter protocol, telemetry streams scheduled in simulated time per link, STATUSTEXT for events. It never
-//! touches a socket: the link layer hands it decoded messages and sends what it returns.
+//! parameter protocol, the mission protocol, telemetry streams scheduled in simulated time per link, STATUSTEXT for
+//! events. It never touches a socket nor reads a clock: the link layer hands it decoded messages and sends what it
+//! returns, and the caller passes the wall time that the mission protocol's timeouts run on.
 //!
 //! # Layout
 //!
@@ -10,6 +11,7 @@
 //! - [`telemetry`]: the streams, their default rates, the per-link schedule and the message builders.
 //! - [`setpoints`]: SET_POSITION_TARGET_* → [`crate::autopilot::Setpoint`].
 //! - [`params`]: PARAM_VALUE and PX4's bytewise INT32 encoding.
+//! - [`mission`]: the mission protocol (upload, download, clear, current item) and its wall-clock timeouts.
 //! - `commands`: COMMAND_LONG / COMMAND_INT.
 //!
 //! # Choices where PX4 leaves room
@@ -20,6 +22,8 @@
 //!   50 Hz stream of bad setpoints does not flood the ground station; each refusal is counted.
 //! - An integer PARAM_SET is decoded bytewise (PX4) unless its float is a normal number, then C-cast.
 //! - NAMED_VALUE_FLOAT carries the sliding variables and inputs in the paper's frame (NWU), not NED.
+//! - The mission protocol's own choices (one transfer at a time, retries, legacy float items) are listed in
+//!   [`mission`].
 
 // The messages, frames and commands that PX4-era tools still send (SET_MODE, BODY_NED, GLOBAL_RELATIVE_ALT_INT,
 // GET_HOME_POSITION, …) are deprecated in the current dialect; they are handled on purpose.
@@ -27,6 +31,7 @@
 
 mod commands;
 pub mod frames;
+pub mod mission;
 pub mod modes;
 pub mod params;
 pub mod setpoints;
@@ -39,6 +44,7 @@ use mavlink::dialects::common::*;
 use mavlink::{MavHeader, Message};
 
 use crate::autopilot::{Event, Reject, Vehicle};
+use mission::{Arrived, MissionState, Partner, Request, plan_type};
 use telemetry::{Schedule, Snapshot, Stream};
 
 pub use commands::{RawCommandAck, ack_for_undecodable};
@@ -84,6 +90,10 @@ pub struct Counters {
     pub commands_refused: u64,
     /// Setpoints refused.
     pub setpoints_refused: u64,
+    /// Mission transfers answered with an error (a refused upload, a busy refusal, a request past the end).
+    pub mission_refused: u64,
+    /// Mission transfers given up: timed out on the wall clock, cancelled, or dropped by their partner.
+    pub mission_abandoned: u64,
 }
 
 /// What one link has asked for.
@@ -107,6 +117,8 @@ pub struct Protocol {
     failsafe: bool,
     /// Home as last reported (local frame, m): a change (arming, DO_SET_HOME) is sent at once, as PX4 does.
     last_home: Option<nalgebra::Vector3<f64>>,
+    /// The mission transfer in progress.
+    mission: MissionState,
     due: Vec<Stream>,
     scratch: Vec<MavMessage>,
 }
@@ -121,6 +133,7 @@ impl Protocol {
             links: vec![LinkState::default(); links],
             failsafe: false,
             last_home: None,
+            mission: MissionState::default(),
             due: Vec::new(),
             scratch: Vec::new(),
         }
@@ -156,17 +169,34 @@ impl Protocol {
 
     fn is_for_us(&self, msg: &MavMessage) -> bool {
         let system_ok = msg.target_system_id().is_none_or(|s| s == 0 || s == self.system_id);
-        let component_ok = msg.target_component_id().is_none_or(|c| c == 0 || c == COMPONENT_ID);
+        // PX4 takes mission messages addressed to the mission planner component as its own.
+        let mission_planner = matches!(
+            msg,
+            MavMessage::MISSION_COUNT(_)
+                | MavMessage::MISSION_ITEM(_)
+                | MavMessage::MISSION_ITEM_INT(_)
+                | MavMessage::MISSION_REQUEST(_)
+                | MavMessage::MISSION_REQUEST_INT(_)
+                | MavMessage::MISSION_REQUEST_LIST(_)
+                | MavMessage::MISSION_ACK(_)
+                | MavMessage::MISSION_CLEAR_ALL(_)
+                | MavMessage::MISSION_SET_CURRENT(_)
+        );
+        let component_ok = msg.target_component_id().is_none_or(|c| {
+            c == 0 || c == COMPONENT_ID || (mission_planner && c == mission::MISSION_PLANNER_COMPONENT)
+        });
         system_ok && component_ok
     }
 
-    /// Handles one message received on `link`; replies are pushed to `out` as (link, message).
+    /// Handles one message received on `link` at wall time `wall_us` (µs, monotonic, any fixed origin: the mission
+    /// protocol's timeouts run on it); replies are pushed to `out` as (link, message).
     pub fn handle(
         &mut self,
         vehicle: &mut Vehicle,
         link: LinkId,
         header: &MavHeader,
         msg: &MavMessage,
+        wall_us: u64,
         out: &mut Vec<(LinkId, MavMessage)>,
     ) {
         if !self.is_for_us(msg) {
@@ -208,25 +238,32 @@ impl Protocol {
                 }
             }
             MavMessage::PARAM_SET(d) => self.param_set(vehicle, link, d, out),
-            MavMessage::MISSION_REQUEST_LIST(_) => {
-                // No mission is stored yet: an empty list, so ground stations finish their download.
-                out.push((
-                    link,
-                    MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
-                        count: 0,
-                        target_system: header.system_id as u8,
-                        target_component: header.component_id,
-                    }),
-                ));
+            MavMessage::MISSION_COUNT(d) => {
+                let p = Partner::of(link, header);
+                self.mission_count(vehicle, p, d.count, plan_type(msg), wall_us, out);
             }
-            MavMessage::MISSION_CLEAR_ALL(_) => out.push((
-                link,
-                MavMessage::MISSION_ACK(MISSION_ACK_DATA {
-                    target_system: header.system_id as u8,
-                    target_component: header.component_id,
-                    mavtype: MavMissionResult::MAV_MISSION_ACCEPTED,
-                }),
-            )),
+            MavMessage::MISSION_ITEM_INT(d) => {
+                self.mission_item(vehicle, Partner::of(link, header), Arrived::from_int(d), wall_us, out);
+            }
+            MavMessage::MISSION_ITEM(d) => {
+                self.mission_item(vehicle, Partner::of(link, header), Arrived::from_float(d), wall_us, out);
+            }
+            MavMessage::MISSION_REQUEST_LIST(_) => {
+                self.mission_request_list(vehicle, Partner::of(link, header), plan_type(msg), wall_us, out);
+            }
+            MavMessage::MISSION_REQUEST_INT(d) => {
+                let req = Request { seq: d.seq, plan: plan_type(msg), int: true };
+                self.mission_request(vehicle, Partner::of(link, header), req, wall_us, out);
+            }
+            MavMessage::MISSION_REQUEST(d) => {
+                let req = Request { seq: d.seq, plan: plan_type(msg), int: false };
+                self.mission_request(vehicle, Partner::of(link, header), req, wall_us, out);
+            }
+            MavMessage::MISSION_ACK(d) => self.mission_ack(Partner::of(link, header), d.mavtype, wall_us, out),
+            MavMessage::MISSION_CLEAR_ALL(_) => {
+                self.mission_clear_all(vehicle, Partner::of(link, header), plan_type(msg), out);
+            }
+            MavMessage::MISSION_SET_CURRENT(d) => self.mission_set_current(vehicle, d.seq, out),
             _ => self.counters.unhandled += 1,
         }
     }
@@ -295,6 +332,7 @@ impl Protocol {
             thrust_max: vehicle.airframe().airframe.thrust_max(),
             armable: vehicle.armable(),
             failsafe: self.failsafe,
+            mission_current: vehicle.mission_current(),
         }
     }
 
@@ -306,9 +344,10 @@ impl Protocol {
         msgs
     }
 
-    /// Called after every vehicle step: pushes the telemetry due at the vehicle's simulated time on each link and
-    /// a STATUSTEXT for each new event.
-    pub fn tick(&mut self, vehicle: &mut Vehicle, out: &mut Vec<(LinkId, MavMessage)>) {
+    /// Called after every vehicle step: pushes the telemetry due at the vehicle's simulated time on each link, a
+    /// STATUSTEXT (or MISSION_CURRENT, MISSION_ITEM_REACHED) for each new event, and what a mission transfer sends
+    /// again once its timeout has passed at wall time `wall_us` (µs, the clock [`Protocol::handle`] is given).
+    pub fn tick(&mut self, vehicle: &mut Vehicle, wall_us: u64, out: &mut Vec<(LinkId, MavMessage)>) {
         for event in vehicle.take_events() {
             let (severity, text) = match &event {
                 Event::Mode(m) => (MavSeverity::MAV_SEVERITY_INFO, format!("Mode: {}", m.name())),
@@ -324,11 +363,25 @@ impl Protocol {
                     (MavSeverity::MAV_SEVERITY_CRITICAL, format!("Failsafe: {what}"))
                 }
                 Event::Controller(k) => (MavSeverity::MAV_SEVERITY_NOTICE, format!("Controller: {}", k.name())),
+                // MISSION_CURRENT and MISSION_ITEM_REACHED say these, to every link; no STATUSTEXT of their own.
+                Event::MissionCurrent(seq) => {
+                    let msg = MavMessage::MISSION_CURRENT(MISSION_CURRENT_DATA { seq: *seq });
+                    out.extend((0..self.links.len()).map(|l| (l, msg.clone())));
+                    continue;
+                }
+                Event::MissionItemReached(seq) => {
+                    let msg = MavMessage::MISSION_ITEM_REACHED(MISSION_ITEM_REACHED_DATA { seq: *seq });
+                    out.extend((0..self.links.len()).map(|l| (l, msg.clone())));
+                    continue;
+                }
+                Event::MissionFinished => (MavSeverity::MAV_SEVERITY_INFO, "Mission finished".to_string()),
             };
             for l in 0..self.links.len() {
                 statustext(l, severity, &text, out);
             }
         }
+
+        self.mission_timeouts(wall_us, out);
 
         let tm = vehicle.telemetry();
         let snap = Snapshot {
@@ -337,6 +390,7 @@ impl Protocol {
             thrust_max: vehicle.airframe().airframe.thrust_max(),
             armable: vehicle.armable(),
             failsafe: self.failsafe,
+            mission_current: vehicle.mission_current(),
         };
         let store = vehicle.params();
         let home_moved = self.last_home.is_some_and(|h| h != tm.home);

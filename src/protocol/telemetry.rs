@@ -17,6 +17,8 @@ pub enum Stream {
     SysStatus,
     /// EXTENDED_SYS_STATE (#245).
     ExtendedSysState,
+    /// MISSION_CURRENT (#42): the mission's current item (also sent at once when it changes).
+    MissionCurrent,
     /// HOME_POSITION (#242).
     HomePosition,
     /// GPS_RAW_INT (#24).
@@ -47,10 +49,11 @@ pub enum Stream {
 
 impl Stream {
     /// Every stream, in the order they go out when due together.
-    pub const ALL: [Stream; 16] = [
+    pub const ALL: [Stream; 17] = [
         Stream::Heartbeat,
         Stream::SysStatus,
         Stream::ExtendedSysState,
+        Stream::MissionCurrent,
         Stream::HomePosition,
         Stream::GpsRawInt,
         Stream::Attitude,
@@ -72,6 +75,7 @@ impl Stream {
             Stream::Heartbeat => 0,
             Stream::SysStatus => 1,
             Stream::ExtendedSysState => 245,
+            Stream::MissionCurrent => 42,
             Stream::HomePosition => 242,
             Stream::GpsRawInt => 24,
             Stream::Attitude => 30,
@@ -96,7 +100,9 @@ impl Stream {
     /// Default interval (µs); `None`: off until requested.
     pub fn default_interval_us(self) -> Option<u64> {
         match self {
-            Stream::Heartbeat | Stream::SysStatus | Stream::ExtendedSysState => Some(1_000_000),
+            Stream::Heartbeat | Stream::SysStatus | Stream::ExtendedSysState | Stream::MissionCurrent => {
+                Some(1_000_000)
+            }
             Stream::HomePosition => Some(2_000_000),
             Stream::GpsRawInt => Some(200_000),
             Stream::VfrHud => Some(250_000),
@@ -176,6 +182,8 @@ pub struct Snapshot<'a> {
     pub armable: bool,
     /// A failsafe is acting (HEARTBEAT says CRITICAL).
     pub failsafe: bool,
+    /// The mission's current item (0 without a mission).
+    pub mission_current: u16,
 }
 
 impl Snapshot<'_> {
@@ -248,6 +256,10 @@ pub fn build(stream: Stream, s: &Snapshot<'_>, out: &mut Vec<MavMessage>) {
                 LandedState::Landing => MavLandedState::MAV_LANDED_STATE_LANDING,
             },
         })),
+        // The dialect as built has no extension fields, so no `total` or `mission_state` (see `mission`).
+        Stream::MissionCurrent => {
+            out.push(MavMessage::MISSION_CURRENT(MISSION_CURRENT_DATA { seq: s.mission_current }))
+        }
         Stream::HomePosition => out.push(home_position(s)),
         Stream::GpsRawInt => {
             let (lat, lon) = s.geo.to_geo_e7(&st.position);

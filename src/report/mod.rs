@@ -2,5 +2,6 @@
 
 pub mod csv;
 pub mod metrics;
+pub mod mission;
 pub mod plot;
 pub mod table;

@@ -1,0 +1,526 @@
+//! AUTO.MISSION: the mission executor. It flies the stored items one after another over a smooth reference: a
+//! "carrot" runs along the straight lines between waypoints at the cruise speed, slowing for corners and stopping
+//! only where an item asks for it (a hold time, a loiter, take-off, landing, the last item), and the vehicle's
+//! jerk-limited shaper turns the carrot into the reference the controller tracks (continuous velocity, bounded
+//! acceleration and jerk).
+//!
+//! Two indices move along the mission: the carrot's (the item it is heading for, which may run ahead through
+//! items that need no stop) and the current item's (MISSION_CURRENT), which advances only when the vehicle has
+//! reached it. So MISSION_ITEM_REACHED always comes in order, and the current item is never ahead of the vehicle.
+//!
+//! Choices where PX4 leaves room, written down:
+//! - NAV_TAKEOFF climbs vertically where the vehicle is; its latitude/longitude are not flown (a multicopter in
+//!   PX4 also takes off vertically). Altitude ≤ 0 or NaN: MIS_TAKEOFF_ALT.
+//! - Starting a mission on the ground whose current item is not a take-off climbs to MIS_TAKEOFF_ALT first (PX4
+//!   inserts a take-off the same way).
+//! - A waypoint's yaw (param4, degrees clockwise from north) is flown; NaN faces along the path (PX4's default yaw
+//!   mode, towards the waypoint).
+//! - A waypoint is reached when the vehicle is within its acceptance radius (param2; 0 means the default of
+//!   [`ACCEPTANCE_RADIUS_DEFAULT_M`]), then held for its hold time (param1) if it has one.
+//! - NAV_RETURN_TO_LAUNCH hands over to AUTO.RTL; NAV_LAND flies to its position (or lands in place) and the
+//!   item is reached on touch-down. A mission that ends without either holds at its last waypoint.
+
+use nalgebra::{Vector2, Vector3};
+
+use crate::mission::{ACCEPTANCE_RADIUS_DEFAULT_M, Field, Mission, MissionError, MissionItem, NavCommand, Problem};
+
+use super::{Event, FlightMode, LandedState, ShapeLimits, Vehicle};
+
+/// The farthest from home (horizontally) a mission item may be (m).
+pub const MISSION_RANGE_M: f64 = 5000.0;
+
+/// Default cruise speed of a mission (m/s), PX4's MPC_XY_CRUISE default.
+pub(super) const CRUISE_DEFAULT_M_S: f64 = 5.0;
+
+/// A take-off is done within this height of its altitude (m).
+const TAKEOFF_DONE_M: f64 = 0.3;
+
+/// The fraction of MPC_ACC_HOR the carrot uses, leaving the shaper room to follow it without lag.
+const CARROT_ACC_FRACTION: f64 = 0.5;
+
+/// The carrot's state: where it is, how fast it goes, which item it heads for.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct Carrot {
+    /// Position (local NWU, m).
+    pub p: Vector3<f64>,
+    /// Speed along its line (m/s).
+    pub speed: f64,
+    /// Index of the item it heads for.
+    pub leg: usize,
+    /// Climbing to MIS_TAKEOFF_ALT before the mission proper (a start on the ground).
+    pub implicit_takeoff: bool,
+}
+
+/// What the current item is doing.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub(super) struct ItemProgress {
+    /// When the vehicle arrived within the acceptance radius (s), for hold times.
+    pub arrived_at: Option<f64>,
+    /// A landing item is descending.
+    pub descending: bool,
+    /// The closest the vehicle has come to the current waypoint (m), for the reached fallback.
+    pub closest_m: f64,
+}
+
+/// The whole executor state, kept in the vehicle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct Auto {
+    pub carrot: Carrot,
+    pub progress: ItemProgress,
+    /// Cruise speed now (m/s): DO_CHANGE_SPEED changes it.
+    pub cruise: f64,
+    /// The mission's last item is done.
+    pub finished: bool,
+}
+
+impl Auto {
+    pub fn new() -> Self {
+        Auto {
+            carrot: Carrot { p: Vector3::zeros(), speed: 0.0, leg: 0, implicit_takeoff: false },
+            progress: ItemProgress { closest_m: f64::INFINITY, ..ItemProgress::default() },
+            cruise: CRUISE_DEFAULT_M_S,
+            finished: false,
+        }
+    }
+}
+
+/// One item projected into the local frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Leg {
+    nav: NavCommand,
+    /// Where it goes (for take-off: the altitude only; for landing: its horizontal position, or `None` in place).
+    position: Option<Vector3<f64>>,
+    /// ψ to fly there (NWU rad), `None` to face along the path.
+    yaw: Option<f64>,
+    radius: f64,
+    hold_s: f64,
+}
+
+impl Vehicle {
+    /// The local NWU position of an item's coordinates (altitude relative to home or to mean sea level per frame).
+    fn item_position(&self, item: &MissionItem) -> Vector3<f64> {
+        let geo = self.geo_origin();
+        let xy = geo.to_local(item.x, item.y);
+        let z = if item.relative_alt() { self.home.z + f64::from(item.z) } else { f64::from(item.z) - geo.alt_m };
+        Vector3::new(xy.x, xy.y, z)
+    }
+
+    /// Refuses a mission with an item farther than [`MISSION_RANGE_M`] from home or higher than 150 m above it.
+    pub(super) fn check_mission_range(&self, mission: &Mission) -> Result<(), MissionError> {
+        for (i, item) in mission.items.iter().enumerate() {
+            let Some(nav) = NavCommand::from_id(item.command) else { continue };
+            if !nav.has_position() || (matches!(nav, NavCommand::Land | NavCommand::Takeoff) && item.no_position()) {
+                continue;
+            }
+            let p = self.item_position(item);
+            let d = (p.xy() - self.home.xy()).norm();
+            if d > MISSION_RANGE_M {
+                return Err(MissionError {
+                    item: i,
+                    field: Field::Param(5),
+                    expected: format!("a position within {MISSION_RANGE_M} m of home; this one is {d:.0} m away"),
+                    problem: Problem::InvalidParam,
+                });
+            }
+            let up = p.z - self.home.z;
+            if nav != NavCommand::Land && (up.is_nan() || up > 150.0) {
+                return Err(MissionError {
+                    item: i,
+                    field: Field::Param(7),
+                    expected: format!("an altitude at most 150 m above home; got {:.1} m", p.z - self.home.z),
+                    problem: Problem::InvalidParam,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    fn leg(&self, i: usize) -> Option<Leg> {
+        let item = self.mission.items.get(i)?;
+        let nav = NavCommand::from_id(item.command)?;
+        let [p1, p2, _, p4] = item.params;
+        let yaw = (p4.is_finite()).then(|| -f64::from(p4).to_radians());
+        let radius =
+            if p2.is_finite() && p2 > 0.0 && nav == NavCommand::Waypoint { p2 } else { ACCEPTANCE_RADIUS_DEFAULT_M };
+        let hold_s = match nav {
+            NavCommand::Waypoint | NavCommand::LoiterTime if p1.is_finite() => f64::from(p1.max(0.0)),
+            _ => 0.0,
+        };
+        let position = match nav {
+            NavCommand::Waypoint | NavCommand::LoiterTime => Some(self.item_position(item)),
+            NavCommand::Takeoff => {
+                let alt = if item.z.is_finite() && item.z > 0.0 {
+                    self.item_position(item).z
+                } else {
+                    self.home.z + f64::from(self.params.get("MIS_TAKEOFF_ALT"))
+                };
+                Some(Vector3::new(f64::NAN, f64::NAN, alt))
+            }
+            NavCommand::Land => (!item.no_position()).then(|| self.item_position(item)),
+            NavCommand::ReturnToLaunch | NavCommand::ChangeSpeed => None,
+        };
+        Some(Leg { nav, position, yaw, radius: f64::from(radius), hold_s })
+    }
+
+    /// True when the carrot must come to rest at item `i` (it does not fly through it).
+    fn stops_at(&self, i: usize) -> bool {
+        let Some(leg) = self.leg(i) else { return true };
+        match leg.nav {
+            NavCommand::Waypoint => {
+                // A landing or take-off after it starts from rest here, as does the end of the mission.
+                let next = self.next_positional(i + 1).and_then(|n| self.leg(n));
+                leg.hold_s > 0.0 || next.is_none_or(|n| matches!(n.nav, NavCommand::Land | NavCommand::Takeoff))
+            }
+            NavCommand::LoiterTime | NavCommand::Takeoff | NavCommand::Land | NavCommand::ReturnToLaunch => true,
+            NavCommand::ChangeSpeed => false,
+        }
+    }
+
+    /// The first item at or after `i` the carrot flies to (skipping speed changes), if any before a stop.
+    fn next_positional(&self, mut i: usize) -> Option<usize> {
+        while let Some(leg) = self.leg(i) {
+            match leg.nav {
+                NavCommand::ChangeSpeed => i += 1,
+                NavCommand::ReturnToLaunch => return None,
+                _ => return Some(i),
+            }
+        }
+        None
+    }
+
+    /// Where the carrot goes for item `i`: take-off climbs over the carrot, landing flies at the carrot's height.
+    fn carrot_goal(&self, i: usize) -> Option<Vector3<f64>> {
+        let leg = self.leg(i)?;
+        let c = self.auto.carrot.p;
+        match leg.nav {
+            NavCommand::Takeoff => Some(Vector3::new(c.x, c.y, leg.position?.z)),
+            NavCommand::Land => Some(leg.position.map_or(c, |p| Vector3::new(p.x, p.y, c.z))),
+            NavCommand::Waypoint | NavCommand::LoiterTime => leg.position,
+            NavCommand::ReturnToLaunch | NavCommand::ChangeSpeed => None,
+        }
+    }
+
+    /// Applies the speed change of item `i` (param2, m/s; −1 or NaN: no change).
+    fn apply_speed(&mut self, i: usize) {
+        if let Some(item) = self.mission.items.get(i) {
+            let v = item.params[1];
+            if v.is_finite() && v > 0.0 {
+                self.auto.cruise = f64::from(v);
+            }
+        }
+    }
+
+    /// Restarts the carrot from the reference, heading for the current item (a start, a resume, a jump).
+    pub(super) fn mission_resumed(&mut self) {
+        self.auto.carrot =
+            Carrot { p: self.shaper.p, speed: 0.0, leg: usize::from(self.mission_current()), implicit_takeoff: false };
+        self.auto.progress = ItemProgress { closest_m: f64::INFINITY, ..ItemProgress::default() };
+        if self.auto.finished || self.mission_current() == 0 {
+            self.mission_reached.clear();
+        }
+        self.auto.finished = false;
+    }
+
+    pub(super) fn mission_replaced(&mut self) {
+        self.auto.cruise = CRUISE_DEFAULT_M_S;
+        if self.mode == FlightMode::Mission {
+            if self.mission.is_empty() {
+                self.hold_here();
+                self.set_mode_internal(FlightMode::Loiter);
+            } else {
+                self.mission_resumed();
+            }
+        }
+    }
+
+    pub(super) fn mission_jumped(&mut self) {
+        if self.mode == FlightMode::Mission {
+            self.mission_resumed();
+        }
+    }
+
+    /// True while a landing item descends (for the landed detector).
+    pub(super) fn mission_descending(&self) -> bool {
+        self.mode == FlightMode::Mission && self.auto.progress.descending
+    }
+
+    /// One tick of AUTO.MISSION (armed): advance the current item, move the carrot, set the target.
+    pub(super) fn mission_logic(&mut self, t: f64, dt: f64) {
+        if self.auto.finished {
+            return;
+        }
+        let on_ground = matches!(self.landed, LandedState::OnGround | LandedState::TakingOff);
+        let current = usize::from(self.mission_current());
+        let current_nav = self.leg(current).map(|l| l.nav);
+        if on_ground
+            && !self.auto.carrot.implicit_takeoff
+            && !matches!(current_nav, Some(NavCommand::Takeoff | NavCommand::Land))
+            && !self.auto.progress.descending
+        {
+            self.auto.carrot.implicit_takeoff = true;
+        }
+        self.advance_items(t);
+        if self.mode != FlightMode::Mission || self.auto.finished {
+            return;
+        }
+        self.move_carrot(dt);
+    }
+
+    /// Checks the current item (and those after it that are done at once) and advances MISSION_CURRENT.
+    fn advance_items(&mut self, t: f64) {
+        loop {
+            let i = usize::from(self.mission_current());
+            let Some(leg) = self.leg(i) else {
+                self.finish();
+                return;
+            };
+            if self.auto.carrot.implicit_takeoff {
+                return;
+            }
+            let pos = self.state.position;
+            let done = match leg.nav {
+                NavCommand::ChangeSpeed => {
+                    if self.auto.carrot.leg <= i {
+                        self.apply_speed(i);
+                    }
+                    true
+                }
+                NavCommand::ReturnToLaunch => true,
+                NavCommand::Takeoff => {
+                    let goal = leg.position.map_or(pos.z, |p| p.z);
+                    (pos.z - goal).abs() < TAKEOFF_DONE_M
+                }
+                NavCommand::Land => {
+                    if self.auto.progress.descending {
+                        self.landed == LandedState::OnGround
+                    } else {
+                        let goal = self.carrot_goal(i).unwrap_or(pos);
+                        if self.auto.carrot.leg == i && (pos.xy() - goal.xy()).norm() < leg.radius.min(0.5) {
+                            self.auto.progress.descending = true;
+                            self.target = Vector3::new(goal.x, goal.y, self.target.z);
+                        }
+                        false
+                    }
+                }
+                NavCommand::Waypoint | NavCommand::LoiterTime => {
+                    let goal = leg.position.unwrap_or(pos);
+                    let d = (pos - goal).norm();
+                    let stops = self.stops_at(i);
+                    let within = d <= leg.radius;
+                    // A waypoint flown through is also reached at its closest approach once the carrot has left
+                    // it, should the vehicle pass just outside the radius.
+                    let passed = !stops && self.auto.carrot.leg > i && d > self.auto.progress.closest_m + 0.05;
+                    self.auto.progress.closest_m = self.auto.progress.closest_m.min(d);
+                    if (within || passed) && self.auto.progress.arrived_at.is_none() {
+                        self.auto.progress.arrived_at = Some(t);
+                    }
+                    self.auto.progress.arrived_at.is_some_and(|at| t - at >= leg.hold_s)
+                }
+            };
+            if !done {
+                return;
+            }
+            self.events.push(Event::MissionItemReached(i as u16));
+            self.mission_reached.push(i as u16);
+            if leg.nav == NavCommand::ReturnToLaunch {
+                self.finish();
+                let _ = self.rtl();
+                return;
+            }
+            if i + 1 >= self.mission.len() {
+                self.finish();
+                return;
+            }
+            self.set_mission_current_internal(i + 1);
+            self.auto.progress = ItemProgress { closest_m: f64::INFINITY, ..ItemProgress::default() };
+            // The carrot moves on at once only if it is at rest; otherwise it first arrives where it was going.
+            if self.auto.carrot.leg < i + 1 && self.auto.carrot.speed == 0.0 {
+                self.auto.carrot.leg = i + 1;
+            }
+        }
+    }
+
+    fn finish(&mut self) {
+        if !self.auto.finished {
+            self.auto.finished = true;
+            self.events.push(Event::MissionFinished);
+            if !self.auto.progress.descending {
+                // Hold at the end: the target is where the carrot stopped.
+                self.target_vel = Vector3::zeros();
+                self.target_acc = Vector3::zeros();
+            }
+        }
+    }
+
+    /// Moves the carrot along its line and makes it the target.
+    fn move_carrot(&mut self, dt: f64) {
+        let lim = self.limits();
+        let acc = CARROT_ACC_FRACTION * lim.acc_xy;
+        if self.auto.progress.descending {
+            self.descend();
+            return;
+        }
+        let takeoff_alt = self.home.z + f64::from(self.params.get("MIS_TAKEOFF_ALT"));
+        let goal = if self.auto.carrot.implicit_takeoff {
+            let c = self.auto.carrot.p;
+            Some(Vector3::new(c.x, c.y, takeoff_alt.max(c.z)))
+        } else {
+            self.carrot_goal(self.auto.carrot.leg)
+        };
+        let Some(goal) = goal else {
+            self.target_vel = Vector3::zeros();
+            return;
+        };
+        let to_goal = goal - self.auto.carrot.p;
+        let d = to_goal.norm();
+        let stop = self.auto.carrot.implicit_takeoff || self.stops_at(self.auto.carrot.leg);
+        // Speed to arrive with: 0 at a stop, otherwise what the corner to the next leg allows.
+        let next = (!stop).then(|| self.next_positional(self.auto.carrot.leg + 1)).flatten();
+        let v_end = match next.and_then(|n| self.carrot_goal(n)) {
+            Some(after) if d > 1e-9 => corner_speed(&to_goal, &(after - goal), self.auto.cruise, acc),
+            _ => 0.0,
+        };
+        let dir = if d > 1e-9 { to_goal / d } else { Vector3::zeros() };
+        let v_cap = segment_speed_cap(&dir, self.auto.cruise, &lim);
+        let v_brake = (v_end * v_end + 2.0 * acc * d).sqrt();
+        let current = usize::from(self.mission_current());
+        let c = &mut self.auto.carrot;
+        let speed_before = c.speed;
+        c.speed = (c.speed + acc * dt).min(v_cap).min(v_brake);
+        let step = c.speed * dt;
+        if step >= d {
+            c.p = goal;
+            if stop {
+                c.speed = 0.0;
+                if c.implicit_takeoff && (self.state.position.z - goal.z).abs() < TAKEOFF_DONE_M {
+                    c.implicit_takeoff = false;
+                } else if !c.implicit_takeoff && current > c.leg {
+                    // The vehicle reached this item while the carrot was still braking for it.
+                    c.leg = current;
+                }
+            } else if let Some(n) = next {
+                // Through the waypoint: speed changes between here and the next leg take effect now.
+                for k in c.leg + 1..n {
+                    self.apply_speed_at(k);
+                }
+                self.auto.carrot.leg = n;
+            }
+        } else {
+            c.p += dir * step;
+        }
+        let c = self.auto.carrot;
+        self.target = c.p;
+        self.target_vel = if c.speed > 0.0 { dir * c.speed } else { Vector3::zeros() };
+        // The carrot's own acceleration along its line, as feed-forward, so the shaper does not lag its braking.
+        self.target_acc = if c.speed > 0.0 { dir * ((c.speed - speed_before) / dt) } else { Vector3::zeros() };
+        // Yaw: the item's, or along the horizontal path.
+        let leg = self.leg(c.leg);
+        match leg.and_then(|l| l.yaw) {
+            Some(y) if !c.implicit_takeoff => {
+                self.target_yaw = y;
+                self.target_yaw_rate = 0.0;
+            }
+            _ => {
+                let h = Vector2::new(to_goal.x, to_goal.y);
+                if h.norm() > 1.0 {
+                    self.target_yaw = h.y.atan2(h.x);
+                    self.target_yaw_rate = 0.0;
+                }
+            }
+        }
+    }
+
+    fn apply_speed_at(&mut self, k: usize) {
+        if self.leg(k).is_some_and(|l| l.nav == NavCommand::ChangeSpeed) {
+            self.apply_speed(k);
+        }
+    }
+}
+
+/// The largest speed along `dir` that respects the cruise speed horizontally and the climb/descent limits
+/// vertically (m/s).
+fn segment_speed_cap(dir: &Vector3<f64>, cruise: f64, lim: &ShapeLimits) -> f64 {
+    let h = dir.xy().norm();
+    let mut cap = if h > 1e-9 { cruise.min(lim.xy_vel) / h } else { f64::INFINITY };
+    if dir.z > 1e-9 {
+        cap = cap.min(lim.z_up / dir.z);
+    } else if dir.z < -1e-9 {
+        cap = cap.min(lim.z_down / -dir.z);
+    }
+    if cap.is_finite() { cap } else { cruise }
+}
+
+/// The speed to pass a corner between the lines `a` (in) and `b` (out): the velocity jump at the corner,
+/// 2 v sin(θ/2), is kept within what the carrot's acceleration absorbs in a second (m/s).
+fn corner_speed(a: &Vector3<f64>, b: &Vector3<f64>, cruise: f64, acc: f64) -> f64 {
+    let (na, nb) = (a.norm(), b.norm());
+    if na < 1e-9 || nb < 1e-9 {
+        return 0.0;
+    }
+    let cos = (a.dot(b) / (na * nb)).clamp(-1.0, 1.0);
+    let half_sin = ((1.0 - cos) / 2.0).sqrt();
+    if half_sin < 1e-6 {
+        return cruise;
+    }
+    (acc / (2.0 * half_sin)).min(cruise)
+}
+
+impl Vehicle {
+    /// The path the mission plans, in the local frame (m): from home on the ground up to the take-off altitude,
+    /// through every positional item, and down at a landing or back home on a return. The reference for the
+    /// "error to the planned path" of a mission flight.
+    pub fn planned_path(&self) -> Vec<Vector3<f64>> {
+        let takeoff_alt = self.home.z + f64::from(self.params.get("MIS_TAKEOFF_ALT"));
+        let rtl_alt = self.home.z + f64::from(self.params.get("RTL_RETURN_ALT"));
+        let mut path = vec![self.home];
+        for i in 0..self.mission.len() {
+            let Some(leg) = self.leg(i) else { continue };
+            let here = *path.last().expect("starts at home");
+            match leg.nav {
+                NavCommand::Takeoff => {
+                    let z = leg.position.map_or(takeoff_alt, |p| p.z);
+                    path.push(Vector3::new(here.x, here.y, z));
+                }
+                NavCommand::Waypoint | NavCommand::LoiterTime => {
+                    if here.z <= self.home.z + 0.05 {
+                        // A start on the ground climbs first.
+                        path.push(Vector3::new(here.x, here.y, takeoff_alt));
+                    }
+                    path.extend(leg.position);
+                }
+                NavCommand::Land => {
+                    let p = leg.position.unwrap_or(here);
+                    path.push(Vector3::new(p.x, p.y, here.z));
+                    path.push(Vector3::new(p.x, p.y, self.home.z));
+                    break;
+                }
+                NavCommand::ReturnToLaunch => {
+                    let z = here.z.max(rtl_alt);
+                    path.push(Vector3::new(here.x, here.y, z));
+                    path.push(Vector3::new(self.home.x, self.home.y, z));
+                    path.push(self.home);
+                    break;
+                }
+                NavCommand::ChangeSpeed => {}
+            }
+        }
+        path.dedup_by(|a, b| (*a - *b).norm() < 1e-9);
+        path
+    }
+}
+
+/// Distance from `p` to the polyline through `points` (m); infinite for an empty polyline.
+pub fn path_distance(p: &Vector3<f64>, points: &[Vector3<f64>]) -> f64 {
+    if points.len() == 1 {
+        return (points[0] - p).norm();
+    }
+    points
+        .windows(2)
+        .map(|w| {
+            let (a, b) = (w[0], w[1]);
+            let ab = b - a;
+            let t = if ab.norm_squared() > 0.0 { ((p - a).dot(&ab) / ab.norm_squared()).clamp(0.0, 1.0) } else { 0.0 };
+            (a + ab * t - p).norm()
+        })
+        .fold(f64::INFINITY, f64::min)
+}

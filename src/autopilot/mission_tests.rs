@@ -1,0 +1,259 @@
+//! AUTO.MISSION flown: items reached in order, the path followed within bounds without stopping where no item asks
+//! for it, pause and resume, landing and disarm at the end, atomic replacement.
+
+use std::path::Path;
+
+use nalgebra::Vector3;
+
+use super::*;
+use crate::config::load_airframe;
+use crate::control::ControllerKind;
+use crate::mission::{Mission, MissionItem, cmd, frame};
+use crate::protocol::GeoHome;
+use crate::sim::Rates;
+
+fn vehicle() -> Vehicle {
+    let airframe = load_airframe(&Path::new(env!("CARGO_MANIFEST_DIR")).join("sitl/x500.toml")).unwrap();
+    Vehicle::new(VehicleConfig {
+        airframe,
+        controller: ControllerKind::StSmc,
+        rates: Rates { physics_hz: 1000, control_hz: 1000 },
+    })
+}
+
+/// A waypoint `north`, `west` metres from the default home at `alt` m above it.
+fn wp(north: f64, west: f64, alt: f32) -> MissionItem {
+    let (lat, lon) = GeoHome::default().to_geo(&Vector3::new(north, west, 0.0));
+    MissionItem::waypoint(lat, lon, alt)
+}
+
+fn item(command: u16, params: [f32; 4]) -> MissionItem {
+    MissionItem { command, frame: frame::MISSION, params, x: 0.0, y: 0.0, z: 0.0, autocontinue: true }
+}
+
+fn takeoff(alt: f32) -> MissionItem {
+    MissionItem {
+        command: cmd::NAV_TAKEOFF,
+        frame: frame::GLOBAL_RELATIVE_ALT,
+        z: alt,
+        ..item(cmd::NAV_TAKEOFF, [0.0; 4])
+    }
+}
+
+fn land_here() -> MissionItem {
+    MissionItem { frame: frame::GLOBAL_RELATIVE_ALT, z: 0.0, ..item(cmd::NAV_LAND, [0.0, 0.0, 0.0, f32::NAN]) }
+}
+
+/// What a flight of the mission recorded.
+struct Flown {
+    reached: Vec<u16>,
+    finished: bool,
+    max_path_error: f64,
+    /// Slowest reference speed within 1 m of each pass-through waypoint (m/s).
+    slowest_near: Vec<f64>,
+    max_ref_acc: f64,
+    max_ref_jerk: f64,
+    disarmed: bool,
+}
+
+/// Flies the mission from the ground until disarmed or `max_s`; `path` is the planned polyline, `through` the
+/// waypoints that should be flown through without a stop.
+fn fly_mission(v: &mut Vehicle, max_s: f64, path: &[Vector3<f64>], through: &[Vector3<f64>]) -> Flown {
+    let mut f = Flown {
+        reached: Vec::new(),
+        finished: false,
+        max_path_error: 0.0,
+        slowest_near: vec![f64::INFINITY; through.len()],
+        max_ref_acc: 0.0,
+        max_ref_jerk: 0.0,
+        disarmed: false,
+    };
+    let dt = v.control_dt();
+    let mut last_acc: Option<Vector3<f64>> = None;
+    let end = v.time_s() + max_s;
+    while v.time_s() < end {
+        v.step();
+        let tm = v.telemetry();
+        for e in v.take_events() {
+            match e {
+                Event::MissionItemReached(i) => f.reached.push(i),
+                Event::MissionFinished => f.finished = true,
+                Event::Disarmed(_) => f.disarmed = true,
+                _ => {}
+            }
+        }
+        if f.disarmed {
+            break;
+        }
+        if tm.landed == LandedState::InAir && tm.state.position.z > 4.5 {
+            f.max_path_error = f.max_path_error.max(path_distance(&tm.state.position, path));
+        }
+        for (k, w) in through.iter().enumerate() {
+            if (tm.reference.position - w).norm() < 1.0 {
+                f.slowest_near[k] = f.slowest_near[k].min(tm.reference.velocity.norm());
+            }
+        }
+        let a = tm.reference.acceleration;
+        f.max_ref_acc = f.max_ref_acc.max(a.xy().norm());
+        if let Some(prev) = last_acc {
+            f.max_ref_jerk = f.max_ref_jerk.max((a - prev).amax() / dt);
+        }
+        last_acc = Some(a);
+    }
+    f
+}
+
+#[test]
+fn a_waypoint_tour_is_flown_in_order_without_stopping_and_lands_disarmed() {
+    let mut v = vehicle();
+    let speed = item(cmd::DO_CHANGE_SPEED, [1.0, 3.0, -1.0, 0.0]);
+    let mut hold = wp(20.0, -20.0, 5.0);
+    hold.params[0] = 2.0; // hold 2 s
+    let mission = Mission {
+        items: vec![takeoff(5.0), speed, wp(20.0, 0.0, 5.0), hold, wp(0.0, -20.0, 5.0), wp(0.0, 0.0, 5.0), land_here()],
+    };
+    v.set_mission(mission.clone()).unwrap();
+    assert_eq!(v.mission(), &mission);
+    v.start_mission(None).unwrap();
+    assert_eq!(v.mode(), FlightMode::Mission);
+    v.arm(false).unwrap();
+    let home = Vector3::new(0.0, 0.0, 5.0);
+    let corners = [Vector3::new(20.0, 0.0, 5.0), Vector3::new(20.0, -20.0, 5.0), Vector3::new(0.0, -20.0, 5.0)];
+    let path = [home, corners[0], corners[1], corners[2], home];
+    let f = fly_mission(&mut v, 120.0, &path, &[corners[0], corners[2]]);
+    assert_eq!(f.reached, (0..7).collect::<Vec<u16>>(), "items reached in order");
+    assert!(f.finished, "mission finished");
+    assert!(f.disarmed, "disarmed after landing");
+    assert_eq!(v.telemetry().landed, LandedState::OnGround);
+    assert!(f.max_path_error < 1.0, "path error {:.3} m", f.max_path_error);
+    for (k, s) in f.slowest_near.iter().enumerate() {
+        assert!(*s > 0.3, "the reference stopped at pass-through waypoint {k}: {s:.3} m/s");
+    }
+    let lim = v.limits();
+    assert!(f.max_ref_acc <= lim.acc_xy * 1.42 + 1e-9, "reference acceleration {:.3}", f.max_ref_acc);
+    assert!(f.max_ref_jerk <= lim.jerk * 1.001, "reference jerk {:.3}", f.max_ref_jerk);
+    let p = v.telemetry().state.position;
+    assert!(p.xy().norm() < 0.5, "landed at {p:?}");
+}
+
+#[test]
+fn hold_pauses_the_mission_and_auto_mission_resumes_it() {
+    let mut v = vehicle();
+    v.set_mission(Mission { items: vec![takeoff(4.0), wp(30.0, 0.0, 4.0), land_here()] }).unwrap();
+    v.start_mission(None).unwrap();
+    v.arm(false).unwrap();
+    // Fly until on the way to the waypoint, then pause.
+    let mut t = 0.0;
+    while v.telemetry().state.position.x < 10.0 {
+        v.step();
+        t += v.control_dt();
+        assert!(t < 60.0, "never got going");
+    }
+    assert_eq!(v.mission_current(), 1);
+    v.set_mode(FlightMode::Loiter).unwrap();
+    let mut max_x: f64 = 0.0;
+    for _ in 0..15_000 {
+        v.step();
+        max_x = max_x.max(v.telemetry().state.position.x);
+    }
+    let paused = v.telemetry().state.position;
+    assert!(v.telemetry().state.velocity.norm() < 0.05, "not holding: {:?}", v.telemetry().state.velocity);
+    assert!(paused.x < 20.0 && max_x - paused.x < 0.2, "a hold brakes ahead and stays: max {max_x}, now {paused:?}");
+    assert_eq!(v.mission_current(), 1, "a pause keeps the current item");
+    v.take_events();
+    v.set_mode(FlightMode::Mission).unwrap();
+    let f = fly_mission(&mut v, 90.0, &[paused, Vector3::new(30.0, 0.0, 4.0)], &[]);
+    assert_eq!(f.reached, vec![1, 2]);
+    assert!(f.finished && f.disarmed);
+    assert!(
+        (v.telemetry().state.position.xy() - Vector3::new(30.0, 0.0, 0.0).xy()).norm() < 0.5,
+        "{:?}",
+        v.telemetry().state.position
+    );
+}
+
+#[test]
+fn a_mission_started_on_the_ground_takes_off_first_and_returns_home() {
+    let mut v = vehicle();
+    let rtl = item(cmd::NAV_RETURN_TO_LAUNCH, [0.0; 4]);
+    v.set_mission(Mission { items: vec![wp(10.0, 5.0, 6.0), rtl] }).unwrap();
+    v.arm(false).unwrap();
+    v.start_mission(None).unwrap();
+    let mut reached = Vec::new();
+    let mut left_ground_vertically = true;
+    let mut rtl_seen = false;
+    for _ in 0..120_000 {
+        v.step();
+        let tm = v.telemetry();
+        if tm.state.position.z < 2.0 && tm.state.position.xy().norm() > 0.3 && tm.mode == FlightMode::Mission {
+            left_ground_vertically = false;
+        }
+        rtl_seen |= tm.mode == FlightMode::Rtl;
+        for e in v.take_events() {
+            if let Event::MissionItemReached(i) = e {
+                reached.push(i);
+            }
+        }
+        if !tm.armed {
+            break;
+        }
+    }
+    assert!(left_ground_vertically, "climbed to MIS_TAKEOFF_ALT before leaving");
+    assert_eq!(reached, vec![0, 1]);
+    assert!(rtl_seen, "NAV_RETURN_TO_LAUNCH hands over to AUTO.RTL");
+    let tm = v.telemetry();
+    assert!(!tm.armed && tm.landed == LandedState::OnGround && tm.state.position.xy().norm() < 0.5, "{tm:?}");
+}
+
+#[test]
+fn a_bad_mission_leaves_the_old_one_in_place() {
+    let mut v = vehicle();
+    let good = Mission { items: vec![takeoff(3.0), wp(5.0, 0.0, 3.0)] };
+    v.set_mission(good.clone()).unwrap();
+    let mut off_planet = wp(5.0, 0.0, 3.0);
+    off_planet.x = 95.0;
+    let e = v.set_mission(Mission { items: vec![takeoff(3.0), off_planet] }).unwrap_err();
+    assert_eq!(e.item, 1);
+    assert_eq!(v.mission(), &good);
+    let far = Mission { items: vec![takeoff(3.0), wp(6000.0, 0.0, 3.0)] };
+    assert_eq!(v.set_mission(far).unwrap_err().field, crate::mission::Field::Param(5));
+    let high = Mission { items: vec![takeoff(3.0), wp(10.0, 0.0, 200.0)] };
+    assert_eq!(v.set_mission(high).unwrap_err().field, crate::mission::Field::Param(7));
+    assert_eq!(v.mission(), &good);
+    assert!(v.set_mission_current(2).is_err());
+    v.set_mission_current(1).unwrap();
+    assert_eq!(v.mission_current(), 1);
+    assert!(v.take_events().contains(&Event::MissionCurrent(1)));
+    v.clear_mission();
+    assert!(v.mission().is_empty());
+    assert!(matches!(v.start_mission(None), Err(Reject::Denied(_))));
+}
+
+#[test]
+fn a_loiter_holds_for_its_time() {
+    let mut v = vehicle();
+    let mut loiter = wp(5.0, 0.0, 3.0);
+    loiter.command = cmd::NAV_LOITER_TIME;
+    loiter.params = [6.0, 0.0, 0.0, 0.0];
+    v.set_mission(Mission { items: vec![takeoff(3.0), loiter, wp(10.0, 0.0, 3.0)] }).unwrap();
+    v.start_mission(None).unwrap();
+    v.arm(false).unwrap();
+    let (mut arrived, mut left) = (None, None);
+    for _ in 0..60_000 {
+        v.step();
+        let tm = v.telemetry();
+        if arrived.is_none() && (tm.state.position - Vector3::new(5.0, 0.0, 3.0)).norm() < 2.0 {
+            arrived = Some(tm.t);
+        }
+        for e in v.take_events() {
+            if e == Event::MissionItemReached(1) {
+                left = Some(tm.t);
+            }
+        }
+        if left.is_some() {
+            break;
+        }
+    }
+    let (a, l) = (arrived.unwrap(), left.expect("loiter item never reached"));
+    assert!((l - a - 6.0).abs() < 0.05, "loitered {:.3} s", l - a);
+}

@@ -1,0 +1,88 @@
+//! Headless SITL missions: `supertwist sitl --mission FILE --auto-start --exit-on-land` with no client at all, the
+//! verdict in its exit status and `metrics.json`, and the lockstep check: the same mission flown at `--speed 1`,
+//! `--speed 20` and `--speed max` writes byte-identical `flight.csv` files (speed-up does not change the flight).
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use nalgebra::Vector3;
+use serde_json::Value;
+use supertwist::mission::{self as file, MissionFile};
+use supertwist::mission::{Mission, MissionItem, cmd, frame};
+use supertwist::protocol::GeoHome;
+
+const BIN: &str = env!("CARGO_BIN_EXE_supertwist");
+
+fn manifest_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// A short hop: take off to 3 m, 6 m north, 3 m west, land there.
+fn hop() -> MissionFile {
+    let home = GeoHome::default();
+    let at = |n: f64, w: f64, alt: f32| {
+        let (lat, lon) = home.to_geo(&Vector3::new(n, w, 0.0));
+        MissionItem::waypoint(lat, lon, alt)
+    };
+    let takeoff = MissionItem { command: cmd::NAV_TAKEOFF, frame: frame::GLOBAL_RELATIVE_ALT, ..at(0.0, 0.0, 3.0) };
+    let land = MissionItem { command: cmd::NAV_LAND, params: [0.0, 0.0, 0.0, f32::NAN], ..at(6.0, -3.0, 0.0) };
+    MissionFile {
+        mission: Mission { items: vec![takeoff, at(6.0, 0.0, 3.0), land] },
+        home: None,
+        cruise_speed_m_s: None,
+        hover_speed_m_s: None,
+    }
+}
+
+/// Runs the headless mission at `speed`; returns (exit code, log dir).
+fn fly(mission: &Path, speed: &str, dir: &Path) -> i32 {
+    let status = Command::new(BIN)
+        .current_dir(manifest_dir())
+        .args(["sitl", "--speed", speed, "--mavlink", "udpin:127.0.0.1:0", "--auto-start", "--exit-on-land"])
+        .arg("--mission")
+        .arg(mission)
+        .arg("--log-dir")
+        .arg(dir)
+        .env("RUST_LOG", "warn")
+        .status()
+        .unwrap();
+    status.code().unwrap_or(-1)
+}
+
+#[test]
+fn a_preloaded_mission_flies_headless_and_the_same_at_every_speed() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mission = tmp.path().join("hop.plan");
+    file::save(&mission, &hop()).unwrap();
+    let mut csvs = Vec::new();
+    for speed in ["max", "20", "1"] {
+        let dir = tmp.path().join(format!("speed-{speed}"));
+        assert_eq!(fly(&mission, speed, &dir), 0, "speed {speed}: the mission did not complete");
+        let metrics: Value = serde_json::from_str(&std::fs::read_to_string(dir.join("metrics.json")).unwrap()).unwrap();
+        assert_eq!(metrics["completed"], true, "{metrics}");
+        assert_eq!(metrics["items_reached"], serde_json::json!([0, 1, 2]));
+        assert!(metrics["path_max_error_m"].as_f64().unwrap() < 0.5, "{metrics}");
+        csvs.push(std::fs::read(dir.join("flight.csv")).unwrap());
+    }
+    assert!(csvs[0].len() > 1000);
+    assert!(csvs[0] == csvs[1], "flight.csv differs between --speed max and --speed 20");
+    assert!(csvs[0] == csvs[2], "flight.csv differs between --speed max and --speed 1");
+}
+
+#[test]
+fn an_unflyable_mission_file_exits_2_naming_the_item() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut f = hop();
+    f.mission.items[1].x = 123.0;
+    let mission = tmp.path().join("bad.plan");
+    std::fs::write(&mission, file::to_string(&f, file::Format::Plan)).unwrap();
+    let out = Command::new(BIN)
+        .current_dir(manifest_dir())
+        .args(["sitl", "--mavlink", "udpin:127.0.0.1:0", "--auto-start", "--exit-on-land", "--mission"])
+        .arg(&mission)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("bad.plan") && err.contains("item 1") && err.contains("latitude"), "{err}");
+}
