@@ -400,7 +400,7 @@ impl Protocol {
                 out.push((l, telemetry::home_position(&snap)));
             }
             self.due.clear();
-            state.schedule.due(tm.t_us, &mut self.due);
+            state.schedule.due(tm.t_us, wall_us, &mut self.due);
             for s in &self.due {
                 self.scratch.clear();
                 telemetry::build(*s, &snap, &mut self.scratch);

@@ -116,11 +116,19 @@ impl Stream {
     }
 }
 
+/// The shortest wall-clock gap between two messages of one stream on one link (µs): at most 250 Hz of wall time
+/// per stream, whatever the speed. Rates are exact in simulated time up to that (a 50 Hz stream up to `--speed 5`);
+/// faster, a due message is skipped rather than sent, so that `--speed 20` or `max` does not flood a ground station
+/// (or the outbound queue, where it would crowd out the replies to its requests).
+pub const MIN_WALL_GAP_US: u64 = 4_000;
+
 /// One stream's schedule on one link.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 struct Slot {
     interval_us: Option<u64>,
     next_due_us: u64,
+    /// Wall time (µs) this stream was last sent.
+    last_wall_us: Option<u64>,
 }
 
 /// The streams of one link, each due at `next_due += interval` in simulated time so that rates are exact at any
@@ -132,7 +140,7 @@ pub struct Schedule {
 
 impl Default for Schedule {
     fn default() -> Self {
-        let mut slots = [Slot { interval_us: None, next_due_us: 0 }; Stream::ALL.len()];
+        let mut slots = [Slot { interval_us: None, next_due_us: 0, last_wall_us: None }; Stream::ALL.len()];
         for (slot, s) in slots.iter_mut().zip(Stream::ALL) {
             slot.interval_us = s.default_interval_us();
         }
@@ -146,6 +154,7 @@ impl Schedule {
         let slot = &mut self.slots[stream.index()];
         slot.interval_us = interval_us.map(|i| i.max(1));
         slot.next_due_us = now_us;
+        slot.last_wall_us = None;
     }
 
     /// A stream's interval (µs), `None` when off.
@@ -153,12 +162,16 @@ impl Schedule {
         self.slots[stream.index()].interval_us
     }
 
-    /// The streams due at `now_us`, advancing their due times (a late call sends each once and catches up).
-    pub fn due(&mut self, now_us: u64, out: &mut Vec<Stream>) {
+    /// The streams due at simulated time `now_us`, advancing their due times (a late call sends each once and
+    /// catches up), except those sent less than [`MIN_WALL_GAP_US`] ago by the wall clock `wall_us`.
+    pub fn due(&mut self, now_us: u64, wall_us: u64, out: &mut Vec<Stream>) {
         for (slot, s) in self.slots.iter_mut().zip(Stream::ALL) {
             let Some(interval) = slot.interval_us else { continue };
             if now_us >= slot.next_due_us {
-                out.push(s);
+                if slot.last_wall_us.is_none_or(|w| wall_us.saturating_sub(w) >= MIN_WALL_GAP_US) {
+                    out.push(s);
+                    slot.last_wall_us = Some(wall_us);
+                }
                 slot.next_due_us += interval;
                 if slot.next_due_us <= now_us {
                     let behind = (now_us - slot.next_due_us) / interval + 1;
@@ -491,7 +504,7 @@ mod tests {
         let mut heartbeat = 0;
         for tick in 0..=10_000u64 {
             out.clear();
-            s.due(tick * 1000, &mut out);
+            s.due(tick * 1000, tick * 1000, &mut out);
             attitude += out.iter().filter(|m| **m == Stream::Attitude).count();
             heartbeat += out.iter().filter(|m| **m == Stream::Heartbeat).count();
         }
@@ -503,18 +516,33 @@ mod tests {
     }
 
     #[test]
+    fn a_fast_simulation_is_capped_in_wall_time() {
+        // 20x: 1 ms of simulated time every 50 µs of wall time. ATTITUDE (50 Hz simulated) would be 1000 Hz wall.
+        let mut s = Schedule::default();
+        let mut out = Vec::new();
+        let mut attitude = 0;
+        for tick in 0..20_000u64 {
+            out.clear();
+            s.due(tick * 1000, tick * 50, &mut out);
+            attitude += out.iter().filter(|m| **m == Stream::Attitude).count();
+        }
+        // 1 s of wall time: at most 250 per second, and every one 4 ms apart (20 ms simulated is 1 ms wall).
+        assert_eq!(attitude, 250);
+    }
+
+    #[test]
     fn a_late_call_catches_up_without_a_burst() {
         let mut s = Schedule::default();
         let mut out = Vec::new();
-        s.due(0, &mut out);
+        s.due(0, 0, &mut out);
         out.clear();
-        s.due(1_000_000, &mut out);
+        s.due(1_000_000, 1_000_000, &mut out);
         assert_eq!(out.iter().filter(|m| **m == Stream::Attitude).count(), 1);
         out.clear();
-        s.due(1_010_000, &mut out);
+        s.due(1_010_000, 1_010_000, &mut out);
         assert!(!out.contains(&Stream::Attitude));
         out.clear();
-        s.due(1_020_000, &mut out);
+        s.due(1_020_000, 1_020_000, &mut out);
         assert!(out.contains(&Stream::Attitude));
     }
 }
