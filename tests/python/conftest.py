@@ -280,3 +280,42 @@ def read_param(m, name, timeout=5.0, daemon=None):
 
 def finite(x):
     return isinstance(x, (int, float)) and math.isfinite(x)
+
+
+@pytest.fixture
+def start_mavsdk_server(request, tmp_path):
+    """Factory: start_mavsdk_server(udp_port) -> gRPC port of the mavsdk_server in MAVSDK-Python's wheel, started
+    listening on `udpin://127.0.0.1:udp_port` (give the daemon `--mavlink udpout:127.0.0.1:udp_port`), its output
+    kept for the failure report. Stopped at teardown."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FutureWarning)  # mavsdk 3.x names its successor; the pin is deliberate
+        import mavsdk.bin
+
+    server_bin = Path(mavsdk.bin.__file__).parent / "mavsdk_server"
+    procs = []
+
+    def start(udp_port):
+        grpc_port = free_tcp_port()
+        log_path = tmp_path / f"mavsdk_server{len(procs)}.log"
+        with open(log_path, "wb") as log:
+            proc = subprocess.Popen(
+                [str(server_bin), "-p", str(grpc_port), f"udpin://127.0.0.1:{udp_port}"],
+                stdin=subprocess.DEVNULL,
+                stdout=log,
+                stderr=subprocess.STDOUT,
+            )
+        procs.append(proc)
+        attach_log(request.node, f"mavsdk_server #{len(procs) - 1}", lambda: tail(log_path))
+        return grpc_port
+
+    yield start
+
+    for proc in procs:
+        proc.terminate()
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(timeout=5)
