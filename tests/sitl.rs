@@ -320,8 +320,11 @@ async fn links_send_to_every_peer() {
         assert_eq!(m.link, 0);
         assert_eq!(m.header.system_id, 255);
     }
-    let text =
-        MavMessage::STATUSTEXT(STATUSTEXT_DATA { severity: MavSeverity::MAV_SEVERITY_INFO, text: "hello".into() });
+    let text = MavMessage::STATUSTEXT(STATUSTEXT_DATA {
+        severity: MavSeverity::MAV_SEVERITY_INFO,
+        text: "hello".into(),
+        ..Default::default()
+    });
     out_tx.send(text.clone()).await.unwrap();
     out_tx.send(text.clone()).await.unwrap();
     out2_tx.send(text).await.unwrap();

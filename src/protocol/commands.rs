@@ -113,6 +113,7 @@ fn autopilot_version(system_id: u8) -> MavMessage {
         flight_custom_version: custom,
         middleware_custom_version: [0; 8],
         os_custom_version: [0; 8],
+        ..Default::default()
     })
 }
 
@@ -131,7 +132,10 @@ impl Protocol {
             Outcome::Accepted => MavResult::MAV_RESULT_ACCEPTED,
             Outcome::Refused(r, _) => *r,
         };
-        out.push((link, MavMessage::COMMAND_ACK(COMMAND_ACK_DATA { command: cmd.command, result })));
+        out.push((
+            link,
+            MavMessage::COMMAND_ACK(COMMAND_ACK_DATA { command: cmd.command, result, ..Default::default() }),
+        ));
         if let Outcome::Refused(_, why) = outcome {
             self.counters.commands_refused += 1;
             if !why.is_empty() {

@@ -52,10 +52,9 @@
 //!
 //! # The plan type
 //!
-//! `mission_type` is a MAVLink 2 extension field, and this build of the dialect carries no extension fields (the
-//! `mav2-message-extensions` feature of the `mavlink` crate is off): every message reads as a flight plan
-//! (MAV_MISSION_TYPE_MISSION), as it does from a MAVLink 1 peer, and replies carry no type. [`plan_type`] is where a
-//! decoded `mission_type` enters once the feature is on; the handlers below already take the type as an argument.
+//! `mission_type` is a MAVLink 2 extension field: [`plan_type`] reads it (a MAVLink 1 peer's messages carry none and
+//! read as MAV_MISSION_TYPE_MISSION), the handlers take it as an argument, and every reply to a message about a
+//! geofence or rally plan carries that plan's type ([`set_plan_type`]).
 
 use mavlink::MavHeader;
 use mavlink::dialects::common::*;
@@ -159,11 +158,34 @@ struct Download {
     retries: u32,
 }
 
-/// The plan type (`mission_type`) `msg` is about. The dialect as built has no extension fields, so this is
-/// MAV_MISSION_TYPE_MISSION for every message, as for a MAVLink 1 peer (see the module documentation).
+/// The plan type (`mission_type`, a MAVLink 2 extension field) `msg` is about: MAV_MISSION_TYPE_MISSION for a
+/// MAVLink 1 peer, whose messages carry none, and for any other message.
 pub fn plan_type(msg: &MavMessage) -> MavMissionType {
-    let _ = msg;
-    MavMissionType::MAV_MISSION_TYPE_MISSION
+    match msg {
+        MavMessage::MISSION_COUNT(d) => d.mission_type,
+        MavMessage::MISSION_REQUEST_LIST(d) => d.mission_type,
+        MavMessage::MISSION_REQUEST_INT(d) => d.mission_type,
+        MavMessage::MISSION_REQUEST(d) => d.mission_type,
+        MavMessage::MISSION_ITEM_INT(d) => d.mission_type,
+        MavMessage::MISSION_ITEM(d) => d.mission_type,
+        MavMessage::MISSION_ACK(d) => d.mission_type,
+        MavMessage::MISSION_CLEAR_ALL(d) => d.mission_type,
+        _ => MavMissionType::MAV_MISSION_TYPE_MISSION,
+    }
+}
+
+/// Sets the plan type of a mission-protocol reply (a no-op for other messages), so that an answer about a
+/// geofence or rally plan says so.
+pub fn set_plan_type(msg: &mut MavMessage, plan: MavMissionType) {
+    match msg {
+        MavMessage::MISSION_COUNT(d) => d.mission_type = plan,
+        MavMessage::MISSION_REQUEST_INT(d) => d.mission_type = plan,
+        MavMessage::MISSION_REQUEST(d) => d.mission_type = plan,
+        MavMessage::MISSION_ITEM_INT(d) => d.mission_type = plan,
+        MavMessage::MISSION_ITEM(d) => d.mission_type = plan,
+        MavMessage::MISSION_ACK(d) => d.mission_type = plan,
+        _ => {}
+    }
 }
 
 /// True for the frames whose x and y are latitude and longitude.
@@ -273,6 +295,7 @@ pub fn item_to_int(seq: u16, item: &MissionItem, current: bool, to: Partner) -> 
         frame,
         current: u8::from(current),
         autocontinue: u8::from(item.autocontinue),
+        ..Default::default()
     }))
 }
 
@@ -293,6 +316,7 @@ pub fn item_to_float(seq: u16, item: &MissionItem, current: bool, to: Partner) -
         frame: mav_frame(item.frame, false)?,
         current: u8::from(current),
         autocontinue: u8::from(item.autocontinue),
+        ..Default::default()
     }))
 }
 
@@ -319,6 +343,7 @@ fn ack(to: Partner, result: MavMissionResult) -> MavMessage {
         target_system: to.target_system(),
         target_component: to.component,
         mavtype: result,
+        ..Default::default()
     })
 }
 
@@ -328,6 +353,7 @@ fn count_message(to: Partner, count: u16) -> MavMessage {
         count,
         target_system: to.target_system(),
         target_component: to.component,
+        ..Default::default()
     })
 }
 
@@ -335,9 +361,14 @@ fn count_message(to: Partner, count: u16) -> MavMessage {
 fn request(to: Partner, seq: u16, int_mode: bool) -> MavMessage {
     let (target_system, target_component) = (to.target_system(), to.component);
     if int_mode {
-        MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA { seq, target_system, target_component })
+        MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
+            seq,
+            target_system,
+            target_component,
+            ..Default::default()
+        })
     } else {
-        MavMessage::MISSION_REQUEST(MISSION_REQUEST_DATA { seq, target_system, target_component })
+        MavMessage::MISSION_REQUEST(MISSION_REQUEST_DATA { seq, target_system, target_component, ..Default::default() })
     }
 }
 
@@ -739,6 +770,7 @@ mod tests {
             frame,
             current: 0,
             autocontinue: 1,
+            ..Default::default()
         }
     }
 
@@ -801,6 +833,7 @@ mod tests {
             frame: MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
             current: 0,
             autocontinue: 1,
+            ..Default::default()
         };
         let e = item_from_float(&d).unwrap_err();
         assert_eq!((e.item, e.problem), (2, Problem::UnsupportedFrame));

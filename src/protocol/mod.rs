@@ -44,7 +44,7 @@ use mavlink::dialects::common::*;
 use mavlink::{MavHeader, Message};
 
 use crate::autopilot::{Event, Reject, Vehicle};
-use mission::{Arrived, MissionState, Partner, Request, plan_type};
+use mission::{Arrived, MissionState, Partner, Request, plan_type, set_plan_type};
 use telemetry::{Schedule, Snapshot, Stream};
 
 pub use commands::{RawCommandAck, ack_for_undecodable};
@@ -204,6 +204,7 @@ impl Protocol {
             return;
         }
         self.link_mut(link);
+        let first = out.len();
         match msg {
             MavMessage::HEARTBEAT(_) => {}
             MavMessage::COMMAND_LONG(d) => self.command(vehicle, link, &commands::Cmd::from_long(d), out),
@@ -265,6 +266,12 @@ impl Protocol {
             }
             MavMessage::MISSION_SET_CURRENT(d) => self.mission_set_current(vehicle, d.seq, out),
             _ => self.counters.unhandled += 1,
+        }
+        let plan = plan_type(msg);
+        if plan != MavMissionType::MAV_MISSION_TYPE_MISSION {
+            for (_, m) in &mut out[first..] {
+                set_plan_type(m, plan);
+            }
         }
     }
 
@@ -333,6 +340,8 @@ impl Protocol {
             armable: vehicle.armable(),
             failsafe: self.failsafe,
             mission_current: vehicle.mission_current(),
+            mission_total: vehicle.mission().len() as u16,
+            mission_state: telemetry::mission_state(vehicle),
         }
     }
 
@@ -365,7 +374,12 @@ impl Protocol {
                 Event::Controller(k) => (MavSeverity::MAV_SEVERITY_NOTICE, format!("Controller: {}", k.name())),
                 // MISSION_CURRENT and MISSION_ITEM_REACHED say these, to every link; no STATUSTEXT of their own.
                 Event::MissionCurrent(seq) => {
-                    let msg = MavMessage::MISSION_CURRENT(MISSION_CURRENT_DATA { seq: *seq });
+                    let msg = MavMessage::MISSION_CURRENT(MISSION_CURRENT_DATA {
+                        seq: *seq,
+                        total: if vehicle.mission().is_empty() { u16::MAX } else { vehicle.mission().len() as u16 },
+                        mission_state: telemetry::mission_state(vehicle),
+                        ..Default::default()
+                    });
                     out.extend((0..self.links.len()).map(|l| (l, msg.clone())));
                     continue;
                 }
@@ -391,6 +405,8 @@ impl Protocol {
             armable: vehicle.armable(),
             failsafe: self.failsafe,
             mission_current: vehicle.mission_current(),
+            mission_total: vehicle.mission().len() as u16,
+            mission_state: telemetry::mission_state(vehicle),
         };
         let store = vehicle.params();
         let home_moved = self.last_home.is_some_and(|h| h != tm.home);
@@ -438,7 +454,10 @@ fn reject_result(r: &Reject) -> MavResult {
 /// STATUSTEXT carries 50 characters; a longer text is split at spaces into several (at most 4).
 fn statustext(link: LinkId, severity: MavSeverity, text: &str, out: &mut Vec<(LinkId, MavMessage)>) {
     for chunk in split_text(text, 50).into_iter().take(4) {
-        out.push((link, MavMessage::STATUSTEXT(STATUSTEXT_DATA { severity, text: chunk.as_str().into() })));
+        out.push((
+            link,
+            MavMessage::STATUSTEXT(STATUSTEXT_DATA { severity, text: chunk.as_str().into(), ..Default::default() }),
+        ));
     }
 }
 

@@ -182,6 +182,33 @@ impl Schedule {
     }
 }
 
+/// MISSION_CURRENT: the current item, the item count (UINT16_MAX without a mission, as the message defines) and the
+/// mission's state.
+pub fn mission_current(s: &Snapshot) -> MavMessage {
+    MavMessage::MISSION_CURRENT(MISSION_CURRENT_DATA {
+        seq: s.mission_current,
+        total: if s.mission_total == 0 { u16::MAX } else { s.mission_total },
+        mission_state: s.mission_state,
+        ..Default::default()
+    })
+}
+
+/// Where the vehicle's mission stands (MISSION_STATE).
+pub fn mission_state(vehicle: &crate::autopilot::Vehicle) -> MissionState {
+    use crate::autopilot::FlightMode;
+    if vehicle.mission().is_empty() {
+        MissionState::MISSION_STATE_NO_MISSION
+    } else if vehicle.mission_finished() {
+        MissionState::MISSION_STATE_COMPLETE
+    } else if vehicle.mode() == FlightMode::Mission {
+        MissionState::MISSION_STATE_ACTIVE
+    } else if vehicle.mission_current() > 0 || !vehicle.mission_reached().is_empty() {
+        MissionState::MISSION_STATE_PAUSED
+    } else {
+        MissionState::MISSION_STATE_NOT_STARTED
+    }
+}
+
 /// Everything a telemetry message is built from.
 #[derive(Debug, Clone, Copy)]
 pub struct Snapshot<'a> {
@@ -197,6 +224,10 @@ pub struct Snapshot<'a> {
     pub failsafe: bool,
     /// The mission's current item (0 without a mission).
     pub mission_current: u16,
+    /// Items in the mission (0 without one).
+    pub mission_total: u16,
+    /// Where the mission stands, as MISSION_CURRENT reports it.
+    pub mission_state: MissionState,
 }
 
 impl Snapshot<'_> {
@@ -258,6 +289,7 @@ pub fn build(stream: Stream, s: &Snapshot<'_>, out: &mut Vec<MavMessage>) {
                 errors_count3: 0,
                 errors_count4: 0,
                 battery_remaining: 100,
+                ..Default::default()
             }));
         }
         Stream::ExtendedSysState => out.push(MavMessage::EXTENDED_SYS_STATE(EXTENDED_SYS_STATE_DATA {
@@ -271,7 +303,7 @@ pub fn build(stream: Stream, s: &Snapshot<'_>, out: &mut Vec<MavMessage>) {
         })),
         // The dialect as built has no extension fields, so no `total` or `mission_state` (see `mission`).
         Stream::MissionCurrent => {
-            out.push(MavMessage::MISSION_CURRENT(MISSION_CURRENT_DATA { seq: s.mission_current }))
+            out.push(mission_current(s));
         }
         Stream::HomePosition => out.push(home_position(s)),
         Stream::GpsRawInt => {
@@ -289,6 +321,7 @@ pub fn build(stream: Stream, s: &Snapshot<'_>, out: &mut Vec<MavMessage>) {
                 cog: if ground > 0.1 { heading_cdeg(v.y.atan2(v.x)) } else { 0 },
                 fix_type: GpsFixType::GPS_FIX_TYPE_3D_FIX,
                 satellites_visible: 12,
+                ..Default::default()
             }));
         }
         Stream::Attitude => {
@@ -317,6 +350,7 @@ pub fn build(stream: Stream, s: &Snapshot<'_>, out: &mut Vec<MavMessage>) {
                 rollspeed: w.x as f32,
                 pitchspeed: w.y as f32,
                 yawspeed: w.z as f32,
+                ..Default::default()
             }));
         }
         Stream::LocalPositionNed => {
@@ -378,6 +412,7 @@ pub fn build(stream: Stream, s: &Snapshot<'_>, out: &mut Vec<MavMessage>) {
                 servo7_raw: 0,
                 servo8_raw: 0,
                 port: 0,
+                ..Default::default()
             }));
         }
         Stream::EscStatus => {
@@ -465,6 +500,7 @@ pub fn home_position(s: &Snapshot<'_>) -> MavMessage {
         approach_x: 0.0,
         approach_y: 0.0,
         approach_z: 0.0,
+        ..Default::default()
     })
 }
 

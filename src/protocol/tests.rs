@@ -542,7 +542,7 @@ const HOME_LAT_E7: i32 = 473_977_420;
 const HOME_LON_E7: i32 = 85_455_940;
 
 fn mission_count(count: u16) -> MavMessage {
-    MavMessage::MISSION_COUNT(MISSION_COUNT_DATA { count, target_system: 1, target_component: 1 })
+    MavMessage::MISSION_COUNT(MISSION_COUNT_DATA { count, target_system: 1, target_component: 1, ..Default::default() })
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -562,6 +562,7 @@ fn item_int(seq: u16, command: MavCmd, frame: MavFrame, p: [f32; 4], x: i32, y: 
         frame,
         current: 0,
         autocontinue: 1,
+        ..Default::default()
     }
 }
 
@@ -635,20 +636,27 @@ impl Sim {
 
     /// Downloads the mission with MISSION_REQUEST_INT and ends with MISSION_ACK.
     fn download(&mut self) -> Vec<MISSION_ITEM_INT_DATA> {
-        let list =
-            MavMessage::MISSION_REQUEST_LIST(MISSION_REQUEST_LIST_DATA { target_system: 1, target_component: 1 });
+        let list = MavMessage::MISSION_REQUEST_LIST(MISSION_REQUEST_LIST_DATA {
+            target_system: 1,
+            target_component: 1,
+            ..Default::default()
+        });
         let n = count_of(&self.send(0, list)).expect("MISSION_COUNT");
         let mut items = Vec::new();
         for seq in 0..n {
-            let req = MISSION_REQUEST_INT_DATA { seq, target_system: 1, target_component: 1 };
+            let req = MISSION_REQUEST_INT_DATA { seq, target_system: 1, target_component: 1, ..Default::default() };
             let reply = self.send(0, MavMessage::MISSION_REQUEST_INT(req));
             match &reply[..] {
                 [(0, MavMessage::MISSION_ITEM_INT(i))] => items.push(i.clone()),
                 other => panic!("expected MISSION_ITEM_INT {seq}: {other:?}"),
             }
         }
-        let done =
-            MISSION_ACK_DATA { target_system: 1, target_component: 1, mavtype: MavMissionResult::MAV_MISSION_ACCEPTED };
+        let done = MISSION_ACK_DATA {
+            target_system: 1,
+            target_component: 1,
+            mavtype: MavMissionResult::MAV_MISSION_ACCEPTED,
+            ..Default::default()
+        };
         assert!(self.send(0, MavMessage::MISSION_ACK(done)).is_empty());
         assert!(!self.proto.mission_transfer_in_progress());
         items
@@ -681,7 +689,7 @@ fn an_uploaded_mission_downloads_as_sent() {
     let stray = sim.send(0, MavMessage::MISSION_ITEM_INT(tour[1].clone()));
     assert_eq!(acks(&stray), [MavMissionResult::MAV_MISSION_ERROR]);
     // A request past the end.
-    let req = MISSION_REQUEST_INT_DATA { seq: 5, target_system: 1, target_component: 1 };
+    let req = MISSION_REQUEST_INT_DATA { seq: 5, target_system: 1, target_component: 1, ..Default::default() };
     let r = sim.send(0, MavMessage::MISSION_REQUEST_INT(req));
     assert_eq!(acks(&r), [MavMissionResult::MAV_MISSION_INVALID_SEQUENCE]);
 }
@@ -764,6 +772,7 @@ fn legacy_float_items_are_accepted_and_asked_for_in_kind() {
             frame: MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
             current: 0,
             autocontinue: 1,
+            ..Default::default()
         })
     };
     assert_eq!(requests(&sim.send(0, mission_count(2))), [(0, true)]);
@@ -774,15 +783,22 @@ fn legacy_float_items_are_accepted_and_asked_for_in_kind() {
     let stored = &sim.vehicle.mission().items[1];
     assert_eq!((stored.x, stored.frame), (f64::from(47.398f32), 3));
     // MISSION_REQUEST is answered in floats and the plain frame, MISSION_REQUEST_INT in degE7 and the _INT frame.
-    let r = sim
-        .send(0, MavMessage::MISSION_REQUEST(MISSION_REQUEST_DATA { seq: 1, target_system: 1, target_component: 1 }));
+    let r = sim.send(
+        0,
+        MavMessage::MISSION_REQUEST(MISSION_REQUEST_DATA {
+            seq: 1,
+            target_system: 1,
+            target_component: 1,
+            ..Default::default()
+        }),
+    );
     match &r[..] {
         [(0, MavMessage::MISSION_ITEM(i))] => {
             assert_eq!((i.x, i.z, i.frame), (47.398, 4.0, MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT));
         }
         other => panic!("{other:?}"),
     }
-    let req = MISSION_REQUEST_INT_DATA { seq: 1, target_system: 1, target_component: 1 };
+    let req = MISSION_REQUEST_INT_DATA { seq: 1, target_system: 1, target_component: 1, ..Default::default() };
     match &sim.send(0, MavMessage::MISSION_REQUEST_INT(req))[..] {
         [(0, MavMessage::MISSION_ITEM_INT(i))] => {
             assert_eq!(i.frame, MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT);
@@ -829,7 +845,11 @@ fn a_silent_ground_station_is_asked_again_then_given_up_on_the_wall_clock() {
 fn a_download_sends_its_count_again_and_ends_quietly_once_complete() {
     let mut sim = Sim::new(1);
     assert_eq!(sim.upload(&tour()), MavMissionResult::MAV_MISSION_ACCEPTED);
-    let list = MavMessage::MISSION_REQUEST_LIST(MISSION_REQUEST_LIST_DATA { target_system: 1, target_component: 0 });
+    let list = MavMessage::MISSION_REQUEST_LIST(MISSION_REQUEST_LIST_DATA {
+        target_system: 1,
+        target_component: 0,
+        ..Default::default()
+    });
     assert_eq!(count_of(&sim.send(0, list.clone())), Some(5));
     for _ in 0..mission::MAX_RETRIES {
         sim.wall_us += mission::REPLY_TIMEOUT_US;
@@ -840,7 +860,7 @@ fn a_download_sends_its_count_again_and_ends_quietly_once_complete() {
     // Every item sent but no final ACK: the download ends at the next timeout without a word.
     sim.send(0, list);
     for seq in 0..5 {
-        let req = MISSION_REQUEST_INT_DATA { seq, target_system: 1, target_component: 1 };
+        let req = MISSION_REQUEST_INT_DATA { seq, target_system: 1, target_component: 1, ..Default::default() };
         sim.send(0, MavMessage::MISSION_REQUEST_INT(req));
     }
     sim.wall_us += mission::REPLY_TIMEOUT_US;
@@ -865,14 +885,22 @@ fn a_second_ground_station_is_denied_while_one_uploads() {
         acks(&sim.send_as(
             0,
             &GCS2,
-            MavMessage::MISSION_CLEAR_ALL(MISSION_CLEAR_ALL_DATA { target_system: 1, target_component: 1 })
+            MavMessage::MISSION_CLEAR_ALL(MISSION_CLEAR_ALL_DATA {
+                target_system: 1,
+                target_component: 1,
+                ..Default::default()
+            })
         )),
         [MavMissionResult::MAV_MISSION_DENIED]
     );
     // Its items are not the upload's.
     assert!(sim.send_as(0, &GCS2, MavMessage::MISSION_ITEM_INT(waypoint(0, 0))).is_empty());
     // A download request waits for its retry.
-    let list = MavMessage::MISSION_REQUEST_LIST(MISSION_REQUEST_LIST_DATA { target_system: 1, target_component: 1 });
+    let list = MavMessage::MISSION_REQUEST_LIST(MISSION_REQUEST_LIST_DATA {
+        target_system: 1,
+        target_component: 1,
+        ..Default::default()
+    });
     let r = sim.send_as(0, &GCS2, list);
     assert_eq!(count_of(&r), None);
     assert!(!texts(&r).is_empty());
@@ -891,10 +919,18 @@ fn count_zero_and_clear_all_clear_the_mission() {
     assert_eq!(acks(&sim.send(0, mission_count(0))), [MavMissionResult::MAV_MISSION_ACCEPTED]);
     assert!(sim.vehicle.mission().is_empty());
     assert_eq!(sim.upload(&tour()), MavMissionResult::MAV_MISSION_ACCEPTED);
-    let clear = MavMessage::MISSION_CLEAR_ALL(MISSION_CLEAR_ALL_DATA { target_system: 1, target_component: 190 });
+    let clear = MavMessage::MISSION_CLEAR_ALL(MISSION_CLEAR_ALL_DATA {
+        target_system: 1,
+        target_component: 190,
+        ..Default::default()
+    });
     assert_eq!(acks(&sim.send(0, clear)), [MavMissionResult::MAV_MISSION_ACCEPTED]);
     assert!(sim.vehicle.mission().is_empty());
-    let list = MavMessage::MISSION_REQUEST_LIST(MISSION_REQUEST_LIST_DATA { target_system: 1, target_component: 1 });
+    let list = MavMessage::MISSION_REQUEST_LIST(MISSION_REQUEST_LIST_DATA {
+        target_system: 1,
+        target_component: 1,
+        ..Default::default()
+    });
     assert_eq!(count_of(&sim.send(0, list)), Some(0));
     assert!(!sim.proto.mission_transfer_in_progress(), "an empty download needs no transfer");
 }
@@ -903,8 +939,30 @@ fn count_zero_and_clear_all_clear_the_mission() {
 fn geofence_and_rally_plans_are_empty() {
     let mut sim = Sim::new(1);
     assert_eq!(sim.upload(&tour()), MavMissionResult::MAV_MISSION_ACCEPTED);
-    // This build of the dialect carries no mission_type: every message is about the flight plan.
-    assert_eq!(plan_type(&mission_count(3)), MavMissionType::MAV_MISSION_TYPE_MISSION);
+    assert_eq!(plan_type(&mission_count(3)), MavMissionType::MAV_MISSION_TYPE_MISSION, "no type: the flight plan");
+    // Over the wire, with mission_type: a fence download is empty and says it is about the fence; a fence clear
+    // leaves the flight plan alone.
+    let fence_list = MavMessage::MISSION_REQUEST_LIST(MISSION_REQUEST_LIST_DATA {
+        target_system: 1,
+        target_component: 1,
+        mission_type: MavMissionType::MAV_MISSION_TYPE_FENCE,
+    });
+    let reply = sim.send(0, fence_list);
+    match &reply[..] {
+        [(0, MavMessage::MISSION_COUNT(c))] => {
+            assert_eq!((c.count, c.mission_type), (0, MavMissionType::MAV_MISSION_TYPE_FENCE));
+        }
+        other => panic!("expected an empty fence MISSION_COUNT: {other:?}"),
+    }
+    let fence_clear = MavMessage::MISSION_CLEAR_ALL(MISSION_CLEAR_ALL_DATA {
+        target_system: 1,
+        target_component: 1,
+        mission_type: MavMissionType::MAV_MISSION_TYPE_FENCE,
+    });
+    let reply = sim.send(0, fence_clear);
+    assert!(matches!(&reply[..], [(0, MavMessage::MISSION_ACK(a))]
+        if a.mavtype == MavMissionResult::MAV_MISSION_ACCEPTED && a.mission_type == MavMissionType::MAV_MISSION_TYPE_FENCE));
+    assert_eq!(sim.vehicle.mission().len(), 5, "a fence clear keeps the flight plan");
     let p = Partner { link: 0, system: 255, component: 190 };
     let fence = MavMissionType::MAV_MISSION_TYPE_FENCE;
     let rally = MavMissionType::MAV_MISSION_TYPE_RALLY;
@@ -1009,6 +1067,13 @@ fn mission_start_needs_a_mission_then_flies_auto_mission() {
     let hb = sim.last(1, heartbeat).unwrap();
     assert_eq!(hb.custom_mode, (4 << 16) | (4 << 24), "AUTO.MISSION");
     assert!(hb.base_mode.contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED));
+    let current = sim
+        .last(1, |m| match m {
+            MavMessage::MISSION_CURRENT(c) => Some(c.clone()),
+            _ => None,
+        })
+        .expect("MISSION_CURRENT streams");
+    assert_eq!((current.total, current.mission_state), (2, MissionState::MISSION_STATE_ACTIVE));
     // Switching mode into it by DO_SET_MODE works now too.
     assert_eq!(ack(&sim.send(0, auto_mission)).unwrap().1, MavResult::MAV_RESULT_ACCEPTED);
 
