@@ -33,7 +33,7 @@ use mavlink::dialects::common::MavMessage;
 use tokio::sync::{mpsc, oneshot};
 
 use crate::autopilot::{Vehicle, VehicleConfig};
-use crate::link::{self, BoundLink, Inbound, LinkStats, Tlog};
+use crate::link::{self, BoundLink, Inbound, LinkStats, Received, Tlog};
 use crate::mission::Mission;
 use crate::protocol::{self, GeoHome, LinkId, Protocol};
 use crate::report::csv::CsvWriter;
@@ -392,7 +392,13 @@ fn sim_loop(
         // ground station.
         let wall_us = start.elapsed().as_micros() as u64;
         while let Ok(m) = inbound.try_recv() {
-            protocol.handle(&mut vehicle, m.link, &m.header, &m.message, wall_us, &mut out);
+            match &m.message {
+                Received::Message(msg) => protocol.handle(&mut vehicle, m.link, &m.header, msg, wall_us, &mut out),
+                Received::Undecodable { message_id, payload } => {
+                    let raw = (*message_id, payload.as_slice());
+                    protocol.handle_undecodable(&mut vehicle, m.link, &m.header, raw, wall_us, &mut out)
+                }
+            }
         }
         let before = (csv.is_some() || verdict.is_some()).then(|| vehicle.telemetry());
         vehicle.step();

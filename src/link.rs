@@ -646,8 +646,25 @@ pub struct Inbound {
     pub link: LinkId,
     /// The sender's header.
     pub header: MavHeader,
-    /// The message.
-    pub message: MavMessage,
+    /// What arrived.
+    pub message: Received,
+}
+
+/// What arrived in one frame.
+// Nearly every frame decodes: boxing the large variant would allocate for each of them to spare the rare other.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone)]
+pub enum Received {
+    /// A decoded message.
+    Message(MavMessage),
+    /// A checksum-valid frame the dialect could not decode (an enum value it does not know), for the protocol to
+    /// answer where it can: its message id and payload bytes.
+    Undecodable {
+        /// The message id.
+        message_id: u32,
+        /// The payload (as sent; a MAVLink 2 payload may be truncated).
+        payload: Vec<u8>,
+    },
 }
 
 /// Serves one link until `outbound` closes (the simulation stopped): decodes datagrams into `inbound`, remembers
@@ -707,13 +724,24 @@ pub async fn serve(
                     record(&buf[d.range.clone()]);
                 }
                 for d in decoded.drain(..) {
-                    let msg = Inbound { link: id, header: d.header, message: d.message };
+                    let msg = Inbound { link: id, header: d.header, message: Received::Message(d.message) };
                     if inbound.try_send(msg).is_err() {
                         LinkCounters::add(&c.inbound_dropped, 1);
                     }
                 }
-                // A command the dialect cannot decode is still owed its COMMAND_ACK (UNSUPPORTED).
+                // A command the dialect cannot decode is still owed its COMMAND_ACK (UNSUPPORTED); a mission item
+                // goes on to the protocol, whose upload answers it.
                 for u in &undecodable {
+                    if matches!(u.message_id, 39 | 73) {
+                        let message = Received::Undecodable {
+                            message_id: u.message_id,
+                            payload: buf[u.payload.clone()].to_vec(),
+                        };
+                        if inbound.try_send(Inbound { link: id, header: u.header, message }).is_err() {
+                            LinkCounters::add(&c.inbound_dropped, 1);
+                        }
+                        continue;
+                    }
                     let Some(ack) = protocol::ack_for_undecodable(system_id, u.message_id, &buf[u.payload.clone()])
                     else {
                         continue;

@@ -11,9 +11,9 @@ use std::time::Duration;
 
 use mavlink::Message;
 use mavlink::dialects::common::{
-    COMMAND_LONG_DATA, HEARTBEAT_DATA, MavAutopilot, MavCmd, MavFrame, MavLandedState, MavMessage, MavModeFlag,
-    MavResult, MavSeverity, MavState, MavType, PARAM_REQUEST_READ_DATA, PositionTargetTypemask,
-    SET_POSITION_TARGET_LOCAL_NED_DATA, STATUSTEXT_DATA,
+    COMMAND_LONG_DATA, HEARTBEAT_DATA, MISSION_COUNT_DATA, MISSION_ITEM_INT_DATA, MavAutopilot, MavCmd, MavFrame,
+    MavLandedState, MavMessage, MavMissionResult, MavModeFlag, MavResult, MavSeverity, MavState, MavType,
+    PARAM_REQUEST_READ_DATA, PositionTargetTypemask, SET_POSITION_TARGET_LOCAL_NED_DATA, STATUSTEXT_DATA,
 };
 use mavlink::{MavHeader, MavlinkReader};
 use tokio::net::UdpSocket;
@@ -629,6 +629,61 @@ async fn unknown_commands_are_unsupported_and_parameters_read() {
         })
         .await;
     assert_eq!(v, 2.5);
+    let s = d.stop().await;
+    assert_eq!(s.links[0].1.undecodable, 1);
+}
+
+/// A MISSION_ITEM_INT frame whose command the dialect's enum does not know, with a valid checksum.
+fn unknown_mission_item_frame(command: u16) -> Vec<u8> {
+    let item = MavMessage::MISSION_ITEM_INT(MISSION_ITEM_INT_DATA {
+        seq: 0,
+        command: MavCmd::MAV_CMD_NAV_WAYPOINT,
+        frame: MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
+        target_system: SYSTEM_ID,
+        target_component: 1,
+        x: 473_977_420,
+        y: 85_455_940,
+        z: 5.0,
+        autocontinue: 1,
+        ..Default::default()
+    });
+    let mut payload = [0u8; 255];
+    let n = mavlink::Message::ser(&item, mavlink::MavlinkVersion::V2, &mut payload);
+    let mut payload = payload[..n.max(37)].to_vec();
+    payload[30..32].copy_from_slice(&command.to_le_bytes());
+    let mut f = vec![0xfd, payload.len() as u8, 0, 0, 0, 255, 190, 73, 0, 0];
+    f.extend(&payload);
+    let crc = mavlink::calculate_crc(&f[1..], MavMessage::extra_crc(73));
+    f.extend(crc.to_le_bytes());
+    f
+}
+
+/// An upload whose item carries a command no dialect enum knows is refused UNSUPPORTED, not left to time out.
+#[tokio::test]
+async fn an_unknown_item_command_is_answered_unsupported() {
+    let d = Daemon::start(Speed::Factor(20.0), None);
+    let mut gcs = Gcs::new(d.addr).await;
+    gcs.until("a heartbeat", |m| matches!(m, MavMessage::HEARTBEAT(_)).then_some(())).await;
+    gcs.send(&MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+        count: 1,
+        target_system: SYSTEM_ID,
+        target_component: 1,
+        ..Default::default()
+    }))
+    .await;
+    gcs.until("MISSION_REQUEST_INT 0", |m| match m {
+        MavMessage::MISSION_REQUEST_INT(r) if r.seq == 0 => Some(()),
+        _ => None,
+    })
+    .await;
+    gcs.sock.send_to(&unknown_mission_item_frame(42_424), d.addr).await.unwrap();
+    let result = gcs
+        .until("the MISSION_ACK", |m| match m {
+            MavMessage::MISSION_ACK(a) => Some(a.mavtype),
+            _ => None,
+        })
+        .await;
+    assert_eq!(result, MavMissionResult::MAV_MISSION_UNSUPPORTED);
     let s = d.stop().await;
     assert_eq!(s.links[0].1.undecodable, 1);
 }

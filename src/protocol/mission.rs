@@ -239,6 +239,40 @@ pub fn item_from_float(d: &MISSION_ITEM_DATA) -> Result<MissionItem, MissionErro
     })
 }
 
+/// A MISSION_ITEM_INT (id 73) or MISSION_ITEM (id 39) whose command or frame the dialect's enums do not know, so
+/// that it did not decode: read from its payload bytes (zero-filled past a MAVLink 2 truncation), so that the upload
+/// it belongs to is answered with the specific result (UNSUPPORTED, UNSUPPORTED_FRAME) instead of timing out.
+/// Returns the target (system, component) and the item; `None` for any other message.
+pub(super) fn raw_item(message_id: u32, payload: &[u8]) -> Option<(u8, u8, Arrived)> {
+    if message_id != 73 && message_id != 39 {
+        return None;
+    }
+    let mut b = [0u8; 38];
+    let n = payload.len().min(b.len());
+    b[..n].copy_from_slice(&payload[..n]);
+    let f32_at = |i: usize| f32::from_le_bytes([b[i], b[i + 1], b[i + 2], b[i + 3]]);
+    let i32_at = |i: usize| i32::from_le_bytes([b[i], b[i + 1], b[i + 2], b[i + 3]]);
+    let seq = u16::from_le_bytes([b[28], b[29]]);
+    let command = u16::from_le_bytes([b[30], b[31]]);
+    let frame_id = b[34];
+    let int = message_id == 73;
+    let (x, y) = match (int, is_global(frame_id)) {
+        (true, true) => (f64::from(i32_at(16)) / 1e7, f64::from(i32_at(20)) / 1e7),
+        (true, false) => (f64::from(i32_at(16)), f64::from(i32_at(20))),
+        (false, _) => (f64::from(f32_at(16)), f64::from(f32_at(20))),
+    };
+    let item = MissionItem {
+        command,
+        frame: frame_id,
+        params: [f32_at(0), f32_at(4), f32_at(8), f32_at(12)],
+        x,
+        y,
+        z: f32_at(24),
+        autocontinue: b[36] != 0,
+    };
+    Some((b[32], b[33], Arrived { seq, int, item: Ok(item) }))
+}
+
 /// The MAV_CMD of a stored command (stored missions hold only the commands flown here).
 fn mav_cmd(id: u16) -> Option<MavCmd> {
     Some(match id {

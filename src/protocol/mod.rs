@@ -275,6 +275,31 @@ impl Protocol {
         }
     }
 
+    /// Handles a frame received on `link` that the dialect could not decode, `raw` = (message id, payload bytes):
+    /// a mission item with a command or frame the dialect does not know is answered by the upload it belongs to
+    /// (MISSION_ITEM_INT and MISSION_ITEM carry these). Anything else is counted as unhandled.
+    pub fn handle_undecodable(
+        &mut self,
+        vehicle: &mut Vehicle,
+        link: LinkId,
+        header: &MavHeader,
+        raw: (u32, &[u8]),
+        wall_us: u64,
+        out: &mut Vec<(LinkId, MavMessage)>,
+    ) {
+        let Some((system, component, arrived)) = mission::raw_item(raw.0, raw.1) else {
+            self.counters.unhandled += 1;
+            return;
+        };
+        let for_us = (system == 0 || system == self.system_id) && matches!(component, 0 | COMPONENT_ID | 190);
+        if !for_us {
+            self.counters.not_for_us += 1;
+            return;
+        }
+        self.link_mut(link);
+        self.mission_item(vehicle, Partner::of(link, header), arrived, wall_us, out);
+    }
+
     fn setpoint(
         &mut self,
         vehicle: &mut Vehicle,

@@ -936,6 +936,27 @@ fn count_zero_and_clear_all_clear_the_mission() {
 }
 
 #[test]
+fn an_item_whose_command_the_dialect_does_not_know_is_unsupported() {
+    let mut sim = Sim::new(1);
+    assert_eq!(sim.upload(&tour()), MavMissionResult::MAV_MISSION_ACCEPTED);
+    let reply = sim.send(0, mission_count(2));
+    assert_eq!(requests(&reply), [(0, true)]);
+    // Item 0 as the wire carries it, its command replaced by one no dialect enum holds.
+    let mut buf = [0u8; 255];
+    let msg = MavMessage::MISSION_ITEM_INT(waypoint(0, 100));
+    let n = mavlink::Message::ser(&msg, mavlink::MavlinkVersion::V2, &mut buf);
+    let mut payload = buf[..n.max(37)].to_vec();
+    payload[30..32].copy_from_slice(&42_424u16.to_le_bytes());
+    let mut out = Vec::new();
+    sim.proto.handle_undecodable(&mut sim.vehicle, 0, &GCS, (73, &payload), sim.wall_us, &mut out);
+    assert_eq!(acks(&out), [MavMissionResult::MAV_MISSION_UNSUPPORTED]);
+    assert!(texts(&out).iter().any(|t| t.contains("42424")), "{:?}", texts(&out));
+    assert_eq!(sim.vehicle.mission().len(), 5, "the old mission stays");
+    // Any other undecodable frame is only counted.
+    sim.proto.handle_undecodable(&mut sim.vehicle, 0, &GCS, (76, &[0u8; 10]), sim.wall_us, &mut out);
+}
+
+#[test]
 fn geofence_and_rally_plans_are_empty() {
     let mut sim = Sim::new(1);
     assert_eq!(sim.upload(&tour()), MavMissionResult::MAV_MISSION_ACCEPTED);
