@@ -424,6 +424,8 @@ pub struct Undecodable {
     pub message_id: u32,
     /// Where the payload lies in the datagram.
     pub payload: Range<usize>,
+    /// Where the whole frame lies in the datagram (for the `.tlog`).
+    pub frame: Range<usize>,
 }
 
 /// A well-formed, checksum-valid frame at the start of a byte slice.
@@ -511,6 +513,7 @@ pub fn decode_datagram(buf: &[u8], out: &mut Vec<Decoded>, undecodable: &mut Vec
                             header: f.header,
                             message_id: f.message_id,
                             payload: start..start + f.payload.len(),
+                            frame: i..i + f.len,
                         });
                     }
                 }
@@ -619,7 +622,8 @@ impl<W: Write> Tlog<W> {
     }
 }
 
-/// Reads a `.tlog` back: (Unix µs, header, message) per record.
+/// Reads a `.tlog` back: (Unix µs, header, message) per record that decodes (frames the dialect cannot decode are
+/// recorded too, as they came in, and skipped here).
 ///
 /// # Errors
 ///
@@ -631,9 +635,10 @@ pub fn read_tlog(bytes: &[u8]) -> Result<Vec<(u64, MavHeader, MavMessage)>, Stri
         let ts = bytes.get(i..i + 8).ok_or_else(|| format!("offset {i}: truncated timestamp"))?;
         let ts = u64::from_be_bytes(ts.try_into().expect("8 bytes"));
         let f = frame_at(&bytes[i + 8..]).map_err(|e| format!("offset {}: not a frame ({e:?})", i + 8))?;
-        let msg = MavMessage::parse(f.version, f.message_id, f.payload)
-            .map_err(|e| format!("offset {}: message does not decode: {e}", i + 8))?;
-        out.push((ts, f.header, msg));
+        // A well-formed frame the dialect cannot decode (recorded as it came in) is skipped.
+        if let Ok(msg) = MavMessage::parse(f.version, f.message_id, f.payload) {
+            out.push((ts, f.header, msg));
+        }
         i += 8 + f.len;
     }
     Ok(out)
@@ -720,8 +725,12 @@ pub async fn serve(
                     continue;
                 }
                 peers.heard(from, Instant::now());
+                // Every well-formed frame goes into the .tlog, decodable or not, as it came in.
                 for d in &decoded {
                     record(&buf[d.range.clone()]);
+                }
+                for u in &undecodable {
+                    record(&buf[u.frame.clone()]);
                 }
                 for d in decoded.drain(..) {
                     let msg = Inbound { link: id, header: d.header, message: Received::Message(d.message) };

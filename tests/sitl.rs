@@ -661,7 +661,8 @@ fn unknown_mission_item_frame(command: u16) -> Vec<u8> {
 /// An upload whose item carries a command no dialect enum knows is refused UNSUPPORTED, not left to time out.
 #[tokio::test]
 async fn an_unknown_item_command_is_answered_unsupported() {
-    let d = Daemon::start(Speed::Factor(20.0), None);
+    let tmp = tempfile::tempdir().unwrap();
+    let d = Daemon::start(Speed::Factor(20.0), Some(tmp.path().to_path_buf()));
     let mut gcs = Gcs::new(d.addr).await;
     gcs.until("a heartbeat", |m| matches!(m, MavMessage::HEARTBEAT(_)).then_some(())).await;
     gcs.send(&MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
@@ -686,4 +687,9 @@ async fn an_unknown_item_command_is_answered_unsupported() {
     assert_eq!(result, MavMissionResult::MAV_MISSION_UNSUPPORTED);
     let s = d.stop().await;
     assert_eq!(s.links[0].1.undecodable, 1);
+    // The .tlog has the frame as it came in, and still reads.
+    let tlog = std::fs::read(tmp.path().join("mavlink.tlog")).unwrap();
+    let frame = unknown_mission_item_frame(42_424);
+    assert!(tlog.windows(frame.len()).any(|w| w == frame), "the undecodable frame is in the .tlog");
+    assert!(!link::read_tlog(&tlog).unwrap().is_empty());
 }
