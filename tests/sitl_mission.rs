@@ -86,3 +86,34 @@ fn an_unflyable_mission_file_exits_2_naming_the_item() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("bad.plan") && err.contains("item 1") && err.contains("latitude"), "{err}");
 }
+
+#[test]
+fn fly_flies_a_mission_file_offline_and_reports_the_mission() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = Command::new(BIN)
+        .current_dir(manifest_dir())
+        .args(["fly", "mission/tour.waypoints", "--no-figures", "--out"])
+        .arg(tmp.path())
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+    let m: Value = serde_json::from_str(&std::fs::read_to_string(tmp.path().join("metrics.json")).unwrap()).unwrap();
+    assert_eq!(m["completed"], true);
+    assert_eq!(m["items_total"], 7);
+    assert_eq!(m["items_reached"], serde_json::json!([0, 1, 2, 3, 4, 5, 6]));
+    assert!(m["path_max_error_m"].as_f64().unwrap() < 1.5, "{m}");
+    assert!(m["mission_time_s"].as_f64().unwrap() > 60.0, "{m}");
+    assert!(tmp.path().join("flight.csv").exists());
+}
+
+#[test]
+fn fly_refuses_a_broken_mission_file_with_status_2() {
+    let tmp = tempfile::tempdir().unwrap();
+    let bad = tmp.path().join("bad.waypoints");
+    std::fs::write(&bad, "QGC WPL 110\n0\t0\t3\t16\t0\t0\t0\t0\t47.39\t8.54\n").unwrap();
+    let out = Command::new(BIN).current_dir(manifest_dir()).arg("fly").arg(&bad).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("bad.waypoints") && err.contains("line 2") && err.contains("item 0"), "{err}");
+    assert!(!Path::new(&manifest_dir().join("out/bad-st-smc")).exists(), "nothing written");
+}
