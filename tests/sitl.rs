@@ -12,8 +12,8 @@ use std::time::Duration;
 use mavlink::Message;
 use mavlink::dialects::common::{
     COMMAND_LONG_DATA, HEARTBEAT_DATA, MISSION_COUNT_DATA, MISSION_ITEM_INT_DATA, MavAutopilot, MavCmd, MavFrame,
-    MavLandedState, MavMessage, MavMissionResult, MavModeFlag, MavResult, MavSeverity, MavState, MavType,
-    PARAM_REQUEST_READ_DATA, PositionTargetTypemask, SET_POSITION_TARGET_LOCAL_NED_DATA, STATUSTEXT_DATA,
+    MavLandedState, MavMessage, MavMissionResult, MavMissionType, MavModeFlag, MavResult, MavSeverity, MavState,
+    MavType, PARAM_REQUEST_READ_DATA, PositionTargetTypemask, SET_POSITION_TARGET_LOCAL_NED_DATA, STATUSTEXT_DATA,
 };
 use mavlink::{MavHeader, MavlinkReader};
 use tokio::net::UdpSocket;
@@ -323,7 +323,8 @@ async fn links_send_to_every_peer() {
     let text = MavMessage::STATUSTEXT(STATUSTEXT_DATA {
         severity: MavSeverity::MAV_SEVERITY_INFO,
         text: "hello".into(),
-        ..Default::default()
+        id: 0,
+        chunk_seq: 0,
     });
     out_tx.send(text.clone()).await.unwrap();
     out_tx.send(text.clone()).await.unwrap();
@@ -645,7 +646,12 @@ fn unknown_mission_item_frame(command: u16) -> Vec<u8> {
         y: 85_455_940,
         z: 5.0,
         autocontinue: 1,
-        ..Default::default()
+        param1: 0.0,
+        param2: 0.0,
+        param3: 0.0,
+        param4: 0.0,
+        current: 0,
+        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
     });
     let mut payload = [0u8; 255];
     let n = mavlink::Message::ser(&item, mavlink::MavlinkVersion::V2, &mut payload);
@@ -669,7 +675,8 @@ async fn an_unknown_item_command_is_answered_unsupported() {
         count: 1,
         target_system: SYSTEM_ID,
         target_component: 1,
-        ..Default::default()
+        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+        opaque_id: 0,
     }))
     .await;
     gcs.until("MISSION_REQUEST_INT 0", |m| match m {

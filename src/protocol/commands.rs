@@ -113,7 +113,7 @@ fn autopilot_version(system_id: u8) -> MavMessage {
         flight_custom_version: custom,
         middleware_custom_version: [0; 8],
         os_custom_version: [0; 8],
-        ..Default::default()
+        uid2: [0; 18],
     })
 }
 
@@ -134,7 +134,14 @@ impl Protocol {
         };
         out.push((
             link,
-            MavMessage::COMMAND_ACK(COMMAND_ACK_DATA { command: cmd.command, result, ..Default::default() }),
+            MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
+                command: cmd.command,
+                result,
+                progress: 0,
+                result_param2: 0,
+                target_system: 0,
+                target_component: 0,
+            }),
         ));
         if let Outcome::Refused(_, why) = outcome {
             self.counters.commands_refused += 1;

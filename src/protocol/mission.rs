@@ -329,7 +329,7 @@ pub fn item_to_int(seq: u16, item: &MissionItem, current: bool, to: Partner) -> 
         frame,
         current: u8::from(current),
         autocontinue: u8::from(item.autocontinue),
-        ..Default::default()
+        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
     }))
 }
 
@@ -350,7 +350,7 @@ pub fn item_to_float(seq: u16, item: &MissionItem, current: bool, to: Partner) -
         frame: mav_frame(item.frame, false)?,
         current: u8::from(current),
         autocontinue: u8::from(item.autocontinue),
-        ..Default::default()
+        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
     }))
 }
 
@@ -377,7 +377,8 @@ fn ack(to: Partner, result: MavMissionResult) -> MavMessage {
         target_system: to.target_system(),
         target_component: to.component,
         mavtype: result,
-        ..Default::default()
+        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+        opaque_id: 0,
     })
 }
 
@@ -387,7 +388,8 @@ fn count_message(to: Partner, count: u16) -> MavMessage {
         count,
         target_system: to.target_system(),
         target_component: to.component,
-        ..Default::default()
+        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+        opaque_id: 0,
     })
 }
 
@@ -399,10 +401,15 @@ fn request(to: Partner, seq: u16, int_mode: bool) -> MavMessage {
             seq,
             target_system,
             target_component,
-            ..Default::default()
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
         })
     } else {
-        MavMessage::MISSION_REQUEST(MISSION_REQUEST_DATA { seq, target_system, target_component, ..Default::default() })
+        MavMessage::MISSION_REQUEST(MISSION_REQUEST_DATA {
+            seq,
+            target_system,
+            target_component,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+        })
     }
 }
 
@@ -804,7 +811,7 @@ mod tests {
             frame,
             current: 0,
             autocontinue: 1,
-            ..Default::default()
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
         }
     }
 
@@ -867,7 +874,7 @@ mod tests {
             frame: MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
             current: 0,
             autocontinue: 1,
-            ..Default::default()
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
         };
         let e = item_from_float(&d).unwrap_err();
         assert_eq!((e.item, e.problem), (2, Problem::UnsupportedFrame));

@@ -403,7 +403,10 @@ impl Protocol {
                         seq: *seq,
                         total: if vehicle.mission().is_empty() { u16::MAX } else { vehicle.mission().len() as u16 },
                         mission_state: telemetry::mission_state(vehicle),
-                        ..Default::default()
+                        mission_mode: 0,
+                        mission_id: 0,
+                        fence_id: 0,
+                        rally_points_id: 0,
                     });
                     out.extend((0..self.links.len()).map(|l| (l, msg.clone())));
                     continue;
@@ -481,7 +484,7 @@ fn statustext(link: LinkId, severity: MavSeverity, text: &str, out: &mut Vec<(Li
     for chunk in split_text(text, 50).into_iter().take(4) {
         out.push((
             link,
-            MavMessage::STATUSTEXT(STATUSTEXT_DATA { severity, text: chunk.as_str().into(), ..Default::default() }),
+            MavMessage::STATUSTEXT(STATUSTEXT_DATA { severity, text: chunk.as_str().into(), id: 0, chunk_seq: 0 }),
         ));
     }
 }

@@ -189,7 +189,10 @@ pub fn mission_current(s: &Snapshot) -> MavMessage {
         seq: s.mission_current,
         total: if s.mission_total == 0 { u16::MAX } else { s.mission_total },
         mission_state: s.mission_state,
-        ..Default::default()
+        mission_mode: 0,
+        mission_id: 0,
+        fence_id: 0,
+        rally_points_id: 0,
     })
 }
 
@@ -289,7 +292,9 @@ pub fn build(stream: Stream, s: &Snapshot<'_>, out: &mut Vec<MavMessage>) {
                 errors_count3: 0,
                 errors_count4: 0,
                 battery_remaining: 100,
-                ..Default::default()
+                onboard_control_sensors_present_extended: MavSysStatusSensorExtended::empty(),
+                onboard_control_sensors_enabled_extended: MavSysStatusSensorExtended::empty(),
+                onboard_control_sensors_health_extended: MavSysStatusSensorExtended::empty(),
             }));
         }
         Stream::ExtendedSysState => out.push(MavMessage::EXTENDED_SYS_STATE(EXTENDED_SYS_STATE_DATA {
@@ -321,7 +326,12 @@ pub fn build(stream: Stream, s: &Snapshot<'_>, out: &mut Vec<MavMessage>) {
                 cog: if ground > 0.1 { heading_cdeg(v.y.atan2(v.x)) } else { 0 },
                 fix_type: GpsFixType::GPS_FIX_TYPE_3D_FIX,
                 satellites_visible: 12,
-                ..Default::default()
+                alt_ellipsoid: 0,
+                h_acc: 0,
+                v_acc: 0,
+                vel_acc: 0,
+                hdg_acc: 0,
+                yaw: 0,
             }));
         }
         Stream::Attitude => {
@@ -350,7 +360,7 @@ pub fn build(stream: Stream, s: &Snapshot<'_>, out: &mut Vec<MavMessage>) {
                 rollspeed: w.x as f32,
                 pitchspeed: w.y as f32,
                 yawspeed: w.z as f32,
-                ..Default::default()
+                repr_offset_q: [0.0; 4],
             }));
         }
         Stream::LocalPositionNed => {
@@ -412,7 +422,14 @@ pub fn build(stream: Stream, s: &Snapshot<'_>, out: &mut Vec<MavMessage>) {
                 servo7_raw: 0,
                 servo8_raw: 0,
                 port: 0,
-                ..Default::default()
+                servo9_raw: 0,
+                servo10_raw: 0,
+                servo11_raw: 0,
+                servo12_raw: 0,
+                servo13_raw: 0,
+                servo14_raw: 0,
+                servo15_raw: 0,
+                servo16_raw: 0,
             }));
         }
         Stream::EscStatus => {
@@ -500,7 +517,7 @@ pub fn home_position(s: &Snapshot<'_>) -> MavMessage {
         approach_x: 0.0,
         approach_y: 0.0,
         approach_z: 0.0,
-        ..Default::default()
+        time_usec: 0,
     })
 }
 

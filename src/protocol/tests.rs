@@ -506,6 +506,11 @@ fn requested_messages_and_health() {
     let (present, health) = (s.onboard_control_sensors_present.bits(), s.onboard_control_sensors_health.bits());
     assert_ne!(present & health & 0x20, 0, "GPS present and healthy");
     assert_ne!(present & health & 0x1000_0000, 0, "pre-arm checks pass");
+    // No sensor this vehicle does not have: the extended bits (a recovery system is the first of them) stay clear.
+    assert!(s.onboard_control_sensors_present_extended.is_empty(), "{s:?}");
+    assert!(
+        s.onboard_control_sensors_enabled_extended.is_empty() && s.onboard_control_sensors_health_extended.is_empty()
+    );
     let gps = sim
         .last(0, |m| match m {
             MavMessage::GPS_RAW_INT(g) => Some(g.fix_type),
@@ -542,7 +547,13 @@ const HOME_LAT_E7: i32 = 473_977_420;
 const HOME_LON_E7: i32 = 85_455_940;
 
 fn mission_count(count: u16) -> MavMessage {
-    MavMessage::MISSION_COUNT(MISSION_COUNT_DATA { count, target_system: 1, target_component: 1, ..Default::default() })
+    MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+        count,
+        target_system: 1,
+        target_component: 1,
+        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+        opaque_id: 0,
+    })
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -562,7 +573,7 @@ fn item_int(seq: u16, command: MavCmd, frame: MavFrame, p: [f32; 4], x: i32, y: 
         frame,
         current: 0,
         autocontinue: 1,
-        ..Default::default()
+        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
     }
 }
 
@@ -639,12 +650,17 @@ impl Sim {
         let list = MavMessage::MISSION_REQUEST_LIST(MISSION_REQUEST_LIST_DATA {
             target_system: 1,
             target_component: 1,
-            ..Default::default()
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
         });
         let n = count_of(&self.send(0, list)).expect("MISSION_COUNT");
         let mut items = Vec::new();
         for seq in 0..n {
-            let req = MISSION_REQUEST_INT_DATA { seq, target_system: 1, target_component: 1, ..Default::default() };
+            let req = MISSION_REQUEST_INT_DATA {
+                seq,
+                target_system: 1,
+                target_component: 1,
+                mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+            };
             let reply = self.send(0, MavMessage::MISSION_REQUEST_INT(req));
             match &reply[..] {
                 [(0, MavMessage::MISSION_ITEM_INT(i))] => items.push(i.clone()),
@@ -655,7 +671,8 @@ impl Sim {
             target_system: 1,
             target_component: 1,
             mavtype: MavMissionResult::MAV_MISSION_ACCEPTED,
-            ..Default::default()
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+            opaque_id: 0,
         };
         assert!(self.send(0, MavMessage::MISSION_ACK(done)).is_empty());
         assert!(!self.proto.mission_transfer_in_progress());
@@ -689,7 +706,12 @@ fn an_uploaded_mission_downloads_as_sent() {
     let stray = sim.send(0, MavMessage::MISSION_ITEM_INT(tour[1].clone()));
     assert_eq!(acks(&stray), [MavMissionResult::MAV_MISSION_ERROR]);
     // A request past the end.
-    let req = MISSION_REQUEST_INT_DATA { seq: 5, target_system: 1, target_component: 1, ..Default::default() };
+    let req = MISSION_REQUEST_INT_DATA {
+        seq: 5,
+        target_system: 1,
+        target_component: 1,
+        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+    };
     let r = sim.send(0, MavMessage::MISSION_REQUEST_INT(req));
     assert_eq!(acks(&r), [MavMissionResult::MAV_MISSION_INVALID_SEQUENCE]);
 }
@@ -772,7 +794,7 @@ fn legacy_float_items_are_accepted_and_asked_for_in_kind() {
             frame: MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
             current: 0,
             autocontinue: 1,
-            ..Default::default()
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
         })
     };
     assert_eq!(requests(&sim.send(0, mission_count(2))), [(0, true)]);
@@ -789,7 +811,7 @@ fn legacy_float_items_are_accepted_and_asked_for_in_kind() {
             seq: 1,
             target_system: 1,
             target_component: 1,
-            ..Default::default()
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
         }),
     );
     match &r[..] {
@@ -798,7 +820,12 @@ fn legacy_float_items_are_accepted_and_asked_for_in_kind() {
         }
         other => panic!("{other:?}"),
     }
-    let req = MISSION_REQUEST_INT_DATA { seq: 1, target_system: 1, target_component: 1, ..Default::default() };
+    let req = MISSION_REQUEST_INT_DATA {
+        seq: 1,
+        target_system: 1,
+        target_component: 1,
+        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+    };
     match &sim.send(0, MavMessage::MISSION_REQUEST_INT(req))[..] {
         [(0, MavMessage::MISSION_ITEM_INT(i))] => {
             assert_eq!(i.frame, MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT);
@@ -848,7 +875,7 @@ fn a_download_sends_its_count_again_and_ends_quietly_once_complete() {
     let list = MavMessage::MISSION_REQUEST_LIST(MISSION_REQUEST_LIST_DATA {
         target_system: 1,
         target_component: 0,
-        ..Default::default()
+        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
     });
     assert_eq!(count_of(&sim.send(0, list.clone())), Some(5));
     for _ in 0..mission::MAX_RETRIES {
@@ -860,7 +887,12 @@ fn a_download_sends_its_count_again_and_ends_quietly_once_complete() {
     // Every item sent but no final ACK: the download ends at the next timeout without a word.
     sim.send(0, list);
     for seq in 0..5 {
-        let req = MISSION_REQUEST_INT_DATA { seq, target_system: 1, target_component: 1, ..Default::default() };
+        let req = MISSION_REQUEST_INT_DATA {
+            seq,
+            target_system: 1,
+            target_component: 1,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+        };
         sim.send(0, MavMessage::MISSION_REQUEST_INT(req));
     }
     sim.wall_us += mission::REPLY_TIMEOUT_US;
@@ -888,7 +920,7 @@ fn a_second_ground_station_is_denied_while_one_uploads() {
             MavMessage::MISSION_CLEAR_ALL(MISSION_CLEAR_ALL_DATA {
                 target_system: 1,
                 target_component: 1,
-                ..Default::default()
+                mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION
             })
         )),
         [MavMissionResult::MAV_MISSION_DENIED]
@@ -899,7 +931,7 @@ fn a_second_ground_station_is_denied_while_one_uploads() {
     let list = MavMessage::MISSION_REQUEST_LIST(MISSION_REQUEST_LIST_DATA {
         target_system: 1,
         target_component: 1,
-        ..Default::default()
+        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
     });
     let r = sim.send_as(0, &GCS2, list);
     assert_eq!(count_of(&r), None);
@@ -922,14 +954,14 @@ fn count_zero_and_clear_all_clear_the_mission() {
     let clear = MavMessage::MISSION_CLEAR_ALL(MISSION_CLEAR_ALL_DATA {
         target_system: 1,
         target_component: 190,
-        ..Default::default()
+        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
     });
     assert_eq!(acks(&sim.send(0, clear)), [MavMissionResult::MAV_MISSION_ACCEPTED]);
     assert!(sim.vehicle.mission().is_empty());
     let list = MavMessage::MISSION_REQUEST_LIST(MISSION_REQUEST_LIST_DATA {
         target_system: 1,
         target_component: 1,
-        ..Default::default()
+        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
     });
     assert_eq!(count_of(&sim.send(0, list)), Some(0));
     assert!(!sim.proto.mission_transfer_in_progress(), "an empty download needs no transfer");
