@@ -86,7 +86,7 @@ impl Auto {
 
 /// One item projected into the local frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
-struct Leg {
+pub(super) struct Leg {
     nav: NavCommand,
     /// Where it goes (for take-off: the altitude only; for landing: its horizontal position, or `None` in place).
     position: Option<Vector3<f64>>,
@@ -135,7 +135,24 @@ impl Vehicle {
         Ok(())
     }
 
+    /// Item `i` in the local frame: from the projection kept for the current mission, home, origin and parameters
+    /// (the executor asks for a few items several times every tick), or projected now if there is none.
     fn leg(&self, i: usize) -> Option<Leg> {
+        match &self.legs {
+            Some(legs) => legs.get(i).copied().flatten(),
+            None => self.project_leg(i),
+        }
+    }
+
+    /// Projects every item once; anything that changes a projection (the mission, home, the origin, a parameter)
+    /// drops the result again.
+    fn refresh_legs(&mut self) {
+        if self.legs.is_none() {
+            self.legs = Some((0..self.mission.len()).map(|i| self.project_leg(i)).collect());
+        }
+    }
+
+    fn project_leg(&self, i: usize) -> Option<Leg> {
         let item = self.mission.items.get(i)?;
         let nav = NavCommand::from_id(item.command)?;
         let [p1, p2, _, p4] = item.params;
@@ -246,6 +263,7 @@ impl Vehicle {
 
     /// One tick of AUTO.MISSION (armed): advance the current item, move the carrot, set the target.
     pub(super) fn mission_logic(&mut self, t: f64, dt: f64) {
+        self.refresh_legs();
         if self.auto.finished {
             return;
         }

@@ -275,6 +275,8 @@ pub struct Vehicle {
     auto: Auto,
     /// Items reached since the mission last started, in order.
     mission_reached: Vec<u16>,
+    /// The mission's items in the local frame, while nothing they depend on changes (`None`: to be projected).
+    legs: Option<Vec<Option<auto::Leg>>>,
 }
 
 /// The parameter table: name, default, range, kind, doc. Gains are read from and written to [`Gains`].
@@ -462,6 +464,7 @@ impl Vehicle {
             mission_current: 0,
             auto: Auto::new(),
             mission_reached: Vec::new(),
+            legs: None,
             gains,
             airframe: cfg.airframe,
         }
@@ -588,6 +591,7 @@ impl Vehicle {
         self.armed = true;
         self.armed_at = self.time_s();
         self.home = Vector3::new(self.state.position.x, self.state.position.y, 0.0);
+        self.legs = None;
         self.controller.reset();
         self.reset_reference();
         if self.mode == FlightMode::Offboard {
@@ -695,11 +699,13 @@ impl Vehicle {
     /// Sets home to `position` in the local frame (MAV_CMD_DO_SET_HOME).
     pub fn set_home(&mut self, position: Vector3<f64>) {
         self.home = position;
+        self.legs = None;
     }
 
     /// Places the local origin on the planet (default PX4 SITL's home). Missions are projected around it.
     pub fn set_geo_origin(&mut self, geo: GeoHome) {
         self.geo = geo;
+        self.legs = None;
     }
 
     /// The local origin on the planet.
@@ -734,6 +740,7 @@ impl Vehicle {
         mission.validate()?;
         self.check_mission_range(&mission)?;
         self.mission = mission;
+        self.legs = None;
         self.set_mission_current_internal(0);
         self.mission_replaced();
         Ok(())
@@ -742,6 +749,7 @@ impl Vehicle {
     /// Removes the stored mission (MISSION_CLEAR_ALL). Flying AUTO.MISSION, the vehicle holds where it is.
     pub fn clear_mission(&mut self) {
         self.mission = Mission::default();
+        self.legs = None;
         self.set_mission_current_internal(0);
         self.mission_replaced();
     }
@@ -847,6 +855,8 @@ impl Vehicle {
             };
             (Reject::Param(msg), current)
         })?;
+        // MIS_TAKEOFF_ALT places take-off items.
+        self.legs = None;
         if name == "CTRL_TYPE" {
             let kind = ControllerKind::ALL[v as usize];
             if kind != self.kind {
