@@ -145,12 +145,7 @@ fn main() -> ExitCode {
                     return ExitCode::from(EXIT_CONFIG);
                 }
             };
-            let planned_home = mission.as_ref().and_then(|m| m.home).map(|h| GeoHome {
-                lat_deg: h.lat_deg,
-                lon_deg: h.lon_deg,
-                alt_m: h.alt_m,
-            });
-            let home = home.or(planned_home).unwrap_or_default();
+            let home = home.or(mission.as_ref().and_then(|m| m.home)).unwrap_or_default();
             let specs = if mavlink.is_empty() { LinkSpec::defaults(instance) } else { mavlink };
             let links = match BoundLink::bind_all(specs) {
                 Ok(l) => l,

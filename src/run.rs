@@ -256,8 +256,7 @@ pub fn vehicle_for_mission(
 ) -> Result<Vehicle, MissionError> {
     let mut vehicle =
         Vehicle::new(VehicleConfig { airframe: airframe.clone(), controller: kind, rates: MISSION_RATES });
-    let home = file.home.map_or(default_home, |h| GeoHome { lat_deg: h.lat_deg, lon_deg: h.lon_deg, alt_m: h.alt_m });
-    vehicle.set_geo_origin(home);
+    vehicle.set_geo_origin(file.home.unwrap_or(default_home));
     vehicle.set_mission(file.mission.clone())?;
     Ok(vehicle)
 }

@@ -33,23 +33,9 @@ pub struct MissionFile {
     pub hover_speed_m_s: Option<f32>,
 }
 
-/// The home position a plan was made for.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct PlannedHome {
-    /// Latitude (deg).
-    pub lat_deg: f64,
-    /// Longitude (deg).
-    pub lon_deg: f64,
-    /// Altitude above mean sea level (m).
-    pub alt_m: f64,
-}
-
-impl Default for PlannedHome {
-    /// PX4 SITL's default home, the vehicle's default local origin (`protocol::GeoHome::default()`).
-    fn default() -> Self {
-        PlannedHome { lat_deg: 47.397742, lon_deg: 8.545594, alt_m: 488.0 }
-    }
-}
+/// The home position a plan was made for: a place on the planet, as the vehicle's local origin is. Default: PX4
+/// SITL's home.
+pub type PlannedHome = crate::protocol::GeoHome;
 
 /// The two file formats.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -287,12 +273,6 @@ mod tests {
             cruise_speed_m_s: Some(15.0),
             hover_speed_m_s: Some(5.0),
         }
-    }
-
-    #[test]
-    fn the_planned_default_home_is_the_vehicles() {
-        let (p, g) = (PlannedHome::default(), crate::protocol::GeoHome::default());
-        assert_eq!((p.lat_deg, p.lon_deg, p.alt_m), (g.lat_deg, g.lon_deg, g.alt_m));
     }
 
     #[test]
