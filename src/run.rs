@@ -54,6 +54,49 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> RunError + '_ {
     move |source| RunError::Io { path: path.to_path_buf(), source }
 }
 
+/// `flight.csv` being written: rows go to `.flight.csv.partial`, renamed to `flight.csv` when complete; on an error
+/// the partial file is removed, so nothing half-written is left under the real name.
+struct PartialCsv {
+    path: PathBuf,
+    tmp: PathBuf,
+    writer: Option<CsvWriter<BufWriter<File>>>,
+    error: Option<std::io::Error>,
+}
+
+impl PartialCsv {
+    /// Starts `dir/flight.csv`, or writes nothing when `enabled` is false.
+    fn create(dir: &Path, enabled: bool) -> Result<Self, RunError> {
+        let tmp = dir.join(".flight.csv.partial");
+        let writer = if enabled {
+            let f = File::create(&tmp).map_err(io(&tmp))?;
+            Some(CsvWriter::new(BufWriter::with_capacity(1 << 20, f)).map_err(io(&tmp))?)
+        } else {
+            None
+        };
+        Ok(PartialCsv { path: dir.join("flight.csv"), tmp, writer, error: None })
+    }
+
+    /// Writes one row; after the first error, rows are dropped and [`PartialCsv::finish`] reports it.
+    fn write(&mut self, r: &Record) {
+        if let Some(w) = self.writer.as_mut()
+            && self.error.is_none()
+            && let Err(e) = w.write(r)
+        {
+            self.error = Some(e);
+        }
+    }
+
+    /// Flushes and renames into place, or removes the partial file and says why.
+    fn finish(self) -> Result<(), RunError> {
+        let Some(w) = self.writer else { return Ok(()) };
+        if let Some(e) = self.error.or_else(|| w.finish().err()) {
+            let _ = fs::remove_file(&self.tmp);
+            return Err(RunError::Io { path: self.tmp, source: e });
+        }
+        fs::rename(&self.tmp, &self.path).map_err(io(&self.path))
+    }
+}
+
 /// What flying one controller produced.
 #[derive(Debug, Clone)]
 pub struct FlightResult {
@@ -95,17 +138,9 @@ pub fn fly(scenario: &Scenario, kind: ControllerKind, dir: &Path, opts: &FlyOpti
         ProgressBar::hidden()
     };
 
-    let csv_path = dir.join("flight.csv");
-    let csv_tmp = dir.join(".flight.csv.partial");
-    let mut csv = if opts.csv {
-        let f = File::create(&csv_tmp).map_err(io(&csv_tmp))?;
-        Some(CsvWriter::new(BufWriter::with_capacity(1 << 20, f)).map_err(io(&csv_tmp))?)
-    } else {
-        None
-    };
+    let mut csv = PartialCsv::create(dir, opts.csv)?;
     let mut acc = MetricsAccumulator::new(scenario.duration_s, scenario.rates.control_dt());
     let mut records = Vec::with_capacity(ticks as usize);
-    let mut csv_error = None;
     let start = Instant::now();
     let flight = Flight {
         plant: &plant,
@@ -118,12 +153,7 @@ pub fn fly(scenario: &Scenario, kind: ControllerKind, dir: &Path, opts: &FlyOpti
     };
     let outcome = flight.run(|r| {
         acc.push(r);
-        if let Some(w) = csv.as_mut()
-            && csv_error.is_none()
-            && let Err(e) = w.write(r)
-        {
-            csv_error = Some(e);
-        }
+        csv.write(r);
         records.push(*r);
         if records.len() % 10_000 == 0 {
             bar.set_position(records.len() as u64);
@@ -132,17 +162,7 @@ pub fn fly(scenario: &Scenario, kind: ControllerKind, dir: &Path, opts: &FlyOpti
     });
     let wall = start.elapsed().as_secs_f64();
     bar.finish_and_clear();
-    if let Some(e) = csv_error {
-        let _ = fs::remove_file(&csv_tmp);
-        return Err(RunError::Io { path: csv_tmp, source: e });
-    }
-    if let Some(w) = csv {
-        if let Err(e) = w.finish() {
-            let _ = fs::remove_file(&csv_tmp);
-            return Err(RunError::Io { path: csv_tmp, source: e });
-        }
-        fs::rename(&csv_tmp, &csv_path).map_err(io(&csv_path))?;
-    }
+    csv.finish()?;
     let metrics = acc.finish(
         kind.name(),
         &scenario.airframe.airframe.name,
@@ -279,14 +299,7 @@ pub fn fly_mission(
     vehicle.arm(false).map_err(|e| RunError::Refused(e.to_string()))?;
     let mut mission_acc = MissionAccumulator::for_vehicle(&vehicle);
 
-    let csv_path = dir.join("flight.csv");
-    let csv_tmp = dir.join(".flight.csv.partial");
-    let mut csv = if opts.csv {
-        let f = File::create(&csv_tmp).map_err(io(&csv_tmp))?;
-        Some(CsvWriter::new(BufWriter::with_capacity(1 << 20, f)).map_err(io(&csv_tmp))?)
-    } else {
-        None
-    };
+    let mut csv = PartialCsv::create(dir, opts.csv)?;
     let dt = vehicle.control_dt();
     let mut acc = MetricsAccumulator::new(MISSION_TIME_LIMIT_S, dt);
     let mut records = Vec::new();
@@ -300,12 +313,7 @@ pub fn fly_mission(
         let after = vehicle.telemetry();
         let rec = Record { t: before.t, state: before.state, reference: after.reference, output: after.output };
         acc.push(&rec);
-        if let Some(w) = csv.as_mut()
-            && let Err(e) = w.write(&rec)
-        {
-            let _ = fs::remove_file(&csv_tmp);
-            return Err(RunError::Io { path: csv_tmp, source: e });
-        }
+        csv.write(&rec);
         records.push(rec);
         mission_acc.push(&after, vehicle.mission_finished());
         divergence = crate::sim::divergence(&after.state, MISSION_BOUND_M);
@@ -314,13 +322,7 @@ pub fn fly_mission(
         }
     }
     let wall = start.elapsed().as_secs_f64();
-    if let Some(w) = csv {
-        if let Err(e) = w.finish() {
-            let _ = fs::remove_file(&csv_tmp);
-            return Err(RunError::Io { path: csv_tmp, source: e });
-        }
-        fs::rename(&csv_tmp, &csv_path).map_err(io(&csv_path))?;
-    }
+    csv.finish()?;
     let substeps = u64::from(MISSION_RATES.substeps());
     let flight =
         acc.finish(kind.name(), &airframe.airframe.name, name, records.len() as u64 * substeps, divergence, wall);
