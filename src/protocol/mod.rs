@@ -357,24 +357,11 @@ impl Protocol {
         }
     }
 
-    fn snapshot<'a>(&'a self, vehicle: &Vehicle, tm: &'a crate::autopilot::Telemetry) -> Snapshot<'a> {
-        Snapshot {
-            tm,
-            geo: &self.home,
-            thrust_max: vehicle.airframe().airframe.thrust_max(),
-            armable: vehicle.armable(),
-            failsafe: self.failsafe,
-            mission_current: vehicle.mission_current(),
-            mission_total: vehicle.mission().len() as u16,
-            mission_state: telemetry::mission_state(vehicle),
-        }
-    }
-
     /// Builds the message(s) of one stream now.
     fn build_now(&mut self, vehicle: &Vehicle, stream: Stream) -> Vec<MavMessage> {
         let tm = vehicle.telemetry();
         let mut msgs = Vec::new();
-        telemetry::build(stream, &self.snapshot(vehicle, &tm), &mut msgs);
+        telemetry::build(stream, &snapshot(&self.home, self.failsafe, vehicle, &tm), &mut msgs);
         msgs
     }
 
@@ -399,15 +386,9 @@ impl Protocol {
                 Event::Controller(k) => (MavSeverity::MAV_SEVERITY_NOTICE, format!("Controller: {}", k.name())),
                 // MISSION_CURRENT and MISSION_ITEM_REACHED say these, to every link; no STATUSTEXT of their own.
                 Event::MissionCurrent(seq) => {
-                    let msg = MavMessage::MISSION_CURRENT(MISSION_CURRENT_DATA {
-                        seq: *seq,
-                        total: if vehicle.mission().is_empty() { u16::MAX } else { vehicle.mission().len() as u16 },
-                        mission_state: telemetry::mission_state(vehicle),
-                        mission_mode: 0,
-                        mission_id: 0,
-                        fence_id: 0,
-                        rally_points_id: 0,
-                    });
+                    let tm = vehicle.telemetry();
+                    let snap = Snapshot { mission_current: *seq, ..snapshot(&self.home, self.failsafe, vehicle, &tm) };
+                    let msg = telemetry::mission_current(&snap);
                     out.extend((0..self.links.len()).map(|l| (l, msg.clone())));
                     continue;
                 }
@@ -426,16 +407,7 @@ impl Protocol {
         self.mission_timeouts(wall_us, out);
 
         let tm = vehicle.telemetry();
-        let snap = Snapshot {
-            tm: &tm,
-            geo: &self.home,
-            thrust_max: vehicle.airframe().airframe.thrust_max(),
-            armable: vehicle.armable(),
-            failsafe: self.failsafe,
-            mission_current: vehicle.mission_current(),
-            mission_total: vehicle.mission().len() as u16,
-            mission_state: telemetry::mission_state(vehicle),
-        };
+        let snap = snapshot(&self.home, self.failsafe, vehicle, &tm);
         let store = vehicle.params();
         let home_moved = self.last_home.is_some_and(|h| h != tm.home);
         self.last_home = Some(tm.home);
@@ -460,6 +432,25 @@ impl Protocol {
                 state.param_cursor = (end < store.len()).then_some(end);
             }
         }
+    }
+}
+
+/// What telemetry is built from now: the vehicle's state with the protocol's origin on the planet and failsafe flag.
+fn snapshot<'a>(
+    geo: &'a GeoHome,
+    failsafe: bool,
+    vehicle: &Vehicle,
+    tm: &'a crate::autopilot::Telemetry,
+) -> Snapshot<'a> {
+    Snapshot {
+        tm,
+        geo,
+        thrust_max: vehicle.airframe().airframe.thrust_max(),
+        armable: vehicle.armable(),
+        failsafe,
+        mission_current: vehicle.mission_current(),
+        mission_total: vehicle.mission().len() as u16,
+        mission_state: telemetry::mission_state(vehicle),
     }
 }
 
