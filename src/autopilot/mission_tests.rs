@@ -1,25 +1,12 @@
 //! AUTO.MISSION flown: items reached in order, the path followed within bounds without stopping where no item asks
 //! for it, pause and resume, landing and disarm at the end, atomic replacement.
 
-use std::path::Path;
-
 use nalgebra::Vector3;
 
+use super::tests::vehicle;
 use super::*;
-use crate::config::load_airframe;
-use crate::control::ControllerKind;
 use crate::mission::{Mission, MissionItem, cmd, frame};
 use crate::protocol::GeoHome;
-use crate::sim::Rates;
-
-fn vehicle() -> Vehicle {
-    let airframe = load_airframe(&Path::new(env!("CARGO_MANIFEST_DIR")).join("sitl/x500.toml")).unwrap();
-    Vehicle::new(VehicleConfig {
-        airframe,
-        controller: ControllerKind::StSmc,
-        rates: Rates { physics_hz: 1000, control_hz: 1000 },
-    })
-}
 
 /// A waypoint `north`, `west` metres from the default home at `alt` m above it.
 fn wp(north: f64, west: f64, alt: f32) -> MissionItem {

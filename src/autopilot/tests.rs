@@ -10,7 +10,8 @@ use crate::config::load_airframe;
 use crate::control::ControllerKind;
 use crate::sim::Rates;
 
-fn vehicle() -> Vehicle {
+/// An x500 flying ST-SMC at 1 kHz, on the ground at home.
+pub(super) fn vehicle() -> Vehicle {
     let airframe = load_airframe(&Path::new(env!("CARGO_MANIFEST_DIR")).join("sitl/x500.toml")).unwrap();
     Vehicle::new(VehicleConfig {
         airframe,
