@@ -14,11 +14,11 @@
 use std::path::PathBuf;
 
 use mavlink::MavHeader;
-use mavlink::dialects::common::{
-    COMMAND_LONG_DATA, MavCmd, MavFrame, MavMessage, MavModeFlag, MavResult, POSITION_TARGET_LOCAL_NED_DATA,
-    PositionTargetTypemask, SET_POSITION_TARGET_LOCAL_NED_DATA,
-};
+use mavlink::dialects::common::{MavCmd, MavMessage, MavModeFlag, MavResult, POSITION_TARGET_LOCAL_NED_DATA};
 
+mod common;
+
+use common::{SYSTEM_ID, command_long, position_setpoint};
 use supertwist::autopilot::{FlightMode, Telemetry, Vehicle, VehicleConfig};
 use supertwist::config::load_airframe;
 use supertwist::control::ControllerKind;
@@ -27,7 +27,6 @@ use supertwist::protocol::{GeoHome, LinkId, Protocol};
 use supertwist::sim::Rates;
 
 const GCS: MavHeader = MavHeader { system_id: 255, component_id: 190, sequence: 0 };
-const SYSTEM_ID: u8 = 1;
 const RATES: Rates = Rates { physics_hz: 1000, control_hz: 1000 };
 /// POSITION_TARGET_LOCAL_NED's message id.
 const POSITION_TARGET_ID: f32 = 85.0;
@@ -41,73 +40,22 @@ fn vehicle_config() -> VehicleConfig {
     }
 }
 
-/// Position (and yaw, when `yaw`) used; velocity, acceleration and yaw rate ignored.
-fn position_mask(yaw: bool) -> PositionTargetTypemask {
-    let yaw =
-        if yaw { PositionTargetTypemask::empty() } else { PositionTargetTypemask::POSITION_TARGET_TYPEMASK_YAW_IGNORE };
-    yaw | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_VX_IGNORE
-        | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_VY_IGNORE
-        | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_VZ_IGNORE
-        | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_AX_IGNORE
-        | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_AY_IGNORE
-        | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_AZ_IGNORE
-        | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE
-}
-
-/// A position setpoint, local NED (m), with a yaw (rad, NED: clockwise from north) or the yaw left as it is.
-fn setpoint(north: f32, east: f32, down: f32, yaw: Option<f32>) -> MavMessage {
-    MavMessage::SET_POSITION_TARGET_LOCAL_NED(SET_POSITION_TARGET_LOCAL_NED_DATA {
-        time_boot_ms: 0,
-        x: north,
-        y: east,
-        z: down,
-        vx: 0.0,
-        vy: 0.0,
-        vz: 0.0,
-        afx: 0.0,
-        afy: 0.0,
-        afz: 0.0,
-        yaw: yaw.unwrap_or(0.0),
-        yaw_rate: 0.0,
-        type_mask: position_mask(yaw.is_some()),
-        target_system: SYSTEM_ID,
-        target_component: 1,
-        coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
-    })
-}
-
-fn command(command: MavCmd, p: [f32; 7]) -> MavMessage {
-    MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
-        param1: p[0],
-        param2: p[1],
-        param3: p[2],
-        param4: p[3],
-        param5: p[4],
-        param6: p[5],
-        param7: p[6],
-        command,
-        target_system: SYSTEM_ID,
-        target_component: 1,
-        confirmation: 0,
-    })
-}
-
 /// MAV_CMD_DO_SET_MODE to PX4's OFFBOARD (main mode 6).
 fn set_mode_offboard() -> MavMessage {
     let base = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
         | MavModeFlag::MAV_MODE_FLAG_STABILIZE_ENABLED
         | MavModeFlag::MAV_MODE_FLAG_GUIDED_ENABLED
         | MavModeFlag::MAV_MODE_FLAG_AUTO_ENABLED;
-    command(MavCmd::MAV_CMD_DO_SET_MODE, [f32::from(base.bits()), 6.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    command_long(MavCmd::MAV_CMD_DO_SET_MODE, [f32::from(base.bits()), 6.0, 0.0, 0.0, 0.0, 0.0, 0.0])
 }
 
 fn arm() -> MavMessage {
-    command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    command_long(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
 }
 
 /// The reference streamed every `interval_us` on the link this is sent on.
 fn stream_position_target(interval_us: f32) -> MavMessage {
-    command(MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, [POSITION_TARGET_ID, interval_us, 0.0, 0.0, 0.0, 0.0, 0.0])
+    command_long(MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, [POSITION_TARGET_ID, interval_us, 0.0, 0.0, 0.0, 0.0, 0.0])
 }
 
 fn accepted(out: &[(LinkId, MavMessage)], cmd: MavCmd) -> bool {
@@ -177,7 +125,7 @@ fn fly_both(a: &mut Autopilot, b: &mut Autopilot, seconds: f64, sp: &MavMessage)
 #[test]
 fn a_setpoint_is_in_the_reference_after_one_tick_and_not_before() {
     let (mut a, mut b) = (Autopilot::new(), Autopilot::new());
-    let hover = setpoint(0.0, 0.0, -2.0, None);
+    let hover = position_setpoint(0.0, 0.0, -2.0, None);
     for ap in [&mut a, &mut b] {
         assert!(accepted(&ap.handle(&stream_position_target(1000.0)), MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL));
         ap.handle(&hover);
@@ -192,7 +140,7 @@ fn a_setpoint_is_in_the_reference_after_one_tick_and_not_before() {
 
     // Between two ticks, 5 m north arrives at `a` only.
     let arrived_us = a.vehicle.time_us();
-    let replies = a.handle(&setpoint(5.0, 0.0, -2.0, None));
+    let replies = a.handle(&position_setpoint(5.0, 0.0, -2.0, None));
     assert!(replies.is_empty(), "accepted silently: {replies:?}");
     assert_eq!(a.protocol.counters().setpoints_refused, 0);
     let (ta, tb) = (a.telemetry(), b.telemetry());

@@ -11,9 +11,9 @@ use std::time::Duration;
 
 use mavlink::Message;
 use mavlink::dialects::common::{
-    COMMAND_LONG_DATA, HEARTBEAT_DATA, MISSION_COUNT_DATA, MISSION_ITEM_INT_DATA, MavAutopilot, MavCmd, MavFrame,
-    MavLandedState, MavMessage, MavMissionResult, MavMissionType, MavModeFlag, MavResult, MavSeverity, MavState,
-    MavType, PARAM_REQUEST_READ_DATA, PositionTargetTypemask, SET_POSITION_TARGET_LOCAL_NED_DATA, STATUSTEXT_DATA,
+    HEARTBEAT_DATA, MISSION_COUNT_DATA, MISSION_ITEM_INT_DATA, MavAutopilot, MavCmd, MavFrame, MavLandedState,
+    MavMessage, MavMissionResult, MavMissionType, MavModeFlag, MavResult, MavSeverity, MavState, MavType,
+    PARAM_REQUEST_READ_DATA, STATUSTEXT_DATA,
 };
 use mavlink::{MavHeader, MavlinkReader};
 use tokio::net::UdpSocket;
@@ -21,6 +21,9 @@ use tokio::sync::{mpsc, oneshot};
 use tokio::task::JoinHandle;
 use tokio::time::{Instant, timeout};
 
+mod common;
+
+use common::{SYSTEM_ID, command_long, position_setpoint};
 use supertwist::autopilot::VehicleConfig;
 use supertwist::config::load_airframe;
 use supertwist::control::ControllerKind;
@@ -32,8 +35,6 @@ use supertwist::sim::Rates;
 const BIN: &str = env!("CARGO_BIN_EXE_supertwist");
 /// Longest wait for anything the daemon should do (wall time); generous for loaded CI machines.
 const PATIENCE: Duration = Duration::from_secs(20);
-/// Our system id in these tests (instance 0).
-const SYSTEM_ID: u8 = 1;
 
 fn manifest_dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -467,44 +468,6 @@ impl Gcs {
     }
 }
 
-fn command_long(command: MavCmd, p: [f32; 7]) -> MavMessage {
-    MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
-        param1: p[0],
-        param2: p[1],
-        param3: p[2],
-        param4: p[3],
-        param5: p[4],
-        param6: p[5],
-        param7: p[6],
-        command,
-        target_system: SYSTEM_ID,
-        target_component: 1,
-        confirmation: 0,
-    })
-}
-
-/// A LOCAL_NED position setpoint (velocity, acceleration, yaw and yaw rate masked out, as pymavlink sends it).
-fn position_setpoint(north: f32, east: f32, down: f32) -> MavMessage {
-    MavMessage::SET_POSITION_TARGET_LOCAL_NED(SET_POSITION_TARGET_LOCAL_NED_DATA {
-        time_boot_ms: 0,
-        x: north,
-        y: east,
-        z: down,
-        vx: 0.0,
-        vy: 0.0,
-        vz: 0.0,
-        afx: 0.0,
-        afy: 0.0,
-        afz: 0.0,
-        yaw: 0.0,
-        yaw_rate: 0.0,
-        type_mask: PositionTargetTypemask::from_bits_retain(0b1101_1111_1000),
-        target_system: SYSTEM_ID,
-        target_component: 1,
-        coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
-    })
-}
-
 /// PX4's custom_mode of a main mode and sub mode.
 const fn px4_mode(main: u32, sub: u32) -> u32 {
     (main << 16) | (sub << 24)
@@ -530,7 +493,7 @@ async fn flies_offboard_over_udp_and_lands() {
     .await;
 
     // OFFBOARD needs the setpoint stream first, as PX4's does.
-    gcs.setpoint = Some(position_setpoint(5.0, 0.0, -2.5));
+    gcs.setpoint = Some(position_setpoint(5.0, 0.0, -2.5, None));
     let offboard = [f32::from(1u8), 6.0, 0., 0., 0., 0., 0.];
     let deadline = Instant::now() + PATIENCE;
     while gcs.command(MavCmd::MAV_CMD_DO_SET_MODE, offboard).await != MavResult::MAV_RESULT_ACCEPTED {
