@@ -795,24 +795,9 @@ mod tests {
     const LAT: f64 = 47.397742;
     const LON: f64 = 8.545594;
 
+    /// A MISSION_ITEM_INT with params 1–3 zero and no yaw.
     fn item_int(seq: u16, command: MavCmd, frame: MavFrame, x: i32, y: i32, z: f32) -> MISSION_ITEM_INT_DATA {
-        MISSION_ITEM_INT_DATA {
-            param1: 0.0,
-            param2: 0.0,
-            param3: 0.0,
-            param4: f32::NAN,
-            x,
-            y,
-            z,
-            seq,
-            command,
-            target_system: 1,
-            target_component: 1,
-            frame,
-            current: 0,
-            autocontinue: 1,
-            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
-        }
+        crate::protocol::tests::item_int(seq, command, frame, [0.0, 0.0, 0.0, f32::NAN], x, y, z)
     }
 
     #[test]

@@ -207,26 +207,7 @@ mod tests {
 
     const POS_ONLY: u16 = 0b1101_1111_1000; // vel, acc, yaw, yaw rate ignored (pymavlink's usual 3576)
 
-    fn msg(frame: MavFrame, mask: u16, xyz: [f32; 3], yaw: f32) -> SET_POSITION_TARGET_LOCAL_NED_DATA {
-        SET_POSITION_TARGET_LOCAL_NED_DATA {
-            time_boot_ms: 0,
-            x: xyz[0],
-            y: xyz[1],
-            z: xyz[2],
-            vx: 0.0,
-            vy: 0.0,
-            vz: 0.0,
-            afx: 0.0,
-            afy: 0.0,
-            afz: 0.0,
-            yaw,
-            yaw_rate: 0.0,
-            type_mask: PositionTargetTypemask::from_bits_retain(mask),
-            target_system: 1,
-            target_component: 1,
-            coordinate_frame: frame,
-        }
-    }
+    use crate::protocol::tests::setpoint_data as msg;
 
     fn state_at(p: Vector3<f64>, yaw_nwu: f64) -> State {
         State::at_rest(p, yaw_nwu, 0.0)

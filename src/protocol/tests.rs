@@ -118,7 +118,12 @@ fn cmd(command: MavCmd, p: [f32; 7]) -> MavMessage {
 }
 
 fn setpoint(frame: MavFrame, mask: u16, xyz: [f32; 3], yaw: f32) -> MavMessage {
-    MavMessage::SET_POSITION_TARGET_LOCAL_NED(SET_POSITION_TARGET_LOCAL_NED_DATA {
+    MavMessage::SET_POSITION_TARGET_LOCAL_NED(setpoint_data(frame, mask, xyz, yaw))
+}
+
+/// SET_POSITION_TARGET_LOCAL_NED to system 1 in `frame` with `type_mask` `mask`, position `xyz` and `yaw`.
+pub(super) fn setpoint_data(frame: MavFrame, mask: u16, xyz: [f32; 3], yaw: f32) -> SET_POSITION_TARGET_LOCAL_NED_DATA {
+    SET_POSITION_TARGET_LOCAL_NED_DATA {
         time_boot_ms: 0,
         x: xyz[0],
         y: xyz[1],
@@ -135,7 +140,7 @@ fn setpoint(frame: MavFrame, mask: u16, xyz: [f32; 3], yaw: f32) -> MavMessage {
         target_system: 1,
         target_component: 1,
         coordinate_frame: frame,
-    })
+    }
 }
 
 fn param_set(name: &str, value: f32, param_type: MavParamType) -> MavMessage {
@@ -557,7 +562,15 @@ fn mission_count(count: u16) -> MavMessage {
 }
 
 #[allow(clippy::too_many_arguments)]
-fn item_int(seq: u16, command: MavCmd, frame: MavFrame, p: [f32; 4], x: i32, y: i32, z: f32) -> MISSION_ITEM_INT_DATA {
+pub(super) fn item_int(
+    seq: u16,
+    command: MavCmd,
+    frame: MavFrame,
+    p: [f32; 4],
+    x: i32,
+    y: i32,
+    z: f32,
+) -> MISSION_ITEM_INT_DATA {
     MISSION_ITEM_INT_DATA {
         param1: p[0],
         param2: p[1],
