@@ -93,8 +93,9 @@ enum Command {
         /// Arm and start the preloaded mission at once, with no client.
         #[arg(long, requires = "mission")]
         auto_start: bool,
-        /// Exit once the vehicle has flown and is disarmed on the ground again: status 0 if the mission completed,
-        /// 4 if not; metrics.json in --log-dir.
+        /// Exit once the vehicle has flown and is disarmed on the ground again (or, for a mission that ends without
+        /// a landing or return, once its last item is done): status 0 if the mission completed, 4 if not;
+        /// metrics.json in --log-dir.
         #[arg(long)]
         exit_on_land: bool,
     },
