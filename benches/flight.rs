@@ -10,7 +10,7 @@ use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use supertwist::config::{Scenario, load_scenario};
 use supertwist::control::ControllerKind;
 use supertwist::model::Plant;
-use supertwist::report::csv::CsvWriter;
+use supertwist::report::csv::{CsvLogger, CsvWriter};
 use supertwist::sim::Flight;
 
 fn x500_scenario() -> Scenario {
@@ -73,7 +73,16 @@ fn flight(c: &mut Criterion) {
     });
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("flight.csv");
+    // What `fly` and the daemon do: rows formatted and written on a logging thread.
     g.bench_function("x500_st_smc_csv", |b| {
+        b.iter(|| {
+            let mut w = CsvLogger::new(BufWriter::with_capacity(1 << 20, File::create(&path).unwrap())).unwrap();
+            run(&mut |r| w.write(r).unwrap());
+            w.finish().unwrap();
+        })
+    });
+    // The same rows formatted and written on the flight's own thread.
+    g.bench_function("x500_st_smc_csv_same_thread", |b| {
         b.iter(|| {
             let mut w = CsvWriter::new(BufWriter::with_capacity(1 << 20, File::create(&path).unwrap())).unwrap();
             run(&mut |r| w.write(r).unwrap());

@@ -36,7 +36,7 @@ use crate::autopilot::{Vehicle, VehicleConfig};
 use crate::link::{self, BoundLink, Inbound, LinkStats, Received, Tlog};
 use crate::mission::Mission;
 use crate::protocol::{self, GeoHome, LinkId, Protocol};
-use crate::report::csv::CsvWriter;
+use crate::report::csv::CsvLogger;
 use crate::report::metrics::MetricsAccumulator;
 use crate::report::mission::{MissionAccumulator, MissionMetrics};
 use crate::sim::Record;
@@ -166,7 +166,7 @@ struct SimReport {
     mission: Option<MissionMetrics>,
 }
 
-type Csv = CsvWriter<BufWriter<fs::File>>;
+type Csv = CsvLogger<BufWriter<fs::File>>;
 
 /// Runs the daemon on already bound `links` until `shutdown` completes, then stops cleanly and returns what it did.
 /// Must be called inside a tokio runtime (any flavour).
@@ -189,7 +189,7 @@ pub async fn run(
             fs::create_dir_all(dir).map_err(io_err(dir))?;
             let csv_path = dir.join("flight.csv");
             let file = fs::File::create(&csv_path).map_err(io_err(&csv_path))?;
-            let csv = CsvWriter::new(BufWriter::with_capacity(1 << 20, file)).map_err(io_err(&csv_path))?;
+            let csv = CsvLogger::new(BufWriter::with_capacity(1 << 20, file)).map_err(io_err(&csv_path))?;
             let tlog_path = dir.join("mavlink.tlog");
             let tlog = Tlog::create(&tlog_path).map_err(io_err(&tlog_path))?;
             (Some(csv), Some(Arc::new(Mutex::new(tlog))))

@@ -16,7 +16,7 @@ use crate::control::ControllerKind;
 use crate::mission::{MissionError, MissionFile};
 use crate::model::Plant;
 use crate::protocol::GeoHome;
-use crate::report::csv::CsvWriter;
+use crate::report::csv::CsvLogger;
 use crate::report::metrics::{Metrics, MetricsAccumulator};
 use crate::report::mission::{MissionAccumulator, MissionMetrics};
 use crate::report::plot::{self, Series};
@@ -59,7 +59,7 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> RunError + '_ {
 struct PartialCsv {
     path: PathBuf,
     tmp: PathBuf,
-    writer: Option<CsvWriter<BufWriter<File>>>,
+    writer: Option<CsvLogger<BufWriter<File>>>,
     error: Option<std::io::Error>,
 }
 
@@ -69,7 +69,7 @@ impl PartialCsv {
         let tmp = dir.join(".flight.csv.partial");
         let writer = if enabled {
             let f = File::create(&tmp).map_err(io(&tmp))?;
-            Some(CsvWriter::new(BufWriter::with_capacity(1 << 20, f)).map_err(io(&tmp))?)
+            Some(CsvLogger::new(BufWriter::with_capacity(1 << 20, f)).map_err(io(&tmp))?)
         } else {
             None
         };
