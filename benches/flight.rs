@@ -6,7 +6,7 @@ use std::fs::File;
 use std::io::BufWriter;
 use std::path::Path;
 
-use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
 use supertwist::config::{Scenario, load_scenario};
 use supertwist::control::ControllerKind;
 use supertwist::model::Plant;
@@ -74,20 +74,33 @@ fn flight(c: &mut Criterion) {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("flight.csv");
     // What `fly` and the daemon do: rows formatted and written on a logging thread.
+    // Each flight writes a new file; removing the last one is not part of logging this one.
+    let fresh = || {
+        let _ = std::fs::remove_file(&path);
+        File::create(&path).unwrap()
+    };
     g.bench_function("x500_st_smc_csv", |b| {
-        b.iter(|| {
-            let mut w = CsvLogger::new(BufWriter::with_capacity(1 << 20, File::create(&path).unwrap())).unwrap();
-            run(&mut |r| w.write(r).unwrap());
-            w.finish().unwrap();
-        })
+        b.iter_batched(
+            fresh,
+            |file| {
+                let mut w = CsvLogger::new(file).unwrap();
+                run(&mut |r| w.write(r).unwrap());
+                w.finish().unwrap();
+            },
+            BatchSize::PerIteration,
+        )
     });
     // The same rows formatted and written on the flight's own thread.
     g.bench_function("x500_st_smc_csv_same_thread", |b| {
-        b.iter(|| {
-            let mut w = CsvWriter::new(BufWriter::with_capacity(1 << 20, File::create(&path).unwrap())).unwrap();
-            run(&mut |r| w.write(r).unwrap());
-            w.finish().unwrap();
-        })
+        b.iter_batched(
+            fresh,
+            |file| {
+                let mut w = CsvWriter::new(BufWriter::with_capacity(1 << 20, file)).unwrap();
+                run(&mut |r| w.write(r).unwrap());
+                w.finish().unwrap();
+            },
+            BatchSize::PerIteration,
+        )
     });
     g.finish();
 }

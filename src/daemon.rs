@@ -22,7 +22,7 @@
 use std::fmt;
 use std::fs;
 use std::future::Future;
-use std::io::{self, BufWriter};
+use std::io;
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -166,7 +166,7 @@ struct SimReport {
     mission: Option<MissionMetrics>,
 }
 
-type Csv = CsvLogger<BufWriter<fs::File>>;
+type Csv = CsvLogger<fs::File>;
 
 /// Runs the daemon on already bound `links` until `shutdown` completes, then stops cleanly and returns what it did.
 /// Must be called inside a tokio runtime (any flavour).
@@ -189,7 +189,7 @@ pub async fn run(
             fs::create_dir_all(dir).map_err(io_err(dir))?;
             let csv_path = dir.join("flight.csv");
             let file = fs::File::create(&csv_path).map_err(io_err(&csv_path))?;
-            let csv = CsvLogger::new(BufWriter::with_capacity(1 << 20, file)).map_err(io_err(&csv_path))?;
+            let csv = CsvLogger::new(file).map_err(io_err(&csv_path))?;
             let tlog_path = dir.join("mavlink.tlog");
             let tlog = Tlog::create(&tlog_path).map_err(io_err(&tlog_path))?;
             (Some(csv), Some(Arc::new(Mutex::new(tlog))))

@@ -3,7 +3,6 @@
 //! temporary name and renamed when complete, so an interrupted run leaves nothing half-written under the real name.
 
 use std::fs::{self, File};
-use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -59,7 +58,7 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> RunError + '_ {
 struct PartialCsv {
     path: PathBuf,
     tmp: PathBuf,
-    writer: Option<CsvLogger<BufWriter<File>>>,
+    writer: Option<CsvLogger<File>>,
     error: Option<std::io::Error>,
 }
 
@@ -69,7 +68,7 @@ impl PartialCsv {
         let tmp = dir.join(".flight.csv.partial");
         let writer = if enabled {
             let f = File::create(&tmp).map_err(io(&tmp))?;
-            Some(CsvLogger::new(BufWriter::with_capacity(1 << 20, f)).map_err(io(&tmp))?)
+            Some(CsvLogger::new(f).map_err(io(&tmp))?)
         } else {
             None
         };

@@ -142,7 +142,7 @@ const QUEUED_CHUNKS: usize = 4;
 /// Writes records as CSV rows on a thread of its own, as a flight recorder does: the caller only copies each row's
 /// 45 values into a chunk, and the thread formats and writes the chunks in order, so the file's bytes are those
 /// [`CsvWriter`] writes. The queue is bounded: when the thread falls behind, [`CsvLogger::write`] waits rather than
-/// drop a row or grow without limit.
+/// drop a row or grow without limit. It writes in blocks of about 500 kB, so `out` needs no buffer of its own.
 pub struct CsvLogger<W: Write + Send + 'static> {
     chunk: Vec<Row>,
     to_thread: Option<SyncSender<Vec<Row>>>,
