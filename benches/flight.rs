@@ -10,7 +10,7 @@ use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_mai
 use supertwist::config::{Scenario, load_scenario};
 use supertwist::control::ControllerKind;
 use supertwist::model::Plant;
-use supertwist::report::csv::{CsvLogger, CsvWriter};
+use supertwist::report::csv::{CsvLogger, CsvWriter, row};
 use supertwist::sim::Flight;
 
 fn x500_scenario() -> Scenario {
@@ -101,6 +101,18 @@ fn flight(c: &mut Criterion) {
             },
             BatchSize::PerIteration,
         )
+    });
+    // The text alone: the same flight's 100 000 rows formatted into memory, without the flight or the disk.
+    let mut rows = Vec::with_capacity(ticks as usize);
+    run(&mut |r| rows.push(row(r)));
+    g.bench_function("format_rows_only", |b| {
+        b.iter(|| {
+            let mut w = CsvWriter::new(Vec::with_capacity(64 << 20)).unwrap();
+            for r in &rows {
+                w.write_row(r).unwrap();
+            }
+            std::hint::black_box(w.finish().unwrap().len())
+        })
     });
     g.finish();
 }

@@ -5,7 +5,7 @@
 //! thread of its own so that the flight does not wait for the text; [`CsvWriter`] does the same on the caller's thread.
 
 use std::io::{self, Write};
-use std::sync::mpsc::{Receiver, SyncSender, channel, sync_channel};
+use std::sync::mpsc::{Receiver, SyncSender, TrySendError, channel, sync_channel};
 use std::thread::JoinHandle;
 
 use crate::control::wrap_angle;
@@ -80,30 +80,71 @@ pub fn row(r: &Record) -> Row {
     values.map(|v| v as f32)
 }
 
-/// Appends `row` as one CSV line (with its newline) to `line`.
-fn format_row(row: &Row, line: &mut Vec<u8>, fmt: &mut zmij::Buffer) {
-    for (i, v) in row.iter().enumerate() {
-        if i > 0 {
-            line.push(b',');
+/// The longest text zmij writes for one value (its buffer's size).
+const VALUE_MAX: usize = 24;
+
+/// The longest line: every value at its longest, each followed by a comma or the newline.
+const LINE_MAX: usize = COLUMNS * (VALUE_MAX + 1);
+
+/// Formats rows as CSV lines: NaN as `NaN`, infinities as `inf` and `-inf`, every other value as zmij's shortest
+/// text that reads back to the same f32.
+struct RowFormatter {
+    fmt: zmij::Buffer,
+    line: [u8; LINE_MAX],
+}
+
+impl RowFormatter {
+    fn new() -> Self {
+        RowFormatter { fmt: zmij::Buffer::new(), line: [0; LINE_MAX] }
+    }
+
+    /// Appends `row` as one line, with its newline, to `text`.
+    fn format(&mut self, row: &Row, text: &mut Vec<u8>) {
+        let mut n = 0;
+        for v in row {
+            let s = self.fmt.format(*v).as_bytes();
+            put(&mut self.line[n..n + VALUE_MAX], s);
+            n += s.len();
+            self.line[n] = b',';
+            n += 1;
         }
-        if v.is_finite() {
-            line.extend_from_slice(fmt.format_finite(*v).as_bytes());
-        } else if v.is_nan() {
-            line.extend_from_slice(b"NaN");
-        } else if *v > 0.0 {
-            line.extend_from_slice(b"inf");
-        } else {
-            line.extend_from_slice(b"-inf");
+        self.line[n - 1] = b'\n';
+        text.extend_from_slice(&self.line[..n]);
+    }
+}
+
+/// Copies `s` (at most [`VALUE_MAX`] bytes) to the front of `dst` as two overlapping fixed-size moves: for the ten or
+/// so bytes of one value that is a few instructions, where a copy of variable length is a call to `memcpy`, which
+/// took as long as the formatting itself.
+#[inline]
+fn put(dst: &mut [u8], s: &[u8]) {
+    let n = s.len();
+    match n {
+        16.. => {
+            dst[..16].copy_from_slice(&s[..16]);
+            dst[n - 16..n].copy_from_slice(&s[n - 16..]);
+        }
+        8..16 => {
+            dst[..8].copy_from_slice(&s[..8]);
+            dst[n - 8..n].copy_from_slice(&s[n - 8..]);
+        }
+        4..8 => {
+            dst[..4].copy_from_slice(&s[..4]);
+            dst[n - 4..n].copy_from_slice(&s[n - 4..]);
+        }
+        _ => {
+            for (d, b) in dst.iter_mut().zip(s) {
+                *d = *b;
+            }
         }
     }
-    line.push(b'\n');
 }
 
 /// Writes records as CSV rows to any writer (buffer it), on the caller's thread.
 pub struct CsvWriter<W: Write> {
     out: W,
     line: Vec<u8>,
-    fmt: zmij::Buffer,
+    fmt: RowFormatter,
 }
 
 impl<W: Write> CsvWriter<W> {
@@ -111,7 +152,7 @@ impl<W: Write> CsvWriter<W> {
     pub fn new(mut out: W) -> io::Result<Self> {
         out.write_all(HEADER.as_bytes())?;
         out.write_all(b"\n")?;
-        Ok(CsvWriter { out, line: Vec::with_capacity(1024), fmt: zmij::Buffer::new() })
+        Ok(CsvWriter { out, line: Vec::with_capacity(LINE_MAX), fmt: RowFormatter::new() })
     }
 
     /// Writes one row.
@@ -122,7 +163,7 @@ impl<W: Write> CsvWriter<W> {
     /// Writes one row of values.
     pub fn write_row(&mut self, row: &Row) -> io::Result<()> {
         self.line.clear();
-        format_row(row, &mut self.line, &mut self.fmt);
+        self.fmt.format(row, &mut self.line);
         self.out.write_all(&self.line)
     }
 
@@ -136,17 +177,35 @@ impl<W: Write> CsvWriter<W> {
 /// Rows handed to the logging thread at a time: about 180 kB.
 const CHUNK_ROWS: usize = 1024;
 
-/// Chunks queued for the logging thread before [`CsvLogger::write`] waits for it: the memory a slow disk can take.
-const QUEUED_CHUNKS: usize = 4;
+/// Blocks queued for the logging thread before [`CsvLogger::write`] formats one itself: the memory a slow disk can
+/// take is a few of them.
+const QUEUED_BLOCKS: usize = 2;
 
-/// Writes records as CSV rows on a thread of its own, as a flight recorder does: the caller only copies each row's
-/// 45 values into a chunk, and the thread formats and writes the chunks in order, so the file's bytes are those
-/// [`CsvWriter`] writes. The queue is bounded: when the thread falls behind, [`CsvLogger::write`] waits rather than
-/// drop a row or grow without limit. It writes in blocks of about 500 kB, so `out` needs no buffer of its own.
+/// What the logging thread is handed, in file order.
+enum Block {
+    /// Rows to format and write.
+    Rows(Vec<Row>),
+    /// Rows the caller formatted itself, to write as they are.
+    Text(Vec<u8>),
+}
+
+/// Writes records as CSV rows on a thread of its own, as a flight recorder does: the caller copies each row's 45
+/// values into a chunk, and the thread formats and writes the chunks in order. When the thread falls behind (its
+/// queue is full), the caller formats the next chunk itself and queues the text, so both cores work instead of one
+/// waiting; when even that queue stays full, the caller waits, so no row is dropped and memory stays bounded. Every
+/// block goes through the one queue in order, so the file's bytes are those [`CsvWriter`] writes. The thread writes
+/// blocks of about 500 kB, so `out` needs no buffer of its own.
 pub struct CsvLogger<W: Write + Send + 'static> {
     chunk: Vec<Row>,
-    to_thread: Option<SyncSender<Vec<Row>>>,
-    spare: Receiver<Vec<Row>>,
+    to_thread: Option<SyncSender<Block>>,
+    spare_rows: Receiver<Vec<Row>>,
+    spare_text: Receiver<Vec<u8>>,
+    idle_rows: Option<Vec<Row>>,
+    fmt: RowFormatter,
+    /// Blocks formatted by the caller because the thread was behind.
+    formatted_here: u64,
+    /// Text formatted by the caller that did not fit in the queue yet; it goes before anything else.
+    pending: Option<Vec<u8>>,
     thread: Option<JoinHandle<io::Result<W>>>,
 }
 
@@ -158,22 +217,41 @@ impl<W: Write + Send + 'static> CsvLogger<W> {
     /// Writing the header, or a thread the system will not start.
     pub fn new(out: W) -> io::Result<Self> {
         let mut writer = CsvWriter::new(out)?;
-        let (to_thread, from_caller) = sync_channel::<Vec<Row>>(QUEUED_CHUNKS);
-        let (give_back, spare) = channel::<Vec<Row>>();
+        let (to_thread, from_caller) = sync_channel::<Block>(QUEUED_BLOCKS);
+        let (rows_back, spare_rows) = channel::<Vec<Row>>();
+        let (text_back, spare_text) = channel::<Vec<u8>>();
         let thread = std::thread::Builder::new().name("flight.csv".into()).spawn(move || {
             let mut text = Vec::with_capacity(CHUNK_ROWS * 512);
-            for mut chunk in from_caller {
-                text.clear();
-                for row in &chunk {
-                    format_row(row, &mut text, &mut writer.fmt);
+            for block in from_caller {
+                match block {
+                    Block::Rows(mut rows) => {
+                        text.clear();
+                        for row in &rows {
+                            writer.fmt.format(row, &mut text);
+                        }
+                        writer.out.write_all(&text)?;
+                        rows.clear();
+                        let _ = rows_back.send(rows);
+                    }
+                    Block::Text(done) => {
+                        writer.out.write_all(&done)?;
+                        let _ = text_back.send(done);
+                    }
                 }
-                writer.out.write_all(&text)?;
-                chunk.clear();
-                let _ = give_back.send(chunk);
             }
             writer.finish()
         })?;
-        Ok(CsvLogger { chunk: Vec::with_capacity(CHUNK_ROWS), to_thread: Some(to_thread), spare, thread: Some(thread) })
+        Ok(CsvLogger {
+            chunk: Vec::with_capacity(CHUNK_ROWS),
+            to_thread: Some(to_thread),
+            spare_rows,
+            spare_text,
+            idle_rows: None,
+            fmt: RowFormatter::new(),
+            formatted_here: 0,
+            pending: None,
+            thread: Some(thread),
+        })
     }
 
     /// Queues one row.
@@ -187,15 +265,49 @@ impl<W: Write + Send + 'static> CsvLogger<W> {
     }
 
     fn hand_over(&mut self) -> io::Result<()> {
-        let next = self.spare.try_recv().unwrap_or_else(|_| Vec::with_capacity(CHUNK_ROWS));
-        let chunk = std::mem::replace(&mut self.chunk, next);
-        match self.to_thread.as_ref() {
-            Some(tx) if tx.send(chunk).is_ok() => Ok(()),
-            // The thread has stopped, which it does only on an error: report that error.
-            _ => match self.join() {
-                Err(e) => Err(e),
-                Ok(_) => Err(io::Error::other("the flight.csv thread stopped")),
-            },
+        let next = self
+            .idle_rows
+            .take()
+            .or_else(|| self.spare_rows.try_recv().ok())
+            .unwrap_or_else(|| Vec::with_capacity(CHUNK_ROWS));
+        let rows = std::mem::replace(&mut self.chunk, next);
+        let Some(tx) = self.to_thread.clone() else { return Err(self.stopped()) };
+        // Text the thread had no room for last time goes first; there is room by now, or the caller waits for it.
+        if let Some(text) = self.pending.take()
+            && tx.send(Block::Text(text)).is_err()
+        {
+            return Err(self.stopped());
+        }
+        let mut rows = match tx.try_send(Block::Rows(rows)) {
+            Ok(()) => return Ok(()),
+            Err(TrySendError::Full(Block::Rows(rows))) => rows,
+            Err(_) => return Err(self.stopped()),
+        };
+        // The thread is behind: format these rows here rather than wait for it.
+        let mut text = self.spare_text.try_recv().unwrap_or_default();
+        text.clear();
+        for row in &rows {
+            self.fmt.format(row, &mut text);
+        }
+        rows.clear();
+        self.idle_rows = Some(rows);
+        self.formatted_here += 1;
+        match tx.try_send(Block::Text(text)) {
+            Ok(()) => Ok(()),
+            // Still no room: keep flying, and queue it before the next chunk.
+            Err(TrySendError::Full(Block::Text(text))) => {
+                self.pending = Some(text);
+                Ok(())
+            }
+            Err(_) => Err(self.stopped()),
+        }
+    }
+
+    /// The thread has stopped, which it does only on an error: that error.
+    fn stopped(&mut self) -> io::Error {
+        match self.join() {
+            Err(e) => e,
+            Ok(_) => io::Error::other("the flight.csv thread stopped"),
         }
     }
 
@@ -215,6 +327,11 @@ impl<W: Write + Send + 'static> CsvLogger<W> {
     pub fn finish(mut self) -> io::Result<W> {
         if !self.chunk.is_empty() {
             self.hand_over()?;
+        }
+        if let Some(text) = self.pending.take()
+            && self.to_thread.as_ref().is_none_or(|tx| tx.send(Block::Text(text)).is_err())
+        {
+            return Err(self.stopped());
         }
         self.join()
     }
@@ -306,6 +423,70 @@ mod tests {
         let logged = logged.finish().unwrap();
         assert_eq!(logged.iter().filter(|&&b| b == b'\n').count(), n + 1);
         assert!(logged == same, "the logging thread wrote different bytes");
+    }
+
+    /// A disk that takes a while for every write.
+    #[derive(Debug, Default)]
+    struct Slow(Vec<u8>);
+
+    impl Write for Slow {
+        fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
+            std::thread::sleep(std::time::Duration::from_millis(20));
+            self.0.extend_from_slice(buf);
+            Ok(buf.len())
+        }
+        fn flush(&mut self) -> io::Result<()> {
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn rows_the_caller_formats_while_the_thread_is_behind_keep_their_place() {
+        let n = 3 * QUEUED_BLOCKS * CHUNK_ROWS + 7;
+        let mut same = CsvWriter::new(Vec::new()).unwrap();
+        let mut logged = CsvLogger::new(Slow::default()).unwrap();
+        for k in 0..n {
+            same.write(&record(k)).unwrap();
+            logged.write(&record(k)).unwrap();
+        }
+        assert!(logged.formatted_here > 0, "the caller never had to format: the test does not test that path");
+        let same = same.finish().unwrap();
+        let logged = logged.finish().unwrap().0;
+        assert!(logged == same, "blocks came out of order");
+    }
+
+    #[test]
+    fn every_row_is_written_as_zmij_writes_each_value() {
+        let mut runner = proptest::test_runner::TestRunner::default();
+        let rows = proptest::collection::vec(proptest::collection::vec(proptest::num::f32::ANY, COLUMNS), 1..10);
+        runner
+            .run(&rows, |rows| {
+                let mut f = RowFormatter::new();
+                for v in rows {
+                    let mut text = Vec::new();
+                    f.format(&v.clone().try_into().unwrap(), &mut text);
+                    let want: Vec<String> = v.iter().map(|x| zmij::Buffer::new().format(*x).to_string()).collect();
+                    proptest::prop_assert_eq!(String::from_utf8(text).unwrap(), want.join(",") + "\n");
+                }
+                Ok(())
+            })
+            .unwrap();
+        // Texts of every length class `put` handles, and the values that are not finite.
+        let edge = [0.0, -0.0, 1.0, -1.5, 1e-7, -1.2345679e-38, f32::MIN, f32::MAX, 1.234568e15, -0.000012345679];
+        let mut row = [f32::NAN; COLUMNS];
+        row[..edge.len()].copy_from_slice(&edge);
+        row[COLUMNS - 2] = f32::INFINITY;
+        row[COLUMNS - 1] = f32::NEG_INFINITY;
+        let mut text = Vec::new();
+        RowFormatter::new().format(&row, &mut text);
+        let text = String::from_utf8(text).unwrap();
+        let cols: Vec<&str> = text.trim_end().split(',').collect();
+        assert_eq!(cols.len(), COLUMNS);
+        for (c, v) in cols.iter().zip(&row) {
+            let back: f32 = c.parse().unwrap();
+            assert!(back == *v || (back.is_nan() && v.is_nan()), "{c} does not read back as {v}");
+        }
+        assert_eq!(&cols[COLUMNS - 3..], ["NaN", "inf", "-inf"]);
     }
 
     #[test]
