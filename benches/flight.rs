@@ -1,6 +1,7 @@
 //! Speed of the flying core: one plant + controller step, and a whole 100 s flight with and without the flight CSV.
 //! Target: at least 2,000,000 plant steps per second on one core for x500 + ST-SMC at 1 kHz, and CSV logging
-//! slowing a 100 s flight by at most 2×. Run: `cargo bench --bench flight`.
+//! slowing a 100 s flight by at most 2× (`x500_st_smc_csv` against `x500_st_smc_no_log`). The same-thread writer
+//! and the formatting alone are there to show where the time goes. Run: `cargo bench --bench flight`.
 
 use std::fs::File;
 use std::io::BufWriter;
