@@ -111,6 +111,14 @@ impl RowFormatter {
         self.line[n - 1] = b'\n';
         text.extend_from_slice(&self.line[..n]);
     }
+
+    /// Replaces `text` with the lines of `rows`.
+    fn format_block(&mut self, rows: &[Row], text: &mut Vec<u8>) {
+        text.clear();
+        for row in rows {
+            self.format(row, text);
+        }
+    }
 }
 
 /// Copies `s` (at most [`VALUE_MAX`] bytes) to the front of `dst` as two overlapping fixed-size moves: for the ten or
@@ -205,7 +213,7 @@ pub struct CsvLogger<W: Write + Send + 'static> {
     /// Blocks formatted by the caller because the thread was behind.
     formatted_here: u64,
     /// Text formatted by the caller that did not fit in the queue yet; it goes before anything else.
-    pending: Option<Vec<u8>>,
+    pending: Option<Block>,
     thread: Option<JoinHandle<io::Result<W>>>,
 }
 
@@ -225,10 +233,7 @@ impl<W: Write + Send + 'static> CsvLogger<W> {
             for block in from_caller {
                 match block {
                     Block::Rows(mut rows) => {
-                        text.clear();
-                        for row in &rows {
-                            writer.fmt.format(row, &mut text);
-                        }
+                        writer.fmt.format_block(&rows, &mut text);
                         writer.out.write_all(&text)?;
                         rows.clear();
                         let _ = rows_back.send(rows);
@@ -273,33 +278,36 @@ impl<W: Write + Send + 'static> CsvLogger<W> {
         let rows = std::mem::replace(&mut self.chunk, next);
         let Some(tx) = self.to_thread.clone() else { return Err(self.stopped()) };
         // Text the thread had no room for last time goes first; there is room by now, or the caller waits for it.
-        if let Some(text) = self.pending.take()
-            && tx.send(Block::Text(text)).is_err()
+        if let Some(block) = self.pending.take()
+            && tx.send(block).is_err()
         {
             return Err(self.stopped());
         }
-        let mut rows = match tx.try_send(Block::Rows(rows)) {
+        let block = match tx.try_send(Block::Rows(rows)) {
             Ok(()) => return Ok(()),
-            Err(TrySendError::Full(Block::Rows(rows))) => rows,
-            Err(_) => return Err(self.stopped()),
+            Err(TrySendError::Full(block)) => block,
+            Err(TrySendError::Disconnected(_)) => return Err(self.stopped()),
         };
         // The thread is behind: format these rows here rather than wait for it.
-        let mut text = self.spare_text.try_recv().unwrap_or_default();
-        text.clear();
-        for row in &rows {
-            self.fmt.format(row, &mut text);
-        }
-        rows.clear();
-        self.idle_rows = Some(rows);
-        self.formatted_here += 1;
+        let text = match block {
+            Block::Rows(mut rows) => {
+                let mut text = self.spare_text.try_recv().unwrap_or_default();
+                self.fmt.format_block(&rows, &mut text);
+                rows.clear();
+                self.idle_rows = Some(rows);
+                self.formatted_here += 1;
+                text
+            }
+            Block::Text(text) => text,
+        };
         match tx.try_send(Block::Text(text)) {
             Ok(()) => Ok(()),
             // Still no room: keep flying, and queue it before the next chunk.
-            Err(TrySendError::Full(Block::Text(text))) => {
-                self.pending = Some(text);
+            Err(TrySendError::Full(block)) => {
+                self.pending = Some(block);
                 Ok(())
             }
-            Err(_) => Err(self.stopped()),
+            Err(TrySendError::Disconnected(_)) => Err(self.stopped()),
         }
     }
 
@@ -328,8 +336,8 @@ impl<W: Write + Send + 'static> CsvLogger<W> {
         if !self.chunk.is_empty() {
             self.hand_over()?;
         }
-        if let Some(text) = self.pending.take()
-            && self.to_thread.as_ref().is_none_or(|tx| tx.send(Block::Text(text)).is_err())
+        if let Some(block) = self.pending.take()
+            && self.to_thread.as_ref().is_none_or(|tx| tx.send(block).is_err())
         {
             return Err(self.stopped());
         }
