@@ -182,8 +182,9 @@ impl<W: Write> CsvWriter<W> {
     }
 }
 
-/// Rows handed to the logging thread at a time: about 180 kB.
-const CHUNK_ROWS: usize = 1024;
+/// Rows handed to the logging thread at a time: about 90 kB of values and 250 kB of text. Smaller blocks shorten
+/// the wait at the end of a flight, when the flight has nothing left to format and the thread finishes the queue.
+const CHUNK_ROWS: usize = 512;
 
 /// Blocks queued for the logging thread before [`CsvLogger::write`] formats one itself: the memory a slow disk can
 /// take is a few of them.
@@ -202,7 +203,7 @@ enum Block {
 /// queue is full), the caller formats the next chunk itself and queues the text, so both cores work instead of one
 /// waiting; when even that queue stays full, the caller waits, so no row is dropped and memory stays bounded. Every
 /// block goes through the one queue in order, so the file's bytes are those [`CsvWriter`] writes. The thread writes
-/// blocks of about 500 kB, so `out` needs no buffer of its own.
+/// blocks of about 250 kB, so `out` needs no buffer of its own.
 pub struct CsvLogger<W: Write + Send + 'static> {
     chunk: Vec<Row>,
     to_thread: Option<SyncSender<Block>>,
