@@ -4,7 +4,9 @@
 //! knows no time but the simulated one. It speaks in the paper's frame (NWU, z up); MAVLink's NED is converted at
 //! the protocol boundary.
 
+mod param_table;
 mod params;
+mod shaper;
 mod vehicle;
 
 pub use params::{ParamError, ParamKind, ParamStore, ParamValue};

@@ -3,7 +3,7 @@
 use nalgebra::Vector3;
 
 use crate::config::AirframeFile;
-use crate::control::{ControlOutput, Controller, ControllerKind, Gains, wrap_angle};
+use crate::control::{ControlOutput, Controller, ControllerKind, Gains};
 use crate::model::{Plant, State};
 use crate::reference::Sample;
 use crate::sim::Rates;
@@ -17,7 +17,10 @@ mod auto;
 use auto::Auto;
 pub use auto::path_distance;
 
+use super::param_table::{base_params, controller_code, gain_params};
 use super::params::{ParamError, ParamKind, ParamStore, ParamValue};
+pub(super) use super::shaper::ShapeLimits;
+use super::shaper::{Shaper, YawShaper};
 
 /// How far below the ground a landing target goes, so that the vehicle settles on the ground (m).
 const GROUND_PRESS_M: f64 = -0.3;
@@ -165,70 +168,6 @@ pub struct VehicleConfig {
     pub rates: Rates,
 }
 
-/// A per-axis jerk-limited shaper: a third-order critically damped filter with clamped jerk, acceleration and
-/// velocity that turns a (possibly moving) target into a reference with continuous velocity and acceleration.
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct Shaper {
-    p: Vector3<f64>,
-    v: Vector3<f64>,
-    a: Vector3<f64>,
-}
-
-/// Limits for the shaper, from the MPC_* parameters.
-#[derive(Debug, Clone, Copy)]
-pub(super) struct ShapeLimits {
-    pub(super) xy_vel: f64,
-    pub(super) z_up: f64,
-    pub(super) z_down: f64,
-    pub(super) acc_xy: f64,
-    pub(super) acc_z: f64,
-    pub(super) jerk: f64,
-}
-
-impl Shaper {
-    fn at(p: Vector3<f64>) -> Self {
-        Shaper { p, v: Vector3::zeros(), a: Vector3::zeros() }
-    }
-
-    /// One step towards the target (p_t, v_t, a_t), bandwidth ω (rad/s).
-    fn step(&mut self, pt: &Vector3<f64>, vt: &Vector3<f64>, at: &Vector3<f64>, lim: &ShapeLimits, dt: f64) {
-        let w = 1.2;
-        for i in 0..3 {
-            let (e, de, dde) = (self.p[i] - pt[i], self.v[i] - vt[i], self.a[i] - at[i]);
-            let j = (-w * w * w * e - 3.0 * w * w * de - 3.0 * w * dde).clamp(-lim.jerk, lim.jerk);
-            let amax = if i == 2 { lim.acc_z } else { lim.acc_xy };
-            self.a[i] = (self.a[i] + j * dt).clamp(-amax, amax);
-            let (vlo, vhi) = if i == 2 { (-lim.z_down, lim.z_up) } else { (-lim.xy_vel, lim.xy_vel) };
-            let v = self.v[i] + self.a[i] * dt;
-            if v > vhi || v < vlo {
-                // At the velocity limit: stop accelerating further into it.
-                self.a[i] = 0.0;
-            }
-            self.v[i] = v.clamp(vlo, vhi);
-            self.p[i] += self.v[i] * dt;
-        }
-    }
-}
-
-/// Yaw shaping: a second-order filter on the wrapped error with a yaw-rate limit.
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct YawShaper {
-    yaw: f64,
-    rate: f64,
-    acc: f64,
-}
-
-impl YawShaper {
-    fn step(&mut self, target: f64, target_rate: f64, rate_max: f64, dt: f64) {
-        let w = 2.0;
-        let e = wrap_angle(self.yaw - target);
-        let acc = (-w * w * e - 2.0 * w * (self.rate - target_rate)).clamp(-2.0 * rate_max, 2.0 * rate_max);
-        self.acc = acc;
-        self.rate = (self.rate + acc * dt).clamp(-rate_max, rate_max);
-        self.yaw += self.rate * dt;
-    }
-}
-
 /// The RTL phases.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum RtlPhase {
@@ -277,143 +216,6 @@ pub struct Vehicle {
     mission_reached: Vec<u16>,
     /// The mission's items in the local frame, while nothing they depend on changes (`None`: to be projected).
     legs: Option<Vec<Option<auto::Leg>>>,
-}
-
-/// The parameter table: name, default, range, kind, doc. Gains are read from and written to [`Gains`].
-fn base_params() -> Vec<ParamValue> {
-    let p = |name, value, min, max, doc| ParamValue { name, value, min, max, kind: ParamKind::Real32, doc };
-    let i = |name, value, min, max, doc| ParamValue { name, value, min, max, kind: ParamKind::Int32, doc };
-    vec![
-        i("CTRL_TYPE", 0.0, 0.0, 3.0, "flying controller: 0 st-smc, 1 smc, 2 it2-fuzzy, 3 pid"),
-        p("MIS_TAKEOFF_ALT", 2.5, 0.5, 100.0, "take-off altitude above home (m)"),
-        p("RTL_RETURN_ALT", 10.0, 1.0, 150.0, "return altitude above home (m)"),
-        p("COM_OF_LOSS_T", 1.0, 0.0, 60.0, "OFFBOARD setpoint loss timeout (s, simulated)"),
-        i("COM_OBL_RC_ACT", 0.0, 0.0, 5.0, "OFFBOARD loss action: 0/5 hold, 3 return, 4 land"),
-        p("COM_DISARM_LAND", 2.0, 0.0, 20.0, "auto-disarm this long after landing (s); 0 disables"),
-        p("COM_DISARM_PRFLT", 10.0, 0.0, 60.0, "auto-disarm this long after arming without take-off (s); 0 disables"),
-        p("MPC_XY_VEL_MAX", 12.0, 0.5, 20.0, "largest horizontal speed of shaped setpoints (m/s)"),
-        p("MPC_Z_VEL_MAX_UP", 3.0, 0.5, 8.0, "largest climb rate of shaped setpoints (m/s)"),
-        p("MPC_Z_VEL_MAX_DN", 1.5, 0.5, 4.0, "largest descent rate of shaped setpoints (m/s)"),
-        p("MPC_ACC_HOR", 3.0, 0.5, 15.0, "largest horizontal acceleration of shaped setpoints (m/s^2)"),
-        p("MPC_ACC_UP_MAX", 4.0, 0.5, 15.0, "largest vertical acceleration of shaped setpoints (m/s^2)"),
-        p("MPC_JERK_AUTO", 8.0, 1.0, 80.0, "largest jerk of shaped setpoints (m/s^3)"),
-        p("MPC_LAND_SPEED", 0.7, 0.2, 3.0, "landing descent rate (m/s)"),
-        p("MPC_YAWRAUTO_MAX", 45.0, 5.0, 360.0, "largest yaw rate of shaped setpoints (deg/s)"),
-        p("MPC_TILTMAX_AIR", 35.0, 5.0, 80.0, "largest tilt the controllers may ask for (deg)"),
-    ]
-}
-
-type GainRef = fn(&mut Gains) -> &mut f64;
-
-/// Controller gains exposed as parameters: (name, accessor, min, max, doc).
-fn gain_params() -> Vec<(&'static str, GainRef, f32, f32, &'static str)> {
-    macro_rules! st {
-        ($pre:literal, $axis:ident) => {
-            [
-                (
-                    concat!("ST_", $pre, "_LAM"),
-                    (|g: &mut Gains| &mut g.st_smc.$axis.lambda) as GainRef,
-                    0.01,
-                    100.0,
-                    "st-smc surface slope lambda (1/s)",
-                ),
-                (concat!("ST_", $pre, "_C1"), |g: &mut Gains| &mut g.st_smc.$axis.c1, 0.001, 1e4, "st-smc c1"),
-                (concat!("ST_", $pre, "_C2"), |g: &mut Gains| &mut g.st_smc.$axis.c2, 0.001, 1e5, "st-smc c2"),
-                (
-                    concat!("ST_", $pre, "_CB"),
-                    |g: &mut Gains| &mut g.st_smc.$axis.perturbation_bound,
-                    0.001,
-                    1e5,
-                    "st-smc design bound C (eq. 17)",
-                ),
-                (
-                    concat!("ST_", $pre, "_WMAX"),
-                    |g: &mut Gains| &mut g.st_smc.$axis.w_max,
-                    0.001,
-                    1e5,
-                    "st-smc anti-windup bound on W",
-                ),
-            ]
-        };
-    }
-    macro_rules! smc {
-        ($pre:literal, $axis:ident) => {
-            [
-                (
-                    concat!("SMC_", $pre, "_LAM"),
-                    (|g: &mut Gains| &mut g.smc.$axis.lambda) as GainRef,
-                    0.01,
-                    100.0,
-                    "smc surface slope lambda (1/s)",
-                ),
-                (concat!("SMC_", $pre, "_K"), |g: &mut Gains| &mut g.smc.$axis.k, 0.0001, 1e5, "smc switching gain k"),
-            ]
-        };
-    }
-    macro_rules! fz {
-        ($pre:literal, $axis:ident) => {
-            [
-                (
-                    concat!("FZ_", $pre, "_KE"),
-                    (|g: &mut Gains| &mut g.it2_fuzzy.$axis.k_e) as GainRef,
-                    0.0001,
-                    1e4,
-                    "it2-fuzzy error scaling",
-                ),
-                (
-                    concat!("FZ_", $pre, "_KDE"),
-                    |g: &mut Gains| &mut g.it2_fuzzy.$axis.k_de,
-                    0.0001,
-                    1e4,
-                    "it2-fuzzy error-rate scaling",
-                ),
-                (
-                    concat!("FZ_", $pre, "_KU"),
-                    |g: &mut Gains| &mut g.it2_fuzzy.$axis.k_u,
-                    0.0001,
-                    1e5,
-                    "it2-fuzzy output scaling",
-                ),
-            ]
-        };
-    }
-    let mut v = Vec::new();
-    for a in [st!("X", x), st!("Y", y), st!("Z", z), st!("ROLL", roll), st!("PITCH", pitch), st!("YAW", yaw)] {
-        v.extend(a);
-    }
-    for a in [smc!("X", x), smc!("Y", y), smc!("Z", z), smc!("ROLL", roll), smc!("PITCH", pitch), smc!("YAW", yaw)] {
-        v.extend(a);
-    }
-    for a in [fz!("X", x), fz!("Y", y), fz!("Z", z), fz!("ROLL", roll), fz!("PITCH", pitch), fz!("YAW", yaw)] {
-        v.extend(a);
-    }
-    v.extend([
-        ("PID_XY_P", (|g: &mut Gains| &mut g.pid.xy_p) as GainRef, 0.01, 100.0, "pid horizontal position P (1/s)"),
-        ("PID_Z_P", |g: &mut Gains| &mut g.pid.z_p, 0.01, 100.0, "pid vertical position P (1/s)"),
-        ("PID_XYV_P", |g: &mut Gains| &mut g.pid.xy_vel.p, 0.01, 100.0, "pid horizontal velocity P"),
-        ("PID_XYV_I", |g: &mut Gains| &mut g.pid.xy_vel.i, 0.0, 100.0, "pid horizontal velocity I"),
-        ("PID_XYV_D", |g: &mut Gains| &mut g.pid.xy_vel.d, 0.0, 10.0, "pid horizontal velocity D"),
-        ("PID_ZV_P", |g: &mut Gains| &mut g.pid.z_vel.p, 0.01, 100.0, "pid vertical velocity P"),
-        ("PID_ZV_I", |g: &mut Gains| &mut g.pid.z_vel.i, 0.0, 100.0, "pid vertical velocity I"),
-        ("PID_ZV_D", |g: &mut Gains| &mut g.pid.z_vel.d, 0.0, 10.0, "pid vertical velocity D"),
-        ("PID_ATT_P", |g: &mut Gains| &mut g.pid.attitude_p, 0.01, 100.0, "pid roll/pitch attitude P (1/s)"),
-        ("PID_YAW_P", |g: &mut Gains| &mut g.pid.yaw_p, 0.01, 100.0, "pid yaw attitude P (1/s)"),
-        ("PID_RATE_P", |g: &mut Gains| &mut g.pid.rate.p, 0.01, 1e4, "pid roll/pitch rate P"),
-        ("PID_RATE_I", |g: &mut Gains| &mut g.pid.rate.i, 0.0, 1e4, "pid roll/pitch rate I"),
-        ("PID_RATE_D", |g: &mut Gains| &mut g.pid.rate.d, 0.0, 100.0, "pid roll/pitch rate D"),
-        ("PID_YAWR_P", |g: &mut Gains| &mut g.pid.yaw_rate.p, 0.01, 1e4, "pid yaw rate P"),
-        ("PID_YAWR_I", |g: &mut Gains| &mut g.pid.yaw_rate.i, 0.0, 1e4, "pid yaw rate I"),
-    ]);
-    v
-}
-
-fn controller_code(kind: ControllerKind) -> f32 {
-    match kind {
-        ControllerKind::StSmc => 0.0,
-        ControllerKind::Smc => 1.0,
-        ControllerKind::It2Fuzzy => 2.0,
-        ControllerKind::Pid => 3.0,
-    }
 }
 
 impl Vehicle {

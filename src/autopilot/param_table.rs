@@ -1,0 +1,142 @@
+//! The parameter table: every parameter the vehicle exposes, with its default, range and meaning.
+
+use crate::control::{ControllerKind, Gains};
+
+use super::params::{ParamKind, ParamValue};
+
+/// The parameter table: name, default, range, kind, doc. Gains are read from and written to [`Gains`].
+pub(super) fn base_params() -> Vec<ParamValue> {
+    let p = |name, value, min, max, doc| ParamValue { name, value, min, max, kind: ParamKind::Real32, doc };
+    let i = |name, value, min, max, doc| ParamValue { name, value, min, max, kind: ParamKind::Int32, doc };
+    vec![
+        i("CTRL_TYPE", 0.0, 0.0, 3.0, "flying controller: 0 st-smc, 1 smc, 2 it2-fuzzy, 3 pid"),
+        p("MIS_TAKEOFF_ALT", 2.5, 0.5, 100.0, "take-off altitude above home (m)"),
+        p("RTL_RETURN_ALT", 10.0, 1.0, 150.0, "return altitude above home (m)"),
+        p("COM_OF_LOSS_T", 1.0, 0.0, 60.0, "OFFBOARD setpoint loss timeout (s, simulated)"),
+        i("COM_OBL_RC_ACT", 0.0, 0.0, 5.0, "OFFBOARD loss action: 0/5 hold, 3 return, 4 land"),
+        p("COM_DISARM_LAND", 2.0, 0.0, 20.0, "auto-disarm this long after landing (s); 0 disables"),
+        p("COM_DISARM_PRFLT", 10.0, 0.0, 60.0, "auto-disarm this long after arming without take-off (s); 0 disables"),
+        p("MPC_XY_VEL_MAX", 12.0, 0.5, 20.0, "largest horizontal speed of shaped setpoints (m/s)"),
+        p("MPC_Z_VEL_MAX_UP", 3.0, 0.5, 8.0, "largest climb rate of shaped setpoints (m/s)"),
+        p("MPC_Z_VEL_MAX_DN", 1.5, 0.5, 4.0, "largest descent rate of shaped setpoints (m/s)"),
+        p("MPC_ACC_HOR", 3.0, 0.5, 15.0, "largest horizontal acceleration of shaped setpoints (m/s^2)"),
+        p("MPC_ACC_UP_MAX", 4.0, 0.5, 15.0, "largest vertical acceleration of shaped setpoints (m/s^2)"),
+        p("MPC_JERK_AUTO", 8.0, 1.0, 80.0, "largest jerk of shaped setpoints (m/s^3)"),
+        p("MPC_LAND_SPEED", 0.7, 0.2, 3.0, "landing descent rate (m/s)"),
+        p("MPC_YAWRAUTO_MAX", 45.0, 5.0, 360.0, "largest yaw rate of shaped setpoints (deg/s)"),
+        p("MPC_TILTMAX_AIR", 35.0, 5.0, 80.0, "largest tilt the controllers may ask for (deg)"),
+    ]
+}
+
+pub(super) type GainRef = fn(&mut Gains) -> &mut f64;
+
+/// Controller gains exposed as parameters: (name, accessor, min, max, doc).
+pub(super) fn gain_params() -> Vec<(&'static str, GainRef, f32, f32, &'static str)> {
+    macro_rules! st {
+        ($pre:literal, $axis:ident) => {
+            [
+                (
+                    concat!("ST_", $pre, "_LAM"),
+                    (|g: &mut Gains| &mut g.st_smc.$axis.lambda) as GainRef,
+                    0.01,
+                    100.0,
+                    "st-smc surface slope lambda (1/s)",
+                ),
+                (concat!("ST_", $pre, "_C1"), |g: &mut Gains| &mut g.st_smc.$axis.c1, 0.001, 1e4, "st-smc c1"),
+                (concat!("ST_", $pre, "_C2"), |g: &mut Gains| &mut g.st_smc.$axis.c2, 0.001, 1e5, "st-smc c2"),
+                (
+                    concat!("ST_", $pre, "_CB"),
+                    |g: &mut Gains| &mut g.st_smc.$axis.perturbation_bound,
+                    0.001,
+                    1e5,
+                    "st-smc design bound C (eq. 17)",
+                ),
+                (
+                    concat!("ST_", $pre, "_WMAX"),
+                    |g: &mut Gains| &mut g.st_smc.$axis.w_max,
+                    0.001,
+                    1e5,
+                    "st-smc anti-windup bound on W",
+                ),
+            ]
+        };
+    }
+    macro_rules! smc {
+        ($pre:literal, $axis:ident) => {
+            [
+                (
+                    concat!("SMC_", $pre, "_LAM"),
+                    (|g: &mut Gains| &mut g.smc.$axis.lambda) as GainRef,
+                    0.01,
+                    100.0,
+                    "smc surface slope lambda (1/s)",
+                ),
+                (concat!("SMC_", $pre, "_K"), |g: &mut Gains| &mut g.smc.$axis.k, 0.0001, 1e5, "smc switching gain k"),
+            ]
+        };
+    }
+    macro_rules! fz {
+        ($pre:literal, $axis:ident) => {
+            [
+                (
+                    concat!("FZ_", $pre, "_KE"),
+                    (|g: &mut Gains| &mut g.it2_fuzzy.$axis.k_e) as GainRef,
+                    0.0001,
+                    1e4,
+                    "it2-fuzzy error scaling",
+                ),
+                (
+                    concat!("FZ_", $pre, "_KDE"),
+                    |g: &mut Gains| &mut g.it2_fuzzy.$axis.k_de,
+                    0.0001,
+                    1e4,
+                    "it2-fuzzy error-rate scaling",
+                ),
+                (
+                    concat!("FZ_", $pre, "_KU"),
+                    |g: &mut Gains| &mut g.it2_fuzzy.$axis.k_u,
+                    0.0001,
+                    1e5,
+                    "it2-fuzzy output scaling",
+                ),
+            ]
+        };
+    }
+    let mut v = Vec::new();
+    for a in [st!("X", x), st!("Y", y), st!("Z", z), st!("ROLL", roll), st!("PITCH", pitch), st!("YAW", yaw)] {
+        v.extend(a);
+    }
+    for a in [smc!("X", x), smc!("Y", y), smc!("Z", z), smc!("ROLL", roll), smc!("PITCH", pitch), smc!("YAW", yaw)] {
+        v.extend(a);
+    }
+    for a in [fz!("X", x), fz!("Y", y), fz!("Z", z), fz!("ROLL", roll), fz!("PITCH", pitch), fz!("YAW", yaw)] {
+        v.extend(a);
+    }
+    v.extend([
+        ("PID_XY_P", (|g: &mut Gains| &mut g.pid.xy_p) as GainRef, 0.01, 100.0, "pid horizontal position P (1/s)"),
+        ("PID_Z_P", |g: &mut Gains| &mut g.pid.z_p, 0.01, 100.0, "pid vertical position P (1/s)"),
+        ("PID_XYV_P", |g: &mut Gains| &mut g.pid.xy_vel.p, 0.01, 100.0, "pid horizontal velocity P"),
+        ("PID_XYV_I", |g: &mut Gains| &mut g.pid.xy_vel.i, 0.0, 100.0, "pid horizontal velocity I"),
+        ("PID_XYV_D", |g: &mut Gains| &mut g.pid.xy_vel.d, 0.0, 10.0, "pid horizontal velocity D"),
+        ("PID_ZV_P", |g: &mut Gains| &mut g.pid.z_vel.p, 0.01, 100.0, "pid vertical velocity P"),
+        ("PID_ZV_I", |g: &mut Gains| &mut g.pid.z_vel.i, 0.0, 100.0, "pid vertical velocity I"),
+        ("PID_ZV_D", |g: &mut Gains| &mut g.pid.z_vel.d, 0.0, 10.0, "pid vertical velocity D"),
+        ("PID_ATT_P", |g: &mut Gains| &mut g.pid.attitude_p, 0.01, 100.0, "pid roll/pitch attitude P (1/s)"),
+        ("PID_YAW_P", |g: &mut Gains| &mut g.pid.yaw_p, 0.01, 100.0, "pid yaw attitude P (1/s)"),
+        ("PID_RATE_P", |g: &mut Gains| &mut g.pid.rate.p, 0.01, 1e4, "pid roll/pitch rate P"),
+        ("PID_RATE_I", |g: &mut Gains| &mut g.pid.rate.i, 0.0, 1e4, "pid roll/pitch rate I"),
+        ("PID_RATE_D", |g: &mut Gains| &mut g.pid.rate.d, 0.0, 100.0, "pid roll/pitch rate D"),
+        ("PID_YAWR_P", |g: &mut Gains| &mut g.pid.yaw_rate.p, 0.01, 1e4, "pid yaw rate P"),
+        ("PID_YAWR_I", |g: &mut Gains| &mut g.pid.yaw_rate.i, 0.0, 1e4, "pid yaw rate I"),
+    ]);
+    v
+}
+
+pub(super) fn controller_code(kind: ControllerKind) -> f32 {
+    match kind {
+        ControllerKind::StSmc => 0.0,
+        ControllerKind::Smc => 1.0,
+        ControllerKind::It2Fuzzy => 2.0,
+        ControllerKind::Pid => 3.0,
+    }
+}
