@@ -4,6 +4,7 @@
 //! knows no time but the simulated one. It speaks in the paper's frame (NWU, z up); MAVLink's NED is converted at
 //! the protocol boundary.
 
+mod offboard;
 mod param_table;
 mod params;
 mod shaper;
@@ -17,3 +18,6 @@ mod tests;
 
 #[cfg(test)]
 mod mission_tests;
+
+#[cfg(test)]
+mod stream_tests;

@@ -14,6 +14,15 @@ pub(super) struct Shaper {
     pub(super) a: Vector3<f64>,
 }
 
+/// What the shaper follows: a position and its first three derivatives (m, m/s, m/s², m/s³, local NWU).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct Target {
+    pub(super) p: Vector3<f64>,
+    pub(super) v: Vector3<f64>,
+    pub(super) a: Vector3<f64>,
+    pub(super) j: Vector3<f64>,
+}
+
 /// Limits for the shaper, from the MPC_* parameters.
 #[derive(Debug, Clone, Copy)]
 pub(super) struct ShapeLimits {
@@ -30,12 +39,15 @@ impl Shaper {
         Shaper { p, v: Vector3::zeros(), a: Vector3::zeros() }
     }
 
-    /// One step towards the target (p_t, v_t, a_t), bandwidth ω (rad/s).
-    pub(super) fn step(&mut self, pt: &Vector3<f64>, vt: &Vector3<f64>, at: &Vector3<f64>, lim: &ShapeLimits, dt: f64) {
+    /// One step towards the target (p_t, v_t, a_t) with its jerk j_t as feed-forward, bandwidth ω = 1.2 rad/s:
+    /// j = j_t − ω³ e − 3ω² ė − 3ω ë with e = p − p_t, clamped. A target whose four derivatives are consistent is
+    /// followed exactly (the error obeys e‴ + 3ω ë + 3ω² ė + ω³ e = 0 while no limit acts); without j_t the filter
+    /// lags a target with jerk by j_t/ω³.
+    pub(super) fn step(&mut self, target: &Target, lim: &ShapeLimits, dt: f64) {
         let w = 1.2;
         for i in 0..3 {
-            let (e, de, dde) = (self.p[i] - pt[i], self.v[i] - vt[i], self.a[i] - at[i]);
-            let j = (-w * w * w * e - 3.0 * w * w * de - 3.0 * w * dde).clamp(-lim.jerk, lim.jerk);
+            let (e, de, dde) = (self.p[i] - target.p[i], self.v[i] - target.v[i], self.a[i] - target.a[i]);
+            let j = (target.j[i] - w * w * w * e - 3.0 * w * w * de - 3.0 * w * dde).clamp(-lim.jerk, lim.jerk);
             let amax = if i == 2 { lim.acc_z } else { lim.acc_xy };
             self.a[i] = (self.a[i] + j * dt).clamp(-amax, amax);
             let (vlo, vhi) = if i == 2 { (-lim.z_down, lim.z_up) } else { (-lim.xy_vel, lim.xy_vel) };

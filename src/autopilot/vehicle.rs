@@ -17,10 +17,11 @@ mod auto;
 use auto::Auto;
 pub use auto::path_distance;
 
+use super::offboard::Stream;
 use super::param_table::{base_params, controller_code, gain_params};
 use super::params::{ParamError, ParamKind, ParamStore, ParamValue};
 pub(super) use super::shaper::ShapeLimits;
-use super::shaper::{Shaper, YawShaper};
+use super::shaper::{Shaper, Target, YawShaper};
 
 /// How far below the ground a landing target goes, so that the vehicle settles on the ground (m).
 const GROUND_PRESS_M: f64 = -0.3;
@@ -196,9 +197,12 @@ pub struct Vehicle {
     target: Vector3<f64>,
     target_vel: Vector3<f64>,
     target_acc: Vector3<f64>,
+    /// The target's jerk, fed forward while OFFBOARD follows a stream (m/s³).
+    target_jerk: Vector3<f64>,
     target_yaw: f64,
     target_yaw_rate: f64,
-    setpoint: Option<(f64, Setpoint)>,
+    /// The OFFBOARD setpoints received, as followed.
+    stream: Stream,
     rtl: RtlPhase,
     landed_since: Option<f64>,
     armed_at: f64,
@@ -252,9 +256,10 @@ impl Vehicle {
             target: Vector3::zeros(),
             target_vel: Vector3::zeros(),
             target_acc: Vector3::zeros(),
+            target_jerk: Vector3::zeros(),
             target_yaw: 0.0,
             target_yaw_rate: 0.0,
-            setpoint: None,
+            stream: Stream::default(),
             rtl: RtlPhase::Climb,
             landed_since: Some(0.0),
             armed_at: 0.0,
@@ -368,6 +373,7 @@ impl Vehicle {
         self.target.z = self.target.z.max(0.0);
         self.target_vel = Vector3::zeros();
         self.target_acc = Vector3::zeros();
+        self.target_jerk = Vector3::zeros();
         self.target_yaw = self.state.euler.z;
         self.target_yaw_rate = 0.0;
     }
@@ -617,7 +623,8 @@ impl Vehicle {
                 )));
             }
         }
-        self.setpoint = Some((self.time_s(), sp));
+        let lim = self.limits();
+        self.stream.receive(self.time_s(), sp, lim.acc_xy, lim.jerk);
         if self.mode == FlightMode::Offboard {
             self.apply_setpoint_target();
         }
@@ -626,21 +633,29 @@ impl Vehicle {
 
     fn setpoint_fresh(&self) -> bool {
         let timeout = f64::from(self.params.get("COM_OF_LOSS_T"));
-        self.setpoint.is_some_and(|(t, _)| self.time_s() - t <= timeout.max(self.control_dt()))
+        self.stream.last().is_some_and(|r| self.time_s() - r.t <= timeout.max(self.control_dt()))
     }
 
+    /// The stream's target now becomes the shaper's, with its velocity and acceleration as feed-forward; a new
+    /// setpoint's yaw (or yaw rate) becomes the yaw target.
     fn apply_setpoint_target(&mut self) {
-        let Some((_, sp)) = self.setpoint else { return };
-        if let Some(p) = sp.position {
-            self.target = Vector3::new(p.x, p.y, p.z.max(0.0));
-        }
-        self.target_vel = sp.velocity.unwrap_or_else(Vector3::zeros);
-        self.target_acc = sp.acceleration.unwrap_or_else(Vector3::zeros);
-        if let Some(y) = sp.yaw {
+        let Some(r) = self.stream.last().copied() else { return };
+        self.follow_stream();
+        if let Some(y) = r.setpoint.yaw {
             self.target_yaw = y;
             self.target_yaw_rate = 0.0;
-        } else if let Some(r) = sp.yaw_rate {
-            self.target_yaw_rate = r;
+        } else if let Some(rate) = r.setpoint.yaw_rate {
+            self.target_yaw_rate = rate;
+        }
+    }
+
+    /// The stream's target at this instant (see [`super::offboard`]).
+    fn follow_stream(&mut self) {
+        if let Some(t) = self.stream.target_at(self.time_s()) {
+            self.target = Vector3::new(t.p.x, t.p.y, t.p.z.max(0.0));
+            self.target_vel = t.v;
+            self.target_acc = t.a;
+            self.target_jerk = t.j;
         }
     }
 
@@ -694,11 +709,13 @@ impl Vehicle {
         let dt = self.control_dt();
         self.mode_logic(t);
         let lim = self.limits();
-        self.shaper.step(&self.target, &self.target_vel, &self.target_acc, &lim, dt);
+        let jerk = if self.mode == FlightMode::Offboard { self.target_jerk } else { Vector3::zeros() };
+        let target = Target { p: self.target, v: self.target_vel, a: self.target_acc, j: jerk };
+        self.shaper.step(&target, &lim, dt);
         // A moving target (an OFFBOARD position + velocity setpoint, a descent) advances with its velocity.
         self.target += self.target_vel * dt;
         self.target.z = self.target.z.max(GROUND_PRESS_M);
-        if self.target_yaw_rate != 0.0 && self.setpoint.is_none_or(|(_, s)| s.yaw.is_none()) {
+        if self.target_yaw_rate != 0.0 && self.stream.last().is_none_or(|r| r.setpoint.yaw.is_none()) {
             self.target_yaw += self.target_yaw_rate * dt;
         }
         let yaw_rate_max = f64::from(self.params.get("MPC_YAWRAUTO_MAX")).to_radians();
@@ -749,6 +766,8 @@ impl Vehicle {
                         FlightMode::Land => self.land(),
                         _ => self.hold(),
                     };
+                } else {
+                    self.follow_stream();
                 }
             }
             FlightMode::Takeoff => {

@@ -1,0 +1,216 @@
+//! The OFFBOARD setpoint stream, followed as PX4 follows it: a setpoint's position, velocity and acceleration are the
+//! target and its feed-forward, and a masked field is unknown, never zero.
+//!
+//! PX4 hands OFFBOARD setpoints (`trajectory_setpoint`) to its position controller as they are, with the given
+//! velocity and acceleration as feed-forward and the masked ones left out (NaN), so a consistent stream is followed
+//! without lag (PX4 user guide, "Offboard Mode"; `PositionControl::_positionControl`). Here every target still goes
+//! through the jerk-limited shaper ([`super::shaper::Shaper`]), which follows a target whose derivatives are
+//! consistent with its motion without lag, and turns a jump into a flight within the MPC_* limits. What a stream
+//! does not carry is therefore taken from the stream itself:
+//!
+//! - A setpoint is *consistent* with the one before when it arrives within [`STREAM_GAP_S`] of it and lies where
+//!   the previous setpoint's motion predicts, within `0.02 m + MPC_ACC_HOR·Δt²` (the distance a change of
+//!   acceleration of MPC_ACC_HOR could explain). A setpoint after a longer gap, or a jump, is not.
+//! - A masked velocity is the stream's own: the difference of the last two positions (plus half a step of the
+//!   estimated acceleration, so it is the velocity at the setpoint's time, not half a step before), when the
+//!   setpoint is consistent with the one before; otherwise zero (a jump is a jump to a point at rest).
+//! - A masked acceleration is the difference of the last two velocities (given or estimated) when both setpoints
+//!   are consistent with their predecessors; otherwise zero.
+//! - Between setpoints the target moves with its velocity and acceleration (p + v τ + ½ a τ², v + a τ), for at most
+//!   [`STREAM_GAP_S`]; a stream that stops arriving leaves the target at rest where that took it (and
+//!   COM_OF_LOSS_T later the setpoint-loss failsafe acts).
+//!
+//! So a position + velocity stream (MAVSDK's `set_position_velocity_ned`, MAVROS `setpoint_raw`) is followed with
+//! its velocity and its velocity changes as feed-forward, a full stream with all three, a position-only stream with
+//! its own differences (no lag, where PX4's proportional loop lags by v / MPC_XY_P), and a single far setpoint is
+//! flown within MPC_XY_VEL_MAX, MPC_ACC_HOR and MPC_JERK_AUTO as any other jump.
+
+use nalgebra::Vector3;
+
+use super::Setpoint;
+use super::shaper::Target;
+
+/// The longest gap between two setpoints of one stream (s, simulated): a stream slower than 2 Hz is a series of
+/// jumps, each shaped.
+pub(super) const STREAM_GAP_S: f64 = 0.5;
+
+/// Absolute part of the consistency tolerance (m): what single-precision positions and a rounded time base add.
+const CONSISTENT_ABS_M: f64 = 0.02;
+
+/// A setpoint as the vehicle follows it: the time it arrived and the target with its derivatives, given or taken
+/// from the stream.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct Received {
+    /// Arrival (s, simulated).
+    pub(super) t: f64,
+    /// The setpoint as it came (masked fields `None`).
+    pub(super) setpoint: Setpoint,
+    /// The target at arrival, with its velocity and acceleration given or the stream's own, and the stream's jerk.
+    pub(super) target: Target,
+    /// The velocity the positions alone imply, (p − p_prev)/Δt, for the next setpoint's consistency check (m/s);
+    /// `None` after a gap.
+    raw_v: Option<Vector3<f64>>,
+    /// Consistent with the setpoint before.
+    pub(super) consistent: bool,
+    /// The acceleration is known: given, or taken from two consistent steps.
+    a_known: bool,
+}
+
+/// The stream of OFFBOARD setpoints received.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub(super) struct Stream {
+    last: Option<Received>,
+}
+
+impl Stream {
+    /// The latest setpoint, if any.
+    pub(super) fn last(&self) -> Option<&Received> {
+        self.last.as_ref()
+    }
+
+    /// Takes a setpoint (already checked: it has a position and finite values) that arrived at `t`. `acc_max` and
+    /// `jerk_max` are MPC_ACC_HOR (m/s²) and MPC_JERK_AUTO (m/s³): the consistency tolerance, and the bounds of what
+    /// is taken from the stream's differences.
+    pub(super) fn receive(&mut self, t: f64, setpoint: Setpoint, acc_max: f64, jerk_max: f64) -> Received {
+        let p = setpoint.position.unwrap_or_else(Vector3::zeros);
+        let zero = Vector3::zeros();
+        let prev = self.last.filter(|r| t - r.t > 0.0 && t - r.t <= STREAM_GAP_S);
+        let Some(prev) = prev else {
+            let target =
+                Target { p, v: setpoint.velocity.unwrap_or(zero), a: setpoint.acceleration.unwrap_or(zero), j: zero };
+            let received = Received {
+                t,
+                setpoint,
+                target,
+                raw_v: None,
+                consistent: false,
+                a_known: setpoint.acceleration.is_some(),
+            };
+            self.last = Some(received);
+            return received;
+        };
+        let dt = t - prev.t;
+        let raw_v = (p - prev.target.p) / dt;
+        let tolerance = CONSISTENT_ABS_M + acc_max * dt * dt;
+        // Where the previous setpoint's motion puts this one: with given velocities the mean of the two (exact for
+        // a constant acceleration); with positions alone, the velocity they implied before.
+        let predicted = match setpoint.velocity {
+            Some(v) => Some(prev.target.p + 0.5 * (prev.target.v + v) * dt),
+            None => prev.raw_v.map(|rv| prev.target.p + rv * dt),
+        };
+        let consistent = predicted.is_some_and(|q| (p - q).norm() <= tolerance);
+        let clamp = |x: Vector3<f64>, max: f64| if x.norm() > max { x * (max / x.norm()) } else { x };
+        let (a, a_known) = match setpoint.acceleration {
+            Some(a) => (a, true),
+            None if consistent && prev.consistent => {
+                let a = match setpoint.velocity {
+                    Some(v) => (v - prev.target.v) / dt,
+                    None => (raw_v - prev.raw_v.unwrap_or(raw_v)) / dt,
+                };
+                (clamp(a, acc_max), true)
+            }
+            None => (zero, false),
+        };
+        let j = if consistent && a_known && prev.a_known { clamp((a - prev.target.a) / dt, jerk_max) } else { zero };
+        let v = match setpoint.velocity {
+            Some(v) => v,
+            None if consistent => raw_v + 0.5 * a * dt,
+            None => zero,
+        };
+        let received = Received { t, setpoint, target: Target { p, v, a, j }, raw_v: Some(raw_v), consistent, a_known };
+        self.last = Some(received);
+        received
+    }
+
+    /// The target at time `t`: the latest setpoint moved on with its derivatives (p + v τ + ½ a τ² + ⅙ j τ³, …) for
+    /// at most [`STREAM_GAP_S`], at rest after that. `None` before the first setpoint.
+    pub(super) fn target_at(&self, t: f64) -> Option<Target> {
+        let r = self.last?;
+        let Target { p, v, a, j } = r.target;
+        let tau = (t - r.t).clamp(0.0, STREAM_GAP_S);
+        let moved = p + v * tau + a * (tau * tau / 2.0) + j * (tau * tau * tau / 6.0);
+        let zero = Vector3::zeros();
+        if t - r.t > STREAM_GAP_S {
+            return Some(Target { p: moved, v: zero, a: zero, j: zero });
+        }
+        Some(Target { p: moved, v: v + a * tau + j * (tau * tau / 2.0), a: a + j * tau, j })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn at(p: Vector3<f64>, v: Option<Vector3<f64>>, a: Option<Vector3<f64>>) -> Setpoint {
+        Setpoint { position: Some(p), velocity: v, acceleration: a, yaw: None, yaw_rate: None }
+    }
+
+    /// p(t) = (t², 2t, 3) sampled at 10 Hz: velocity (2t, 2, 0), acceleration (2, 0, 0).
+    fn parabola(t: f64) -> (Vector3<f64>, Vector3<f64>, Vector3<f64>) {
+        (Vector3::new(t * t, 2.0 * t, 3.0), Vector3::new(2.0 * t, 2.0, 0.0), Vector3::new(2.0, 0.0, 0.0))
+    }
+
+    #[test]
+    fn masked_derivatives_come_from_the_stream_not_zero() {
+        for (vel, acc) in [(false, false), (true, false), (true, true)] {
+            let mut s = Stream::default();
+            let mut last = None;
+            for k in 0..10 {
+                let t = 0.1 * f64::from(k);
+                let (p, v, a) = parabola(t);
+                last = Some(s.receive(t, at(p, vel.then_some(v), acc.then_some(a)), 3.0, 8.0));
+            }
+            let r = last.unwrap();
+            let (_, v, a) = parabola(0.9);
+            assert!(r.consistent);
+            assert!((r.target.v - v).norm() < 1e-9, "velocity {:?} (given: {vel})", r.target.v);
+            assert!((r.target.a - a).norm() < 1e-9, "acceleration {:?} (given: {acc})", r.target.a);
+        }
+    }
+
+    #[test]
+    fn the_target_moves_on_between_setpoints_and_rests_after_a_gap() {
+        let mut s = Stream::default();
+        let (p, v, a) = parabola(1.0);
+        s.receive(1.0, at(p, Some(v), Some(a)), 3.0, 8.0);
+        let q = s.target_at(1.05).unwrap();
+        let (p1, v1, _) = parabola(1.05);
+        assert!((q.p - p1).norm() < 1e-12 && (q.v - v1).norm() < 1e-12 && q.a == a);
+        let q = s.target_at(1.0 + STREAM_GAP_S + 0.3).unwrap();
+        let (p_end, ..) = parabola(1.0 + STREAM_GAP_S);
+        assert!((q.p - p_end).norm() < 1e-12);
+        assert_eq!((q.v, q.a), (Vector3::zeros(), Vector3::zeros()));
+    }
+
+    #[test]
+    fn a_jump_or_a_slow_stream_is_not_taken_for_motion() {
+        let mut s = Stream::default();
+        let here = Vector3::new(0.0, 0.0, 3.0);
+        for k in 0..5 {
+            s.receive(0.1 * f64::from(k), at(here, None, None), 3.0, 8.0);
+        }
+        // 10 m away: neither a velocity of 100 m/s nor an acceleration.
+        let far = Vector3::new(10.0, 0.0, 3.0);
+        let r = s.receive(0.5, at(far, None, None), 3.0, 8.0);
+        assert!(!r.consistent);
+        assert_eq!((r.target.v, r.target.a), (Vector3::zeros(), Vector3::zeros()));
+        // The same point again: it is the step's 100 m/s against rest now, so still no motion.
+        let r = s.receive(0.6, at(far, None, None), 3.0, 8.0);
+        assert!(!r.consistent && r.target.v == Vector3::zeros());
+        let r = s.receive(0.7, at(far, None, None), 3.0, 8.0);
+        assert!(r.consistent && r.target.v == Vector3::zeros() && r.target.a == Vector3::zeros());
+        // A setpoint a second later starts a new stream.
+        let r = s.receive(1.7, at(far + Vector3::new(1.0, 0.0, 0.0), None, None), 3.0, 8.0);
+        assert!(!r.consistent && r.target.v == Vector3::zeros());
+    }
+
+    #[test]
+    fn a_given_velocity_is_kept_even_across_a_jump() {
+        let mut s = Stream::default();
+        s.receive(0.0, at(Vector3::zeros(), Some(Vector3::zeros()), None), 3.0, 8.0);
+        let v = Vector3::new(1.0, 0.0, 0.0);
+        let r = s.receive(0.1, at(Vector3::new(10.0, 0.0, 0.0), Some(v), None), 3.0, 8.0);
+        assert!(!r.consistent);
+        assert_eq!((r.target.v, r.target.a), (v, Vector3::zeros()));
+    }
+}
