@@ -65,7 +65,7 @@ fn fly_figure_eight(kind: ControllerKind, carries: Carries, hz: u64) -> f64 {
     v.arm(false).unwrap();
     let every = 1000 / hz;
     for k in 0..15_000u64 {
-        if k % every == 0 {
+        if k.is_multiple_of(every) {
             v.set_offboard_setpoint(hover).unwrap();
         }
         v.step();
@@ -75,7 +75,7 @@ fn fly_figure_eight(kind: ControllerKind, carries: Carries, hz: u64) -> f64 {
     let (mut sum, mut n) = (0.0, 0u64);
     let mut k = 0u64;
     while v.time_s() - t0 < 2.0 * period {
-        if k % every == 0 {
+        if k.is_multiple_of(every) {
             let (p, vel, a) = path.at(v.time_s() - t0);
             v.set_offboard_setpoint(setpoint(p, vel, a, carries)).unwrap();
         }
