@@ -9,14 +9,19 @@
 //! does not carry is therefore taken from the stream itself:
 //!
 //! - A setpoint is *consistent* with the one before when it arrives within [`STREAM_GAP_S`] of it and lies where
-//!   the previous setpoint's motion predicts, within `0.02 m + MPC_ACC_HOR·Δt²` (the distance a change of
-//!   acceleration of MPC_ACC_HOR could explain). A setpoint after a longer gap, or a jump, is not.
-//! - A masked velocity is the stream's own: the difference of the last two positions (plus half a step of the
-//!   estimated acceleration, so it is the velocity at the setpoint's time, not half a step before), when the
-//!   setpoint is consistent with the one before; otherwise zero (a jump is a jump to a point at rest).
-//! - A masked acceleration is the difference of the last two velocities (given or estimated) when both setpoints
+//!   the previous setpoint's motion predicts, within `0.02 m + MPC_ACC_HOR·Δt² + 2·|v|·30 ms` (what a change of
+//!   acceleration of MPC_ACC_HOR, or an arrival a few ticks late, could explain). A setpoint after a longer gap,
+//!   or a jump, is not.
+//! - A masked velocity and acceleration (positions alone) are those of the least-squares parabola through the last
+//!   six positions of the consistent run, at the newest: a difference of two would do for a perfectly timed stream,
+//!   but arrival times jitter and a difference amplifies that. A setpoint that is not consistent has neither (a
+//!   jump is a jump to a point at rest).
+//! - A masked acceleration with a given velocity is the difference of the last two velocities, when both setpoints
 //!   are consistent with their predecessors; otherwise zero.
-//! - Between setpoints the target moves with its velocity and acceleration (p + v τ + ½ a τ², v + a τ), for at most
+//! - The jerk, which no message carries, is the difference of the last two accelerations (given or taken), when
+//!   both are known; it keeps the shaper from lagging a curving path by j/ω³. Everything taken from differences is
+//!   bounded by MPC_ACC_HOR and MPC_JERK_AUTO.
+//! - Between setpoints the target moves with its derivatives (p + v τ + ½ a τ² + ⅙ j τ³, …), for at most
 //!   [`STREAM_GAP_S`]; a stream that stops arriving leaves the target at rest where that took it (and
 //!   COM_OF_LOSS_T later the setpoint-loss failsafe acts).
 //!
@@ -25,7 +30,9 @@
 //! its own differences (no lag, where PX4's proportional loop lags by v / MPC_XY_P), and a single far setpoint is
 //! flown within MPC_XY_VEL_MAX, MPC_ACC_HOR and MPC_JERK_AUTO as any other jump.
 
-use nalgebra::Vector3;
+use std::collections::VecDeque;
+
+use nalgebra::{Matrix3, Vector3};
 
 use super::Setpoint;
 use super::shaper::Target;
@@ -33,6 +40,10 @@ use super::shaper::Target;
 /// The longest gap between two setpoints of one stream (s, simulated): a stream slower than 2 Hz is a series of
 /// jumps, each shaped.
 pub(super) const STREAM_GAP_S: f64 = 0.5;
+
+/// How far each setpoint's arrival may be shifted from when it was meant for (s, simulated): a datagram waits for the
+/// next tick, and at 10× real time a millisecond of scheduling on the sender is 10 ms here.
+const ARRIVAL_JITTER_S: f64 = 0.03;
 
 /// Absolute part of the consistency tolerance (m): what single-precision positions and a rounded time base add.
 const CONSISTENT_ABS_M: f64 = 0.02;
@@ -57,10 +68,15 @@ pub(super) struct Received {
 }
 
 /// The stream of OFFBOARD setpoints received.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub(super) struct Stream {
     last: Option<Received>,
+    /// Arrival times and positions of the current run of consistent setpoints, newest last, at most [`FIT_POINTS`].
+    run: VecDeque<(f64, Vector3<f64>)>,
 }
+
+/// How many of a position-only stream's latest setpoints its velocity and acceleration are fitted to.
+const FIT_POINTS: usize = 6;
 
 impl Stream {
     /// The latest setpoint, if any.
@@ -78,6 +94,8 @@ impl Stream {
         let Some(prev) = prev else {
             let target =
                 Target { p, v: setpoint.velocity.unwrap_or(zero), a: setpoint.acceleration.unwrap_or(zero), j: zero };
+            self.run.clear();
+            self.run.push_back((t, p));
             let received = Received {
                 t,
                 setpoint,
@@ -91,31 +109,41 @@ impl Stream {
         };
         let dt = t - prev.t;
         let raw_v = (p - prev.target.p) / dt;
-        let tolerance = CONSISTENT_ABS_M + acc_max * dt * dt;
+        let speed = setpoint.velocity.unwrap_or(if prev.consistent { prev.target.v } else { raw_v }).norm();
+        let tolerance = CONSISTENT_ABS_M + acc_max * dt * dt + 2.0 * speed * ARRIVAL_JITTER_S;
         // Where the previous setpoint's motion puts this one: with given velocities the mean of the two (exact for
-        // a constant acceleration); with positions alone, the velocity they implied before.
+        // a constant acceleration); with positions alone, the motion taken from them before.
         let predicted = match setpoint.velocity {
             Some(v) => Some(prev.target.p + 0.5 * (prev.target.v + v) * dt),
+            None if prev.consistent => Some(prev.target.p + prev.target.v * dt + 0.5 * prev.target.a * dt * dt),
             None => prev.raw_v.map(|rv| prev.target.p + rv * dt),
         };
         let consistent = predicted.is_some_and(|q| (p - q).norm() <= tolerance);
+        if !consistent {
+            self.run.clear();
+            self.run.push_back((prev.t, prev.target.p));
+        }
+        if self.run.len() == FIT_POINTS {
+            self.run.pop_front();
+        }
+        self.run.push_back((t, p));
         let clamp = |x: Vector3<f64>, max: f64| if x.norm() > max { x * (max / x.norm()) } else { x };
-        let (a, a_known) = match setpoint.acceleration {
-            Some(a) => (a, true),
-            None if consistent && prev.consistent => {
-                let a = match setpoint.velocity {
-                    Some(v) => (v - prev.target.v) / dt,
-                    None => (raw_v - prev.raw_v.unwrap_or(raw_v)) / dt,
-                };
-                (clamp(a, acc_max), true)
-            }
-            None => (zero, false),
+        // Positions alone: a parabola through the run's last points (least squares), whose slope and curvature at
+        // the newest are its velocity and acceleration. Differences of single steps would do for a perfectly timed
+        // stream, but a setpoint's arrival time jitters by a tick or more and a difference amplifies that.
+        let fitted = if setpoint.velocity.is_none() && consistent { fit_parabola(&self.run, t) } else { None };
+        let (a, a_known) = match (setpoint.acceleration, setpoint.velocity, fitted) {
+            (Some(a), ..) => (a, true),
+            (None, Some(v), _) if consistent && prev.consistent => (clamp((v - prev.target.v) / dt, acc_max), true),
+            (None, None, Some((_, a))) => (clamp(a, acc_max), true),
+            _ => (zero, false),
         };
         let j = if consistent && a_known && prev.a_known { clamp((a - prev.target.a) / dt, jerk_max) } else { zero };
-        let v = match setpoint.velocity {
-            Some(v) => v,
-            None if consistent => raw_v + 0.5 * a * dt,
-            None => zero,
+        let v = match (setpoint.velocity, fitted) {
+            (Some(v), _) => v,
+            (None, Some((v, _))) => v,
+            (None, None) if consistent => raw_v,
+            (None, None) => zero,
         };
         let received = Received { t, setpoint, target: Target { p, v, a, j }, raw_v: Some(raw_v), consistent, a_known };
         self.last = Some(received);
@@ -125,7 +153,7 @@ impl Stream {
     /// The target at time `t`: the latest setpoint moved on with its derivatives (p + v τ + ½ a τ² + ⅙ j τ³, …) for
     /// at most [`STREAM_GAP_S`], at rest after that. `None` before the first setpoint.
     pub(super) fn target_at(&self, t: f64) -> Option<Target> {
-        let r = self.last?;
+        let r = self.last.as_ref()?;
         let Target { p, v, a, j } = r.target;
         let tau = (t - r.t).clamp(0.0, STREAM_GAP_S);
         let moved = p + v * tau + a * (tau * tau / 2.0) + j * (tau * tau * tau / 6.0);
@@ -135,6 +163,29 @@ impl Stream {
         }
         Some(Target { p: moved, v: v + a * tau + j * (tau * tau / 2.0), a: a + j * tau, j })
     }
+}
+
+/// The least-squares parabola p(τ) = c₀ + c₁ τ + ½ c₂ τ² through `points` (τ = t − `now`): its velocity c₁ and
+/// acceleration c₂ at `now`. `None` for fewer than three points.
+fn fit_parabola(points: &VecDeque<(f64, Vector3<f64>)>, now: f64) -> Option<(Vector3<f64>, Vector3<f64>)> {
+    if points.len() < 3 {
+        return None;
+    }
+    let mut m = Matrix3::<f64>::zeros();
+    let mut rhs = [Vector3::zeros(); 3];
+    for (t, p) in points {
+        let tau = t - now;
+        let basis = [1.0, tau, 0.5 * tau * tau];
+        for r in 0..3 {
+            for c in 0..3 {
+                m[(r, c)] += basis[r] * basis[c];
+            }
+            rhs[r] += basis[r] * p;
+        }
+    }
+    let inv = m.try_inverse()?;
+    let coeff = |k: usize| (0..3).fold(Vector3::<f64>::zeros(), |acc, r| acc + rhs[r] * inv[(k, r)]);
+    Some((coeff(1), coeff(2)))
 }
 
 #[cfg(test)]
@@ -198,10 +249,35 @@ mod tests {
         let r = s.receive(0.6, at(far, None, None), 3.0, 8.0);
         assert!(!r.consistent && r.target.v == Vector3::zeros());
         let r = s.receive(0.7, at(far, None, None), 3.0, 8.0);
-        assert!(r.consistent && r.target.v == Vector3::zeros() && r.target.a == Vector3::zeros());
+        assert!(r.consistent && r.target.v.norm() < 1e-9 && r.target.a.norm() < 1e-9, "{r:?}");
         // A setpoint a second later starts a new stream.
         let r = s.receive(1.7, at(far + Vector3::new(1.0, 0.0, 0.0), None, None), 3.0, 8.0);
         assert!(!r.consistent && r.target.v == Vector3::zeros());
+    }
+
+    /// Arrival times that jitter by ±10 ms (a tick of the sender's at 10× real time) around a 10 Hz stream of
+    /// positions alone along p = (t²/4, t, 3), 1–2.2 m/s: every setpoint is taken as part of the stream, the fitted
+    /// velocity stays within 10 % and the acceleration within 1 m/s² (a difference of two would be off by 0.2 m/s
+    /// and 4 m/s²).
+    #[test]
+    fn jittered_arrivals_do_not_throw_the_estimates() {
+        let path =
+            |t: f64| (Vector3::new(0.25 * t * t, t, 3.0), Vector3::new(0.5 * t, 1.0, 0.0), Vector3::new(0.5, 0.0, 0.0));
+        let mut s = Stream::default();
+        let mut worst = (0.0f64, 0.0f64);
+        for k in 0..40 {
+            let sent = 0.1 * f64::from(k);
+            let jitter = 0.01 * [0.0, 1.0, -1.0, 0.5, -0.5][k as usize % 5];
+            let (p, ..) = path(sent);
+            let r = s.receive(sent + jitter, at(p, None, None), 3.0, 8.0);
+            if k >= 6 {
+                assert!(r.consistent, "setpoint {k} taken for a jump");
+                let (_, v, a) = path(sent);
+                worst.0 = worst.0.max((r.target.v - v).norm() / v.norm());
+                worst.1 = worst.1.max((r.target.a - a).norm());
+            }
+        }
+        assert!(worst.0 < 0.1 && worst.1 < 1.0, "worst velocity error {:.3}, acceleration {:.3}", worst.0, worst.1);
     }
 
     #[test]

@@ -639,7 +639,9 @@ impl Vehicle {
     /// The stream's target now becomes the shaper's, with its velocity and acceleration as feed-forward; a new
     /// setpoint's yaw (or yaw rate) becomes the yaw target.
     fn apply_setpoint_target(&mut self) {
-        let Some(r) = self.stream.last().copied() else { return };
+        let Some(r) = self.stream.last().copied() else {
+            return;
+        };
         self.follow_stream();
         if let Some(y) = r.setpoint.yaw {
             self.target_yaw = y;
