@@ -1,0 +1,35 @@
+"""OFFBOARD setpoint streams over UDP, as pymavlink, MAVSDK's offboard plugin and MAVROS send them: a figure-eight
+streamed 10 times per simulated second as position, position + velocity and position + velocity + acceleration is
+followed without the lag of a reference that brakes against the stream, and a single far setpoint is still shaped.
+The flight is scripts/offboard_stream.py's, against the daemon at the suite's --speed."""
+
+import pytest
+from conftest import SPEED
+
+import offboard_stream
+
+# The issue's targets are 0.15 m (position + velocity) and 0.10 m (all three); position alone must do no worse than
+# PX4's proportional position loop, whose lag at 1 m/s is v / MPC_XY_P = 1 / 0.95 ≈ 1.05 m. Measured here: about
+# 0.02, 0.01 and 0.1 m at --speed 2–4 (scripts/offboard_stream.py --bench; README).
+BOUNDS_M = {"posvel": 0.15, "posvelacc": 0.10, "pos": 0.5}
+
+
+@pytest.mark.parametrize("controller", ["st-smc", "pid"])
+def test_figure_eight_streams_are_tracked_and_a_far_setpoint_is_shaped(start_sitl, controller):
+    d = start_sitl(extra_args=("--controller", controller))
+    m = d.mavlink()
+    logs = []
+    result = offboard_stream.fly(m, laps=2, step_m=10.0, log=logs.append)
+    for kind, bound in BOUNDS_M.items():
+        rms = result["kinds"][kind]["rms_m"]
+        assert result["kinds"][kind]["samples"] > 100, f"{kind}: too few position samples\n" + "\n".join(logs)
+        assert rms is not None and rms < bound, f"{kind}: {rms} m RMS from the path (bound {bound} m)\n" + "\n".join(logs)
+    step = result["step"]
+    assert step["arrived"], "\n".join(logs)
+    assert step["max_reference_speed_m_s"] <= step["mpc_xy_vel_max"] * 1.001
+    assert step["max_reference_acc_m_s2"] <= step["mpc_acc_hor"] * 1.001
+    # Shaped, not passed through: a 10 m jump takes the reference seconds, and it never moves faster than the
+    # acceleration limit allows over that distance (√(a·d) for a triangle profile).
+    assert step["time_s"] > 4.0
+    assert step["max_reference_speed_m_s"] <= (step["mpc_acc_hor"] * 10.0) ** 0.5 * 1.01
+    assert SPEED >= 2
