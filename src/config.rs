@@ -215,10 +215,54 @@ fn invalid(path: &Path, prefix: &str, (key, expected): (String, String)) -> Conf
 /// Reads and validates an airframe file.
 pub fn load_airframe(path: &Path) -> Result<AirframeFile, ConfigError> {
     let text = read(path)?;
-    let file: AirframeFile = parse(path, &text)?;
+    parse_airframe(path, &text)
+}
+
+fn parse_airframe(path: &Path, text: &str) -> Result<AirframeFile, ConfigError> {
+    let file: AirframeFile = parse(path, text)?;
     file.airframe.validate().map_err(|e| invalid(path, "airframe.", e))?;
     file.gains.validate().map_err(|e| invalid(path, "gains.", e))?;
     Ok(file)
+}
+
+/// `sitl/x500.toml` as it was when the binary was built: the airframe `sitl` and `fly MISSION` fly when no
+/// `--airframe` is given, compiled in so that the binary runs from any directory (also after `cargo install`).
+pub const BUILT_IN_AIRFRAME_TEXT: &str = include_str!("../sitl/x500.toml");
+
+/// The file the built-in airframe was compiled from, relative to the repository, as its errors name it.
+pub const BUILT_IN_AIRFRAME_FILE: &str = "sitl/x500.toml (built in)";
+
+/// Where the airframe a command flies came from.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum AirframeSource {
+    /// The copy of `sitl/x500.toml` compiled into the binary.
+    BuiltIn,
+    /// A file given with `--airframe`.
+    File(PathBuf),
+}
+
+impl AirframeSource {
+    /// The airframe from an optional `--airframe FILE`: that file, or the built-in one.
+    pub fn from_arg(arg: Option<PathBuf>) -> AirframeSource {
+        arg.map_or(AirframeSource::BuiltIn, AirframeSource::File)
+    }
+
+    /// Reads and validates the airframe.
+    pub fn load(&self) -> Result<AirframeFile, ConfigError> {
+        match self {
+            AirframeSource::BuiltIn => parse_airframe(Path::new(BUILT_IN_AIRFRAME_FILE), BUILT_IN_AIRFRAME_TEXT),
+            AirframeSource::File(path) => load_airframe(path),
+        }
+    }
+
+    /// One line for the start-up banner: which airframe is flown and where it came from.
+    pub fn banner(&self, airframe: &AirframeFile) -> String {
+        let name = &airframe.airframe.name;
+        match self {
+            AirframeSource::BuiltIn => format!("airframe: {name} (built in; --airframe FILE to fly another)"),
+            AirframeSource::File(path) => format!("airframe: {name} from {}", path.display()),
+        }
+    }
 }
 
 /// Reads and validates a scenario file and the airframe file it names (or `airframe_override`).
@@ -316,4 +360,28 @@ pub fn load_scenario(path: &Path, airframe_override: Option<&Path>) -> Result<Sc
         reference_spec: file.reference,
         reference,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_built_in_airframe_is_sitl_x500() {
+        let built_in = AirframeSource::BuiltIn.load().unwrap();
+        let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("sitl/x500.toml");
+        assert_eq!(built_in, load_airframe(&file).unwrap());
+        assert_eq!(
+            AirframeSource::BuiltIn.banner(&built_in),
+            "airframe: x500 (built in; --airframe FILE to fly another)"
+        );
+        let given = AirframeSource::from_arg(Some(file.clone()));
+        assert_eq!(given.banner(&built_in), format!("airframe: x500 from {}", file.display()));
+    }
+
+    #[test]
+    fn a_given_airframe_file_that_cannot_be_read_is_named() {
+        let e = AirframeSource::from_arg(Some("no/such/airframe.toml".into())).load().unwrap_err();
+        assert!(e.to_string().starts_with("no/such/airframe.toml: cannot read"), "{e}");
+    }
 }

@@ -6,7 +6,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 use supertwist::autopilot::VehicleConfig;
-use supertwist::config::{ConfigError, load_airframe, load_scenario};
+use supertwist::config::{AirframeSource, ConfigError, load_scenario};
 use supertwist::control::ControllerKind;
 use supertwist::daemon::{self, DaemonConfig, Speed};
 use supertwist::link::{BoundLink, LinkSpec};
@@ -35,7 +35,7 @@ enum Command {
         /// Controller: st-smc, smc, it2-fuzzy or pid (default: the scenario's first; st-smc for a mission).
         #[arg(long)]
         controller: Option<ControllerKind>,
-        /// Airframe file to fly instead of the scenario's (sitl/*.toml; a mission's default: sitl/x500.toml).
+        /// Airframe file to fly instead of the scenario's (sitl/*.toml; a mission's default: the x500, built in).
         #[arg(long)]
         airframe: Option<PathBuf>,
         /// Output directory (default: out/<scenario>-<controller>).
@@ -64,9 +64,9 @@ enum Command {
     },
     /// Run the SITL daemon: fly live behind a PX4-compatible MAVLink endpoint until SIGINT or SIGTERM.
     Sitl {
-        /// Airframe file (sitl/*.toml).
-        #[arg(long, default_value = "sitl/x500.toml")]
-        airframe: PathBuf,
+        /// Airframe file (sitl/*.toml) [default: the x500, built in: sitl/x500.toml as it was at build time].
+        #[arg(long, value_name = "FILE")]
+        airframe: Option<PathBuf>,
         /// Controller flying at start: st-smc, smc, it2-fuzzy or pid (parameter CTRL_TYPE changes it live).
         #[arg(long, default_value = "st-smc")]
         controller: ControllerKind,
@@ -135,10 +135,12 @@ fn main() -> ExitCode {
             auto_start,
             exit_on_land,
         } => {
-            let airframe = match load_airframe(&airframe) {
+            let source = AirframeSource::from_arg(airframe);
+            let airframe = match source.load() {
                 Ok(a) => a,
                 Err(e) => return config_error(&e),
             };
+            let banner = source.banner(&airframe);
             let mission = match mission.as_deref().map(supertwist::mission::load).transpose() {
                 Ok(m) => m,
                 Err(e) => {
@@ -166,7 +168,7 @@ fn main() -> ExitCode {
                 auto_start,
                 exit_on_land,
             };
-            sitl(config, links)
+            sitl(config, links, &banner)
         }
         Command::Fly { scenario, controller, airframe, out, no_figures } if is_mission_file(&scenario) => {
             fly_mission(&scenario, controller, airframe, out, no_figures)
@@ -240,7 +242,7 @@ fn fly_mission(
             return ExitCode::from(EXIT_CONFIG);
         }
     };
-    let airframe = match load_airframe(&airframe.unwrap_or_else(|| PathBuf::from("sitl/x500.toml"))) {
+    let airframe = match AirframeSource::from_arg(airframe).load() {
         Ok(a) => a,
         Err(e) => return config_error(&e),
     };
@@ -272,7 +274,7 @@ fn fly_mission(
 
 /// Runs the daemon on a current-thread runtime (the links need little; the simulation has its own thread) until
 /// SIGINT or SIGTERM.
-fn sitl(config: DaemonConfig, links: Vec<BoundLink>) -> ExitCode {
+fn sitl(config: DaemonConfig, links: Vec<BoundLink>, banner: &str) -> ExitCode {
     let rt = match tokio::runtime::Builder::new_current_thread().enable_all().build() {
         Ok(rt) => rt,
         Err(e) => {
@@ -285,6 +287,7 @@ fn sitl(config: DaemonConfig, links: Vec<BoundLink>) -> ExitCode {
             Ok(s) => s,
             Err(e) => return Err(format!("cannot listen for signals: {e}")),
         };
+        println!("{banner}");
         print!("{}", supertwist::link::connect_help(config.system_id, &links));
         daemon::run(config, links, shutdown).await.map_err(|e| e.to_string())
     });

@@ -1,6 +1,6 @@
 //! End-to-end tests of the `supertwist` binary: `fly` and `compare` on short scenarios written into temporary
 //! directories, the files they write, and the exit statuses for rejected configuration files (2) and diverged
-//! flights (3).
+//! flights (3); `sitl` and `fly MISSION` run from a directory outside the repository on the built-in airframe.
 
 use std::fs;
 use std::path::{Path, PathBuf};
@@ -367,4 +367,53 @@ fn diverged_flight_exits_3_and_keeps_its_record() {
     assert!(rows > 0 && rows < DURATION_S as usize * CONTROL_HZ, "{rows} rows");
     assert_eq!(m["steps"].as_u64(), Some(rows as u64));
     assert_eq!(partial_files(&out), Vec::<PathBuf>::new());
+}
+
+/// The binary run from a directory that holds nothing of the repository.
+fn run_in(dir: &Path, args: &[&str]) -> Output {
+    Command::new(BIN).current_dir(dir).args(args).env("RUST_LOG", "warn").output().expect("run supertwist")
+}
+
+/// A headless daemon flight that exits by itself once the preloaded mission has landed.
+const HEADLESS: [&str; 8] =
+    ["sitl", "--speed", "max", "--mavlink", "udpin:127.0.0.1:0", "--auto-start", "--exit-on-land", "--mission"];
+
+#[test]
+fn sitl_runs_from_anywhere_on_the_built_in_airframe() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mission = repo_file("mission/tour.waypoints");
+    let mut args = HEADLESS.to_vec();
+    args.push(arg(&mission));
+    let o = run_in(tmp.path(), &args);
+    assert_eq!(o.status.code(), Some(0), "stderr:\n{}", stderr(&o));
+    let out = stdout(&o);
+    assert!(out.lines().next().unwrap_or("") == "airframe: x500 (built in; --airframe FILE to fly another)", "{out}");
+    assert!(out.contains("Connect with:") && out.contains(", completed"), "{out}");
+    assert_eq!(fs::read_dir(tmp.path()).unwrap().count(), 0, "nothing written without --log-dir");
+
+    let given = repo_file("sitl/x500.toml");
+    args.extend(["--airframe", arg(&given)]);
+    let o = run_in(tmp.path(), &args);
+    assert_eq!(o.status.code(), Some(0), "stderr:\n{}", stderr(&o));
+    assert!(stdout(&o).starts_with(&format!("airframe: x500 from {}\n", given.display())), "{}", stdout(&o));
+}
+
+#[test]
+fn an_airframe_file_that_cannot_be_read_is_named() {
+    let tmp = tempfile::tempdir().unwrap();
+    let o = run_in(tmp.path(), &["sitl", "--mavlink", "udpin:127.0.0.1:0", "--airframe", "sitl/x500.toml"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("sitl/x500.toml: cannot read"), "{}", stderr(&o));
+    assert_eq!(stdout(&o), "", "no banner for a daemon that does not start");
+}
+
+#[test]
+fn fly_mission_runs_from_anywhere_on_the_built_in_airframe() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mission = repo_file("mission/tour.waypoints");
+    let o = run_in(tmp.path(), &["fly", arg(&mission), "--no-figures", "--out", "tour"]);
+    assert_eq!(o.status.code(), Some(0), "stderr:\n{}", stderr(&o));
+    let m = read_json(&tmp.path().join("tour/metrics.json"));
+    assert_eq!(m["airframe"], "x500", "{m}");
+    assert_eq!(m["completed"], true, "{m}");
 }

@@ -12,8 +12,8 @@ use std::time::Duration;
 use mavlink::Message;
 use mavlink::dialects::common::{
     HEARTBEAT_DATA, MISSION_COUNT_DATA, MISSION_ITEM_INT_DATA, MavAutopilot, MavCmd, MavFrame, MavLandedState,
-    MavMessage, MavMissionResult, MavMissionType, MavModeFlag, MavResult, MavSeverity, MavState, MavType,
-    PARAM_REQUEST_READ_DATA, STATUSTEXT_DATA,
+    MavMessage, MavMissionResult, MavMissionType, MavModeFlag, MavProtocolCapability, MavResult, MavSeverity, MavState,
+    MavType, PARAM_REQUEST_READ_DATA, STATUSTEXT_DATA,
 };
 use mavlink::{MavHeader, MavlinkReader};
 use tokio::net::UdpSocket;
@@ -662,4 +662,49 @@ async fn an_unknown_item_command_is_answered_unsupported() {
     let frame = unknown_mission_item_frame(42_424);
     assert!(tlog.windows(frame.len()).any(|w| w == frame), "the undecodable frame is in the .tlog");
     assert!(!link::read_tlog(&tlog).unwrap().is_empty());
+}
+
+/// What QGroundControl and MAVSDK ask on connect: PROTOCOL_VERSION (MAV_CMD_REQUEST_PROTOCOL_VERSION, 519) and
+/// AUTOPILOT_VERSION (REQUEST_MESSAGE 148), each after an ACCEPTED ACK, over UDP.
+#[tokio::test]
+#[allow(deprecated)] // PROTOCOL_VERSION, deprecated in common.xml and still asked for.
+async fn answers_the_connect_handshake_of_a_ground_station() {
+    let d = Daemon::start(Speed::Factor(20.0), None);
+    let mut gcs = Gcs::new(d.addr).await;
+    gcs.until("a heartbeat", |m| matches!(m, MavMessage::HEARTBEAT(_)).then_some(())).await;
+
+    gcs.send(&command_long(MavCmd::MAV_CMD_REQUEST_PROTOCOL_VERSION, [1.0, 0., 0., 0., 0., 0., 0.])).await;
+    let mut acked = None;
+    let v = gcs
+        .until("PROTOCOL_VERSION", |m| match m {
+            MavMessage::COMMAND_ACK(a) if a.command == MavCmd::MAV_CMD_REQUEST_PROTOCOL_VERSION => {
+                acked = Some(a.result);
+                None
+            }
+            MavMessage::PROTOCOL_VERSION(v) => Some(v.clone()),
+            _ => None,
+        })
+        .await;
+    assert_eq!(acked, Some(MavResult::MAV_RESULT_ACCEPTED), "the ACK comes first");
+    assert_eq!((v.version, v.min_version, v.max_version), (200, 100, 200));
+
+    gcs.send(&command_long(MavCmd::MAV_CMD_REQUEST_MESSAGE, [148.0, 0., 0., 0., 0., 0., 0.])).await;
+    let caps = gcs
+        .until("AUTOPILOT_VERSION", |m| match m {
+            MavMessage::AUTOPILOT_VERSION(v) => Some(v.capabilities),
+            _ => None,
+        })
+        .await;
+    for cap in [
+        MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MAVLINK2,
+        MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MISSION_INT,
+        MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_COMMAND_INT,
+        MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED,
+        MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT,
+        MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MISSION_FENCE,
+        MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MISSION_RALLY,
+    ] {
+        assert!(caps.contains(cap), "{cap:?} missing from {caps:?}");
+    }
+    d.stop().await;
 }

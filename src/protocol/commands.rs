@@ -80,12 +80,23 @@ fn refused(result: MavResult, why: impl Into<String>) -> Outcome {
     Outcome::Refused(result, why.into())
 }
 
-/// The capabilities AUTOPILOT_VERSION announces.
+/// The capabilities AUTOPILOT_VERSION announces: what is implemented, as PX4's `send_autopilot_capabilities`
+/// (`src/modules/mavlink/mavlink_main.cpp`) announces its own, less FTP, SET_ATTITUDE_TARGET, SET_ACTUATOR_TARGET
+/// and FLIGHT_TERMINATION, which this vehicle does not honour. MISSION_FLOAT and MISSION_INT: the float and the int
+/// item protocol (`super::mission`); MISSION_FENCE and MISSION_RALLY: fence and rally points over the same protocol
+/// (mission_type FENCE and RALLY); PARAM_FLOAT and PARAM_ENCODE_BYTEWISE: parameter values are floats, and the
+/// integer parameters are sent as their bytes, as PX4 does (`super::params`).
 fn capabilities() -> MavProtocolCapability {
     #[allow(deprecated)]
-    let param_float = MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT;
+    let (param_float, mission_float) = (
+        MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT,
+        MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT,
+    );
     MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MAVLINK2
+        | mission_float
         | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MISSION_INT
+        | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
+        | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
         | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_COMMAND_INT
         | param_float
         | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
@@ -93,27 +104,102 @@ fn capabilities() -> MavProtocolCapability {
         | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
 }
 
-/// AUTOPILOT_VERSION. The flight software version is the PX4 release whose MAVLink behaviour this follows (1.15.0,
-/// official), so that ground stations enable their PX4 features; this crate's own version is in
-/// `flight_custom_version`.
+const fn starts_with(s: &[u8], prefix: &[u8]) -> bool {
+    if s.len() < prefix.len() {
+        return false;
+    }
+    let mut i = 0;
+    while i < prefix.len() {
+        if s[i] != prefix[i] {
+            return false;
+        }
+        i += 1;
+    }
+    true
+}
+
+/// FIRMWARE_VERSION_TYPE of a semantic-version pre-release tag: `alpha…`, `beta…`, `rc…`, anything else is DEV,
+/// and no tag is OFFICIAL.
+const fn version_type(pre: &str) -> FirmwareVersionType {
+    let b = pre.as_bytes();
+    if b.is_empty() {
+        FirmwareVersionType::FIRMWARE_VERSION_TYPE_OFFICIAL
+    } else if starts_with(b, b"alpha") {
+        FirmwareVersionType::FIRMWARE_VERSION_TYPE_ALPHA
+    } else if starts_with(b, b"beta") {
+        FirmwareVersionType::FIRMWARE_VERSION_TYPE_BETA
+    } else if starts_with(b, b"rc") {
+        FirmwareVersionType::FIRMWARE_VERSION_TYPE_RC
+    } else {
+        FirmwareVersionType::FIRMWARE_VERSION_TYPE_DEV
+    }
+}
+
+/// A decimal version component, saturated to a byte.
+const fn version_byte(s: &str) -> u32 {
+    let b = s.as_bytes();
+    let mut v: u32 = 0;
+    let mut i = 0;
+    while i < b.len() {
+        v = v * 10 + (b[i] - b'0') as u32;
+        if v > 255 {
+            return 255;
+        }
+        i += 1;
+    }
+    v
+}
+
+/// A semantic version packed as AUTOPILOT_VERSION.flight_sw_version wants it and PX4 fills it
+/// (`px4_firmware_version()`): major in bits 24–31, minor 16–23, patch 8–15, FIRMWARE_VERSION_TYPE in 0–7.
+pub(super) const fn pack_version(major: &str, minor: &str, patch: &str, pre: &str) -> u32 {
+    (version_byte(major) << 24) | (version_byte(minor) << 16) | (version_byte(patch) << 8) | version_type(pre) as u32
+}
+
+/// This crate's version (Cargo.toml), packed PX4-style.
+const FLIGHT_SW_VERSION: u32 = pack_version(
+    env!("CARGO_PKG_VERSION_MAJOR"),
+    env!("CARGO_PKG_VERSION_MINOR"),
+    env!("CARGO_PKG_VERSION_PATCH"),
+    env!("CARGO_PKG_VERSION_PRE"),
+);
+
+/// AUTOPILOT_VERSION, answering REQUEST_MESSAGE 148 and REQUEST_AUTOPILOT_CAPABILITIES. `flight_sw_version` is this
+/// crate's version; the custom version fields, which PX4 fills with git hashes, are zero (no hash is compiled in).
+/// `uid` is stable per instance, as PX4 SITL makes its own (the board's id plus system id − 1): a fixed prefix
+/// ("ST") with the system id in the low byte, so vehicles started side by side with `--instance` stay distinct;
+/// `uid2` is zero, which tells a reader (MAVSDK's info plugin) to use `uid`.
 fn autopilot_version(system_id: u8) -> MavMessage {
-    let mut custom = [0u8; 8];
-    let ours = env!("CARGO_PKG_VERSION").as_bytes();
-    let n = ours.len().min(8);
-    custom[..n].copy_from_slice(&ours[..n]);
     MavMessage::AUTOPILOT_VERSION(AUTOPILOT_VERSION_DATA {
         capabilities: capabilities(),
         uid: 0x5354_0000_0000_0000 | u64::from(system_id),
-        flight_sw_version: (1 << 24) | (15 << 16) | 255,
+        flight_sw_version: FLIGHT_SW_VERSION,
         middleware_sw_version: 0,
         os_sw_version: 0,
         board_version: 0,
         vendor_id: 0,
         product_id: 0,
-        flight_custom_version: custom,
+        flight_custom_version: [0; 8],
         middleware_custom_version: [0; 8],
         os_custom_version: [0; 8],
         uid2: [0; 18],
+    })
+}
+
+/// PROTOCOL_VERSION, answering MAV_CMD_REQUEST_PROTOCOL_VERSION (519) and REQUEST_MESSAGE 300, with what PX4's
+/// `Mavlink::send_protocol_version` sends on a MAVLink 2 link: version 200, min_version 100 (MAVLink 1 is read),
+/// max_version 200. The hashes, the first 8 bytes of the spec's and the library's git commits, are zero: PX4 leaves
+/// the spec hash zero too, and rust-mavlink does not expose the commit its dialect was generated from. The message
+/// (deprecated in common.xml since 2025-11, "support is being removed from flight stacks") is still requested by
+/// QGroundControl on every connect; it exists only in MAVLink 2, the only version sent.
+#[allow(deprecated)]
+pub(super) fn protocol_version() -> MavMessage {
+    MavMessage::PROTOCOL_VERSION(PROTOCOL_VERSION_DATA {
+        version: 200,
+        min_version: 100,
+        max_version: 200,
+        spec_version_hash: [0; 8],
+        library_version_hash: [0; 8],
     })
 }
 
@@ -270,6 +356,7 @@ impl Protocol {
                 let id = p[0];
                 match id as i64 {
                     148 => follow.push(autopilot_version(self.system_id)),
+                    300 => follow.push(protocol_version()),
                     i if i >= 0 && Stream::from_message_id(i as u32).is_some() => {
                         let s = Stream::from_message_id(i as u32).expect("checked");
                         follow.extend(self.build_now(vehicle, s));
@@ -282,6 +369,10 @@ impl Protocol {
             }
             MavCmd::MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES => {
                 follow.push(autopilot_version(self.system_id));
+                Outcome::Accepted
+            }
+            MavCmd::MAV_CMD_REQUEST_PROTOCOL_VERSION => {
+                follow.push(protocol_version());
                 Outcome::Accepted
             }
             MavCmd::MAV_CMD_GET_HOME_POSITION => {

@@ -525,6 +525,97 @@ fn requested_messages_and_health() {
     assert_eq!(gps, GpsFixType::GPS_FIX_TYPE_3D_FIX);
 }
 
+/// The MAV_PROTOCOL_CAPABILITY bits of the spec (common.xml), by value, for what this vehicle implements.
+const CAPABILITIES: [(u64, &str); 10] = [
+    (1, "MISSION_FLOAT"),
+    (2, "PARAM_FLOAT"),
+    (4, "MISSION_INT"),
+    (8, "COMMAND_INT"),
+    (16, "PARAM_ENCODE_BYTEWISE"),
+    (128, "SET_POSITION_TARGET_LOCAL_NED"),
+    (256, "SET_POSITION_TARGET_GLOBAL_INT"),
+    (8192, "MAVLINK2"),
+    (16384, "MISSION_FENCE"),
+    (32768, "MISSION_RALLY"),
+];
+
+#[test]
+fn autopilot_version_announces_what_is_implemented_and_the_crate_version() {
+    let mut sim = Sim::new(1);
+    for request in [
+        cmd(MavCmd::MAV_CMD_REQUEST_MESSAGE, [148.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]),
+        cmd(MavCmd::MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]),
+    ] {
+        let r = sim.send(0, request);
+        assert_eq!(ack(&r).unwrap().1, MavResult::MAV_RESULT_ACCEPTED);
+        let v = r
+            .iter()
+            .find_map(|(_, m)| match m {
+                MavMessage::AUTOPILOT_VERSION(v) => Some(v.clone()),
+                _ => None,
+            })
+            .expect("AUTOPILOT_VERSION after the ACK");
+        let want: u64 = CAPABILITIES.iter().map(|(bit, _)| bit).sum();
+        assert_eq!(v.capabilities.bits(), want, "capabilities {:#x}, expected {want:#x}", v.capabilities.bits());
+        let [major, minor, patch, kind] = v.flight_sw_version.to_be_bytes();
+        let crate_version: Vec<u8> =
+            env!("CARGO_PKG_VERSION").split(['.', '-']).take(3).map(|s| s.parse().unwrap()).collect();
+        assert_eq!(vec![major, minor, patch], crate_version);
+        if env!("CARGO_PKG_VERSION_PRE").is_empty() {
+            assert_eq!(kind, 255, "FIRMWARE_VERSION_TYPE_OFFICIAL for a release");
+        }
+        assert_eq!(v.uid, 0x5354_0000_0000_0001);
+    }
+    // Another instance, another uid.
+    let mut other = Sim { proto: Protocol::new(3, 1, GeoHome::default()), ..Sim::new(1) };
+    let mut request = cmd(MavCmd::MAV_CMD_REQUEST_MESSAGE, [148.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+    if let MavMessage::COMMAND_LONG(d) = &mut request {
+        d.target_system = 3;
+    }
+    let r = other.send(0, request);
+    let uid = r.iter().find_map(|(_, m)| match m {
+        MavMessage::AUTOPILOT_VERSION(v) => Some(v.uid),
+        _ => None,
+    });
+    assert_eq!(uid, Some(0x5354_0000_0000_0003));
+}
+
+#[test]
+fn flight_sw_version_is_packed_as_px4_packs_it() {
+    use super::commands::pack_version;
+    assert_eq!(pack_version("1", "15", "4", ""), 0x010f_04ff);
+    assert_eq!(pack_version("0", "1", "0", ""), 0x0001_00ff);
+    assert_eq!(pack_version("2", "0", "1", "rc.1"), 0x0200_01c0);
+    assert_eq!(pack_version("2", "0", "1", "beta2"), 0x0200_0180);
+    assert_eq!(pack_version("2", "0", "1", "alpha"), 0x0200_0140);
+    assert_eq!(pack_version("2", "0", "1", "dev"), 0x0200_0100);
+    assert_eq!(pack_version("300", "0", "0", ""), 0xff00_00ff);
+}
+
+#[test]
+#[allow(deprecated)] // PROTOCOL_VERSION, deprecated in common.xml and still asked for.
+fn protocol_version_is_answered_as_px4_answers_it() {
+    let mut sim = Sim::new(1);
+    for request in [
+        cmd(MavCmd::MAV_CMD_REQUEST_PROTOCOL_VERSION, [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]),
+        cmd(MavCmd::MAV_CMD_REQUEST_MESSAGE, [300.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]),
+    ] {
+        let r = sim.send(0, request);
+        let ack_at = r.iter().position(|(_, m)| matches!(m, MavMessage::COMMAND_ACK(_))).expect("an ACK");
+        assert_eq!(ack(&r).unwrap().1, MavResult::MAV_RESULT_ACCEPTED);
+        let (at, v) = r
+            .iter()
+            .enumerate()
+            .find_map(|(i, (_, m))| match m {
+                MavMessage::PROTOCOL_VERSION(v) => Some((i, v.clone())),
+                _ => None,
+            })
+            .expect("PROTOCOL_VERSION");
+        assert!(at > ack_at, "PROTOCOL_VERSION follows the ACK");
+        assert_eq!((v.version, v.min_version, v.max_version), (200, 100, 200));
+    }
+}
+
 #[test]
 fn set_home_moves_home_position() {
     let mut sim = Sim::new(2);
