@@ -95,9 +95,9 @@ class Daemon:
         env.setdefault("NO_COLOR", "1")
         self._out = open(self.stdout_path, "wb")
         self._err = open(self.stderr_path, "wb")
-        # from the repository root, where the default airframe path (sitl/x500.toml) is
+        # from the test's own directory, not the repository: the default airframe is built in
         self.proc = subprocess.Popen(
-            self.argv, cwd=REPO, stdin=subprocess.DEVNULL, stdout=self._out, stderr=self._err, env=env
+            self.argv, cwd=tmp, stdin=subprocess.DEVNULL, stdout=self._out, stderr=self._err, env=env
         )
         self.returncode = None
         self.exited_by_itself = False
@@ -284,16 +284,12 @@ def finite(x):
 
 @pytest.fixture
 def start_mavsdk_server(request, tmp_path):
-    """Factory: start_mavsdk_server(udp_port) -> gRPC port of the mavsdk_server in MAVSDK-Python's wheel, started
-    listening on `udpin://127.0.0.1:udp_port` (give the daemon `--mavlink udpout:127.0.0.1:udp_port`), its output
-    kept for the failure report. Stopped at teardown."""
-    import warnings
+    """Factory: start_mavsdk_server(udp_port) -> gRPC port of the mavsdk_server in the mavsdk-grpc wheel (MAVSDK's
+    gRPC API), started listening on `udpin://127.0.0.1:udp_port` (give the daemon `--mavlink
+    udpout:127.0.0.1:udp_port`), its output kept for the failure report. Stopped at teardown."""
+    import mavsdk_grpc.bin
 
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", FutureWarning)  # mavsdk 3.x names its successor; the pin is deliberate
-        import mavsdk.bin
-
-    server_bin = Path(mavsdk.bin.__file__).parent / "mavsdk_server"
+    server_bin = Path(mavsdk_grpc.bin.__file__).parent / "mavsdk_server"
     procs = []
 
     def start(udp_port):

@@ -1,33 +1,23 @@
-"""Missions against `supertwist sitl`: scripts/fly_mission.py, the mission protocol from pymavlink, MAVSDK-Python's
-mission plugin, and MAVProxy's `wp load`.
+"""Missions against `supertwist sitl`: scripts/fly_mission.py, the mission protocol from pymavlink, and MAVProxy's
+`wp load` (MAVSDK's mission plugin, through both of its APIs, is in test_mavsdk.py).
 
 The missions written here are small (a few metres, a few metres up) so that a flight takes seconds of simulated time;
 the shipped mission files are flown too, at a higher --speed. Home is the daemon's default (PX4's).
 """
 
-import asyncio
 import json
 import math
 import os
 import subprocess
 import sys
 import time
-import warnings
 
 import pytest
-from conftest import REPO, SCRIPTS, SPEED, attach_log, drain, free_udp_port, recv, wall
+from conftest import REPO, SCRIPTS, SPEED, attach_log, drain, recv, wall
 from pymavlink import mavutil
 
 import fly_mission
 from test_mavproxy import Console, mavproxy_argv
-
-with warnings.catch_warnings():
-    warnings.simplefilter("ignore", FutureWarning)  # mavsdk 3.x names its successor; the pin is deliberate
-    from mavsdk import System
-    from mavsdk.mission import MissionItem, MissionPlan
-    from mavsdk.telemetry import LandedState
-
-from test_mavsdk import first
 
 mavlink = mavutil.mavlink
 
@@ -386,85 +376,6 @@ def test_fly_mission_script_flies_a_shipped_mission(start_sitl, name):
     s = json.loads((sitl.log_dir / "summary.json").read_text())
     assert [r["seq"] for r in s["items_reached"]] == list(range(len(items)))
     assert s["landed"] and s["disarmed"]
-
-
-# -- MAVSDK-Python's mission plugin ------------------------------------------------------------------
-
-MAVSDK_SPEED = max(SPEED, 4.0)
-
-
-def mavsdk_waypoint(north_m, east_m, alt_m, speed_m_s):
-    lat, lon = offset(north_m, east_m)
-    nan = math.nan
-    return MissionItem(
-        lat,
-        lon,
-        alt_m,
-        speed_m_s,
-        True,  # fly through
-        nan,  # gimbal pitch
-        nan,  # gimbal yaw
-        MissionItem.CameraAction.NONE,
-        nan,  # loiter time
-        nan,  # photo interval
-        1.0,  # acceptance radius
-        nan,  # yaw
-        nan,  # photo distance
-        MissionItem.VehicleAction.NONE,
-    )
-
-
-async def mavsdk_mission(grpc_port, daemon):
-    drone = System(mavsdk_server_address="127.0.0.1", port=grpc_port)
-    await asyncio.wait_for(drone.connect(), timeout=wall(10, slack=20))
-    await first(drone.core.connection_state(), lambda s: s.is_connected, wall(10), "connection")
-    await first(
-        drone.telemetry.health(),
-        lambda h: h.is_global_position_ok and h.is_home_position_ok and h.is_armable,
-        wall(20, slack=15),
-        "health: global position, home position, armable",
-    )
-
-    items = [mavsdk_waypoint(n, e, 3.0, 4.0) for n, e in ((4.0, 0.0), (4.0, 4.0), (0.0, 4.0))]
-    await drone.mission.set_return_to_launch_after_mission(False)
-    await asyncio.wait_for(drone.mission.upload_mission(MissionPlan(items)), timeout=20)
-    back = await asyncio.wait_for(drone.mission.download_mission(), timeout=20)
-    assert len(back.mission_items) == len(items)
-    for got, sent in zip(back.mission_items, items):
-        assert got.latitude_deg == pytest.approx(sent.latitude_deg, abs=2e-7)
-        assert got.longitude_deg == pytest.approx(sent.longitude_deg, abs=2e-7)
-        assert got.relative_altitude_m == pytest.approx(sent.relative_altitude_m, abs=1e-3)
-        assert got.speed_m_s == pytest.approx(sent.speed_m_s)
-
-    await asyncio.wait_for(drone.action.arm(), timeout=10)
-    await first(drone.telemetry.armed(), lambda a: a, wall(5), "armed")
-    await asyncio.wait_for(drone.mission.start_mission(), timeout=10)
-
-    seen = []
-
-    def done(p):
-        seen.append((p.current, p.total))
-        return p.total == len(items) and p.current == p.total
-
-    await first(drone.mission.mission_progress(), done, wall(60), "mission progress to the last item")
-    currents = [c for c, _ in seen]
-    assert currents == sorted(currents), f"progress went backwards: {seen}"
-    assert await asyncio.wait_for(drone.mission.is_mission_finished(), timeout=10)
-    daemon.check_alive()
-
-    await asyncio.wait_for(drone.action.return_to_launch(), timeout=10)
-    await first(drone.telemetry.landed_state(), lambda s: s == LandedState.ON_GROUND, wall(60), "landed ON_GROUND")
-    await first(drone.telemetry.armed(), lambda a: not a, wall(15), "disarmed after landing")
-    return seen
-
-
-def test_mavsdk_mission_upload_fly_and_return(start_sitl, start_mavsdk_server):
-    q = free_udp_port()
-    daemon = start_sitl(udpout_ports=[q], speed=MAVSDK_SPEED)
-    grpc_port = start_mavsdk_server(q)
-    seen = asyncio.run(mavsdk_mission(grpc_port, daemon))
-    print("mission progress:", seen)
-    daemon.check_alive()
 
 
 # -- MAVProxy's `wp load` -----------------------------------------------------------------------------
