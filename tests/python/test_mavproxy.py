@@ -1,4 +1,6 @@
-"""MAVProxy against `supertwist sitl`, driven without a human: it connects, shows the mode, reads and sets a parameter.
+"""MAVProxy against `supertwist sitl`, driven without a human: it connects, shows the mode, reads and sets a parameter;
+it flies the README's MAVProxy recipe, read out of README.md and run line by line; and its `mode LOITER` fails as the
+README says.
 
 MAVProxy runs as `mavproxy.py --master udpout:127.0.0.1:P` (it sends first, so the daemon's udpin link learns it as a
 peer) with its commands fed on stdin, each one sent once the output shows that the previous step happened. Commands
@@ -16,7 +18,10 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import attach_log, read_param, wall
+from conftest import REPO, SPEED, attach_log, drain, read_param, recv, wall
+from pymavlink import mavutil
+
+mavlink = mavutil.mavlink
 
 
 def mavproxy_argv():
@@ -89,14 +94,19 @@ class Console:
         self._reader.join(timeout=5)
 
 
-@pytest.fixture
-def mavproxy(request, sitl, tmp_path):
+def start_mavproxy(request, daemon, tmp_path):
     home = tmp_path / "mavproxy-home"  # no ~/.mavproxy startup scripts of the user's
     home.mkdir()
     env = dict(os.environ, HOME=str(home), PYTHONUNBUFFERED="1", TERM="dumb")
-    argv = mavproxy_argv() + ["--master", f"udpout:127.0.0.1:{sitl.port}", "--no-state"]
+    argv = mavproxy_argv() + ["--master", f"udpout:127.0.0.1:{daemon.port}", "--no-state"]
     console = Console(argv, cwd=tmp_path, env=env)
     attach_log(request.node, "MAVProxy output", lambda: console.text)
+    return console
+
+
+@pytest.fixture
+def mavproxy(request, sitl, tmp_path):
+    console = start_mavproxy(request, sitl, tmp_path)
     yield console
     console.close()
 
@@ -138,4 +148,126 @@ def test_mavproxy_reads_mode_and_sets_a_parameter(sitl, mavproxy):
         if seen == pytest.approx(3.5):
             break
         assert time.monotonic() < deadline, f"MAVProxy still reads MIS_TAKEOFF_ALT = {seen}"
+    sitl.check_alive()
+
+
+# -- the README's recipe --------------------------------------------------------------------------------------------
+
+RECIPE_MARK = "<!-- MAVProxy recipe: tests/python/test_mavproxy.py runs the block below line by line -->"
+RECIPE_SPEED = max(SPEED, 5.0)
+
+PX4_AUTO_LOITER = (4 << 16) | (3 << 24)  # HEARTBEAT custom_mode: main mode AUTO, sub mode LOITER
+DEFAULT_HOME_AMSL_M = 488.0
+
+
+def readme_recipe():
+    """The lines of the code block that follows RECIPE_MARK in README.md."""
+    text = (REPO / "README.md").read_text(encoding="utf-8")
+    assert RECIPE_MARK in text, "README.md lost the MAVProxy recipe's marker"
+    block = re.match(r"\s*```text\n(.*?)\n```", text[text.index(RECIPE_MARK) + len(RECIPE_MARK) :], re.S)
+    assert block, "no ```text block right after the MAVProxy recipe's marker"
+    return [line.strip() for line in block.group(1).splitlines() if line.strip()]
+
+
+class Watcher:
+    """A pymavlink peer of the daemon that keeps itself heard (a GCS heartbeat each wall second) while it waits."""
+
+    def __init__(self, daemon):
+        self.daemon = daemon
+        self.m = daemon.mavlink()
+        self.next_beat = 0.0
+
+    def wait(self, types, condition, sim_seconds, what):
+        deadline = time.monotonic() + wall(sim_seconds)
+        while True:
+            now = time.monotonic()
+            assert now < deadline, f"timed out waiting for {what}"
+            if now >= self.next_beat:
+                self.m.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+                self.next_beat = now + 1.0
+            msg = recv(self.m, types, min(1.0, deadline - now), condition, self.daemon)
+            if msg is not None:
+                return msg
+
+
+def armed(hb):
+    return bool(hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+
+
+def after_arm(watcher, console):
+    watcher.wait("HEARTBEAT", armed, 3, "HEARTBEAT armed")
+
+
+def after_takeoff(watcher, console):
+    # 491 m AMSL: 3 m above the default home
+    target = 491.0 - DEFAULT_HOME_AMSL_M
+    watcher.wait("GLOBAL_POSITION_INT", lambda p: p.relative_alt / 1000.0 > target - 0.1, 20, "climb to 3 m")
+    assert "not above home" not in console.text, "the take-off altitude was not taken as AMSL"
+
+
+def after_loiter(watcher, console):
+    hb = watcher.wait("HEARTBEAT", lambda h: h.custom_mode == PX4_AUTO_LOITER, 3, "HEARTBEAT in AUTO.LOITER")
+    assert armed(hb)
+    console.expect(r"Mode LOITER", wall(3))
+    drain(watcher.m)
+    t0 = watcher.wait("GLOBAL_POSITION_INT", None, 1, "position").time_boot_ms
+    # two simulated seconds into the hold
+    p = watcher.wait("GLOBAL_POSITION_INT", lambda p: p.time_boot_ms >= t0 + 2000, 3, "position 2 s later")
+    assert abs(p.relative_alt / 1000.0 - 3.0) < 0.2, f"holding at {p.relative_alt / 1000.0:.2f} m, not 3 m"
+
+
+def after_land(watcher, console):
+    watcher.wait(
+        "EXTENDED_SYS_STATE", lambda s: s.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND, 30, "landed ON_GROUND"
+    )
+    watcher.wait("HEARTBEAT", lambda h: not armed(h), 15, "disarmed after the landing")
+
+
+# Each recipe line: the command MAVProxy's "Got COMMAND_ACK: <command>: ACCEPTED" must name, and what the vehicle
+# must then do. A line the README gains needs its entry here.
+RECIPE_EFFECTS = {
+    "arm throttle": ("COMPONENT_ARM_DISARM", after_arm),
+    "takeoff 491": ("NAV_TAKEOFF", after_takeoff),
+    "long DO_SET_MODE 1 4 3": ("DO_SET_MODE", after_loiter),
+    "long NAV_LAND": ("NAV_LAND", after_land),
+}
+
+
+def test_readme_mavproxy_recipe_flies_line_by_line(request, start_sitl, tmp_path):
+    recipe = readme_recipe()
+    unknown = [line for line in recipe if line not in RECIPE_EFFECTS]
+    assert not unknown, f"README recipe lines without an expectation in this test: {unknown}"
+    assert len(recipe) >= 4, recipe
+
+    daemon = start_sitl(speed=RECIPE_SPEED)
+    watcher = Watcher(daemon)
+    console = start_mavproxy(request, daemon, tmp_path)
+    try:
+        console.expect(r"Detected vehicle 1:1", wall(10, slack=20))
+        console.expect(r"Received \d+ parameters", wall(10, slack=20))  # MAVProxy's start-up traffic is done
+        for line in recipe:
+            command, effect = RECIPE_EFFECTS[line]
+            console.send(line)
+            result = console.expect(rf"Got COMMAND_ACK: {command}: (\w+)", wall(3, slack=10)).group(1)
+            assert result == "ACCEPTED", f"`{line}`: {command} {result}"
+            effect(watcher, console)
+        assert "ERROR" not in console.text, console.text
+    finally:
+        console.close()
+    daemon.check_alive()
+
+
+def test_mavproxy_mode_by_name_fails_before_sending_as_the_readme_says(request, sitl, tmp_path):
+    console = start_mavproxy(request, sitl, tmp_path)
+    try:
+        console.expect(r"Detected vehicle 1:1", wall(10, slack=20))
+        console.expect(r"Mode ([A-Z_.]+)", wall(10))
+        console.send("mode LOITER")
+        console.expect(re.escape("ERROR in command ['LOITER']: required argument is not a float"), wall(3, slack=10))
+        # nothing reached the vehicle: the next command's ACK is the first DO_SET_MODE answer
+        console.send("long DO_SET_MODE 1 4 3")
+        console.expect(r"Got COMMAND_ACK: DO_SET_MODE: ACCEPTED", wall(3, slack=10))
+        assert console.text.count("Got COMMAND_ACK: DO_SET_MODE") == 1, console.text
+    finally:
+        console.close()
     sitl.check_alive()

@@ -10,14 +10,18 @@ finished, return, landed and disarmed.
   `udpin://127.0.0.1:Q`.
 
 The two packages install side by side (different import names). The daemon is given `--mavlink udpout:127.0.0.1:Q`,
-as PX4 SITL's API link sends to MAVSDK's 14540.
+as PX4 SITL's API link sends to MAVSDK's 14540. The README's two MAVSDK scripts are read out of README.md and run as
+written, with only their ports (MAVSDK's 14540, the gRPC 50051) changed to free ones.
 """
 
 import asyncio
 import math
+import re
+import subprocess
+import sys
 
 import pytest
-from conftest import SPEED, free_udp_port, wall
+from conftest import REPO, SPEED, free_tcp_port, free_udp_port, wall
 
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.action import ActionAsync
@@ -317,4 +321,46 @@ def test_mavsdk_grpc_mission_upload_fly_and_return(start_sitl, start_mavsdk_serv
     daemon = start_sitl(udpout_ports=[q], speed=MAVSDK_SPEED)
     grpc_port = start_mavsdk_server(q)
     print("mission progress:", asyncio.run(grpc_mission(grpc_port, daemon)))
+    daemon.check_alive()
+
+
+# -- the README's scripts -------------------------------------------------------------------------------------------
+
+README_URL = "udpin://0.0.0.0:14540"
+README_GRPC_PORT = "port=50051"
+
+
+def readme_script(mark):
+    """The ```python block right after the HTML comment `mark` in README.md."""
+    text = (REPO / "README.md").read_text(encoding="utf-8")
+    assert mark in text, f"README.md lost the marker {mark}"
+    block = re.match(r"\s*```python\n(.*?)\n```", text[text.index(mark) + len(mark) :], re.S)
+    assert block, f"no ```python block right after {mark}"
+    return block.group(1)
+
+
+@pytest.mark.parametrize(
+    "mark",
+    [
+        "<!-- MAVSDK 4 example: tests/python/test_mavsdk.py runs the block below -->",
+        "<!-- MAVSDK gRPC example: tests/python/test_mavsdk.py runs the block below -->",
+    ],
+    ids=["mavsdk4", "grpc"],
+)
+def test_readme_mavsdk_script_flies_as_written(start_sitl, tmp_path, mark):
+    script = readme_script(mark)
+    assert script.count(README_URL) == 1, f"the README script should listen on {README_URL}"
+    q = free_udp_port()
+    script = script.replace(README_URL, f"udpin://127.0.0.1:{q}")
+    if "mavsdk_grpc" in script:
+        assert script.count(README_GRPC_PORT) == 1, f"the gRPC script should name {README_GRPC_PORT}"
+        script = script.replace(README_GRPC_PORT, f"port={free_tcp_port()}")
+    path = tmp_path / "readme_example.py"
+    path.write_text(script, encoding="utf-8")
+    daemon = start_sitl(udpout_ports=[q], speed=MAVSDK_SPEED)
+    # the script ends only once the vehicle has flown 5 m north, landed and disarmed
+    p = subprocess.run(
+        [sys.executable, str(path)], cwd=tmp_path, capture_output=True, text=True, timeout=wall(60, slack=60)
+    )
+    assert p.returncode == 0, f"stdout:\n{p.stdout}\nstderr:\n{p.stderr}"
     daemon.check_alive()
