@@ -14,6 +14,8 @@ pub(super) fn base_params() -> Vec<ParamValue> {
         p("RTL_RETURN_ALT", 10.0, 1.0, 150.0, "return altitude above home (m)"),
         p("COM_OF_LOSS_T", 1.0, 0.0, 60.0, "OFFBOARD setpoint loss timeout (s, simulated)"),
         i("COM_OBL_RC_ACT", 0.0, 0.0, 5.0, "OFFBOARD loss action: 0/5 hold, 3 return, 4 land"),
+        p("COM_DL_LOSS_T", 10.0, 5.0, 300.0, "data link loss timeout: no GCS HEARTBEAT for this long (s, simulated)"),
+        i("NAV_DLL_ACT", 0.0, 0.0, 3.0, "data link loss action: 0 none, 1 hold, 2 return, 3 land"),
         p("COM_DISARM_LAND", 2.0, 0.0, 20.0, "auto-disarm this long after landing (s); 0 disables"),
         p("COM_DISARM_PRFLT", 10.0, 0.0, 60.0, "auto-disarm this long after arming without take-off (s); 0 disables"),
         p("MPC_XY_VEL_MAX", 12.0, 0.5, 20.0, "largest horizontal speed of shaped setpoints (m/s)"),

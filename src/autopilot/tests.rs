@@ -213,3 +213,70 @@ fn switching_controllers_in_flight_keeps_flying() {
         assert!((p - Vector3::new(0.0, 0.0, 2.0)).norm() < 0.15, "controller {code}: at {p:?}");
     }
 }
+
+/// Takes off to 3 m and hovers (AUTO.LOITER), hearing a ground station's heartbeat once a second.
+fn airborne_with_gcs(v: &mut Vehicle) {
+    v.gcs_heartbeat();
+    v.arm(false).unwrap();
+    v.takeoff(Some(3.0)).unwrap();
+    assert!(fly_until(v, 20.0, |v| {
+        if v.ticks().is_multiple_of(1000) {
+            v.gcs_heartbeat();
+        }
+        v.mode() == FlightMode::Loiter
+    }));
+}
+
+#[test]
+fn data_link_loss_acts_per_nav_dll_act_once_and_does_not_switch_back() {
+    let mut v = vehicle();
+    v.set_param("NAV_DLL_ACT", 2.0).unwrap();
+    airborne_with_gcs(&mut v);
+    v.take_events();
+    v.gcs_heartbeat();
+    let last = v.time_s();
+    // Silence: COM_DL_LOSS_T (10 s) later the vehicle returns.
+    assert!(fly_until(&mut v, 12.0, |v| v.mode() == FlightMode::Rtl), "no return after the link was lost");
+    let after = v.time_s() - last;
+    assert!(after > 9.99 && after < 10.1, "acted after {after} s");
+    assert!(v.datalink_lost());
+    let events = v.take_events();
+    assert!(events.contains(&Event::Failsafe("data link lost: return".into())), "{events:?}");
+    // The link comes back: said, but the vehicle keeps returning (PX4 does not switch back).
+    v.gcs_heartbeat();
+    fly_until(&mut v, 1.0, |_| false);
+    assert!(!v.datalink_lost());
+    assert_eq!(v.mode(), FlightMode::Rtl);
+    assert!(v.take_events().contains(&Event::Failsafe("data link regained".into())));
+}
+
+#[test]
+fn data_link_loss_is_only_reported_by_default_and_needs_a_link_first() {
+    // Never heard a ground station: nothing to lose (a headless flight goes on).
+    let mut v = vehicle();
+    v.arm(false).unwrap();
+    v.takeoff(Some(3.0)).unwrap();
+    fly_until(&mut v, 30.0, |_| false);
+    assert!(!v.datalink_lost());
+    assert_eq!(v.mode(), FlightMode::Loiter);
+    // NAV_DLL_ACT 0 (PX4's default): the loss is said, the mode stays.
+    let mut v = vehicle();
+    airborne_with_gcs(&mut v);
+    v.take_events();
+    fly_until(&mut v, 11.0, |_| false);
+    assert!(v.datalink_lost());
+    assert_eq!(v.mode(), FlightMode::Loiter);
+    assert!(v.take_events().iter().any(|e| matches!(e, Event::Failsafe(s) if s.contains("no action"))));
+    // Hold and land, and PX4's terminate/disarm actions refused by the parameter.
+    for (act, mode) in [(1.0, FlightMode::Loiter), (3.0, FlightMode::Land)] {
+        let mut v = vehicle();
+        v.set_param("NAV_DLL_ACT", act).unwrap();
+        v.set_param("COM_DL_LOSS_T", 5.0).unwrap();
+        airborne_with_gcs(&mut v);
+        v.set_mode(FlightMode::Position).unwrap();
+        assert!(fly_until(&mut v, 6.0, |v| v.mode() == mode), "NAV_DLL_ACT {act}: mode {:?}", v.mode());
+    }
+    let mut v = vehicle();
+    assert!(v.set_param("NAV_DLL_ACT", 5.0).is_err());
+    assert!(v.set_param("COM_DL_LOSS_T", 1.0).is_err());
+}

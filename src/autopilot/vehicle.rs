@@ -13,9 +13,12 @@ use crate::protocol::GeoHome;
 
 #[path = "auto.rs"]
 mod auto;
+#[path = "datalink.rs"]
+mod datalink;
 
 use auto::Auto;
 pub use auto::path_distance;
+use datalink::DataLink;
 
 use super::offboard::Stream;
 use super::param_table::{base_params, controller_code, gain_params};
@@ -203,6 +206,8 @@ pub struct Vehicle {
     target_yaw_rate: f64,
     /// The OFFBOARD setpoints received, as followed.
     stream: Stream,
+    /// Ground-station heartbeats and the data-link-loss failsafe.
+    datalink: DataLink,
     rtl: RtlPhase,
     landed_since: Option<f64>,
     armed_at: f64,
@@ -260,6 +265,7 @@ impl Vehicle {
             target_yaw: 0.0,
             target_yaw_rate: 0.0,
             stream: Stream::default(),
+            datalink: DataLink::default(),
             rtl: RtlPhase::Climb,
             landed_since: Some(0.0),
             armed_at: 0.0,
@@ -709,6 +715,7 @@ impl Vehicle {
     pub fn step(&mut self) {
         let t = self.time_s();
         let dt = self.control_dt();
+        self.datalink_logic(t);
         self.mode_logic(t);
         let lim = self.limits();
         let jerk = if self.mode == FlightMode::Offboard { self.target_jerk } else { Vector3::zeros() };

@@ -206,7 +206,11 @@ impl Protocol {
         self.link_mut(link);
         let first = out.len();
         match msg {
-            MavMessage::HEARTBEAT(_) => {}
+            MavMessage::HEARTBEAT(d) => {
+                if d.mavtype == MavType::MAV_TYPE_GCS {
+                    vehicle.gcs_heartbeat();
+                }
+            }
             MavMessage::COMMAND_LONG(d) => self.command(vehicle, link, &commands::Cmd::from_long(d), out),
             MavMessage::COMMAND_INT(d) => self.command(vehicle, link, &commands::Cmd::from_int(d), out),
             MavMessage::SET_MODE(d) => {
