@@ -35,7 +35,7 @@ import time
 os.environ.setdefault("MAVLINK20", "1")
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
-from offboard_square import FlightError, Vehicle, connect, mavlink  # noqa: E402
+from offboard_square import UNUSED_STREAMS, FlightError, Vehicle, connect, mavlink  # noqa: E402
 
 R = 2.0
 OMEGA = 1.0 / (R * math.sqrt(2.0))
@@ -96,12 +96,14 @@ class Stream:
             self.targets.append((msg.time_boot_ms, msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.afx, msg.afy))
 
     def sim_now(self):
-        """Simulated time now (s): the last time_boot_ms moved on by the wall time since, times the speed."""
+        """Simulated time now (s): each recent message's time_boot_ms moved on by the wall time since it was read,
+        times the speed; the largest of these, since a message that waited in the socket buffer reads late."""
         w = self.v._speed_window
         if not w:
             return self.v.last_time_boot_ms / 1000.0
-        wall, t_ms = w[-1]
-        return t_ms / 1000.0 + (time.monotonic() - wall) * self.v.speed_factor
+        now = time.monotonic()
+        speed = self.v.speed_factor
+        return max(t_ms / 1000.0 + (now - wall) * speed for wall, t_ms in list(w)[-50:])
 
     def send(self, kind, p, vel=(0.0, 0.0, 0.0), acc=(0.0, 0.0, 0.0)):
         v = self.v
@@ -153,6 +155,9 @@ def fly(master, kinds=KINDS, laps=2, step_m=10.0, rate_hz=10.0, log=print):
     v = Vehicle(master, log=log)
     if not v.pump(lambda: v.pos is not None and v.yaw is not None and v.speed_known, 15.0):
         raise FlightError("no LOCAL_POSITION_NED / ATTITUDE from the autopilot")
+    # Streams this flight does not read are turned off on our link, so that Python keeps up at high --speed.
+    for msg_id in UNUSED_STREAMS.values():
+        v.command_long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, (msg_id, -1), retries=1)
     s = Stream(v, rate_hz, v.yaw)
     x0, y0, z0 = v.pos
     origin = (x0, y0, z0 - ALTITUDE)
