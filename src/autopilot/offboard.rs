@@ -171,6 +171,8 @@ fn fit_parabola(points: &VecDeque<(f64, Vector3<f64>)>, now: f64) -> Option<(Vec
     if points.len() < 3 {
         return None;
     }
+    // Fitted to the offsets from the newest point, so that a stream standing still has exactly no motion.
+    let newest = points.back()?.1;
     let mut m = Matrix3::<f64>::zeros();
     let mut rhs = [Vector3::zeros(); 3];
     for (t, p) in points {
@@ -180,7 +182,7 @@ fn fit_parabola(points: &VecDeque<(f64, Vector3<f64>)>, now: f64) -> Option<(Vec
             for c in 0..3 {
                 m[(r, c)] += basis[r] * basis[c];
             }
-            rhs[r] += basis[r] * p;
+            rhs[r] += basis[r] * (p - newest);
         }
     }
     let inv = m.try_inverse()?;
