@@ -11,6 +11,7 @@
 //!   helix. No feedback.
 //! - [`autopilot`]: arming, flight modes, take-off / hold / land / return, OFFBOARD setpoints and their failsafe,
 //!   the parameter store, around one simulated vehicle. Pure: it advances only when stepped.
+//! - [`geo`]: the local origin on the planet ([`geo::GeoHome`]) and PX4's projection around it.
 //! - [`mission`]: mission items, their validation, and the `.plan` / `.waypoints` files.
 //! - [`config`]: airframe and scenario files (TOML), validated once, with errors that name the file and the key.
 //! - [`sim`]: one vehicle stepping: plant + controller + reference at fixed rates, divergence detection, the flight
@@ -27,6 +28,7 @@ pub mod autopilot;
 pub mod config;
 pub mod control;
 pub mod daemon;
+pub mod geo;
 pub mod link;
 pub mod mission;
 pub mod model;

@@ -5,8 +5,8 @@ use nalgebra::Vector3;
 
 use super::tests::vehicle;
 use super::*;
+use crate::geo::GeoHome;
 use crate::mission::{Mission, MissionItem, cmd, frame};
-use crate::protocol::GeoHome;
 
 /// A waypoint `north`, `west` metres from the default home at `alt` m above it.
 fn wp(north: f64, west: f64, alt: f32) -> MissionItem {

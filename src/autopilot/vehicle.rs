@@ -8,8 +8,8 @@ use crate::model::{Plant, State};
 use crate::reference::Sample;
 use crate::sim::Rates;
 
+use crate::geo::GeoHome;
 use crate::mission::{Mission, MissionError};
-use crate::protocol::GeoHome;
 
 #[path = "auto.rs"]
 mod auto;

@@ -35,7 +35,7 @@ pub struct MissionFile {
 
 /// The home position a plan was made for: a place on the planet, as the vehicle's local origin is. Default: PX4
 /// SITL's home.
-pub type PlannedHome = crate::protocol::GeoHome;
+pub type PlannedHome = crate::geo::GeoHome;
 
 /// The two file formats.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -6,7 +6,7 @@
 //!
 //! # Layout
 //!
-//! - [`frames`]: NWU ⇄ NED, Euler angles, quaternions, the planet projection around [`GeoHome`].
+//! - [`frames`]: NWU ⇄ NED, Euler angles, quaternions.
 //! - [`modes`]: PX4's `custom_mode` / `base_mode` encoding.
 //! - [`telemetry`]: the streams, their default rates, the per-link schedule and the message builders.
 //! - [`setpoints`]: SET_POSITION_TARGET_* → [`crate::autopilot::Setpoint`].
@@ -47,6 +47,7 @@ use crate::autopilot::{Event, Reject, Vehicle};
 use mission::{Arrived, MissionState, Partner, Request, plan_type, set_plan_type};
 use telemetry::{Schedule, Snapshot, Stream};
 
+pub use crate::geo::GeoHome;
 pub use commands::{RawCommandAck, ack_for_undecodable};
 
 /// Index of a link (an endpoint with its peers) in the daemon.
@@ -60,24 +61,6 @@ const PARAMS_PER_TICK: usize = 4;
 
 /// The shortest gap between two identical setpoint-refusal STATUSTEXTs on a link (µs, simulated).
 const REFUSAL_TEXT_GAP_US: u64 = 1_000_000;
-
-/// Home position on the planet: the origin of the local frame.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct GeoHome {
-    /// Latitude (deg).
-    pub lat_deg: f64,
-    /// Longitude (deg).
-    pub lon_deg: f64,
-    /// Altitude above mean sea level (m).
-    pub alt_m: f64,
-}
-
-impl Default for GeoHome {
-    /// PX4 SITL's default home.
-    fn default() -> Self {
-        GeoHome { lat_deg: 47.397742, lon_deg: 8.545594, alt_m: 488.0 }
-    }
-}
 
 /// Counters of what the protocol refused or could not use.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
