@@ -25,6 +25,18 @@ pub mod cmd {
     pub const NAV_TAKEOFF: u16 = 22;
     /// MAV_CMD_DO_CHANGE_SPEED.
     pub const DO_CHANGE_SPEED: u16 = 178;
+    /// MAV_CMD_NAV_FENCE_RETURN_POINT (geofence plans).
+    pub const NAV_FENCE_RETURN_POINT: u16 = 5000;
+    /// MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION: param1 the polygon's vertex count.
+    pub const NAV_FENCE_POLYGON_VERTEX_INCLUSION: u16 = 5001;
+    /// MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION: param1 the polygon's vertex count.
+    pub const NAV_FENCE_POLYGON_VERTEX_EXCLUSION: u16 = 5002;
+    /// MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION: param1 the radius (m).
+    pub const NAV_FENCE_CIRCLE_INCLUSION: u16 = 5003;
+    /// MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION: param1 the radius (m).
+    pub const NAV_FENCE_CIRCLE_EXCLUSION: u16 = 5004;
+    /// MAV_CMD_NAV_RALLY_POINT (rally plans).
+    pub const NAV_RALLY_POINT: u16 = 5100;
 }
 
 /// MAV_FRAME ids accepted in a mission.
@@ -156,6 +168,9 @@ pub enum Problem {
     InvalidParam,
     /// MAV_MISSION_NO_SPACE: more items than [`MAX_ITEMS`].
     NoSpace,
+    /// MAV_MISSION_INVALID: every item is valid, but the plan as a whole cannot be used here (a geofence that does
+    /// not contain home, or the vehicle flying outside it).
+    Infeasible,
 }
 
 /// A mission that cannot be flown: which item, which field, what was expected.
@@ -173,7 +188,7 @@ pub struct MissionError {
 }
 
 impl MissionError {
-    fn new(item: usize, field: Field, problem: Problem, expected: impl Into<String>) -> Self {
+    pub(super) fn new(item: usize, field: Field, problem: Problem, expected: impl Into<String>) -> Self {
         MissionError { item, field, expected: expected.into(), problem }
     }
 }
@@ -195,6 +210,27 @@ impl MissionItem {
     /// True when the altitude is above home rather than above mean sea level.
     pub fn relative_alt(&self) -> bool {
         matches!(self.frame, frame::GLOBAL_RELATIVE_ALT | frame::GLOBAL_RELATIVE_ALT_INT)
+    }
+
+    /// True when latitude and longitude are on the planet: finite, |lat| ≤ 90°, |lon| ≤ 180°. `Err` names the field.
+    pub(super) fn check_coordinates(&self, index: usize) -> Result<(), MissionError> {
+        if !(self.x.is_finite() && (-90.0..=90.0).contains(&self.x)) {
+            let expected = format!("latitude in [-90, 90] deg; got {}", self.x);
+            return Err(MissionError::new(index, Field::Param(5), Problem::InvalidParam, expected));
+        }
+        if !(self.y.is_finite() && (-180.0..=180.0).contains(&self.y)) {
+            let expected = format!("longitude in [-180, 180] deg; got {}", self.y);
+            return Err(MissionError::new(index, Field::Param(6), Problem::InvalidParam, expected));
+        }
+        Ok(())
+    }
+
+    /// True for the frames whose x, y are latitude and longitude: GLOBAL, GLOBAL_RELATIVE_ALT and their `_INT`s.
+    pub fn global_frame(&self) -> bool {
+        matches!(
+            self.frame,
+            frame::GLOBAL | frame::GLOBAL_RELATIVE_ALT | frame::GLOBAL_INT | frame::GLOBAL_RELATIVE_ALT_INT
+        )
     }
 
     /// True when latitude and longitude name no place ("here"): both 0, or either NaN. Used by NAV_TAKEOFF and

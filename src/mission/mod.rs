@@ -1,4 +1,5 @@
-//! Missions as users plan them: the items MAVLink's mission protocol carries ([`MissionItem`], [`Mission`]), their
+//! Missions as users plan them: the items MAVLink's mission protocol carries ([`MissionItem`], [`Mission`], the
+//! geofence [`Fence`] and the [`Rally`] points), their
 //! validation (each refusal names the item and the field, and maps onto a specific MAV_MISSION_RESULT), and the
 //! files ground stations write (`.plan`, `.waypoints`): parsing and writing are pure; [`load`] and [`save`] are
 //! the only functions here that touch the file system.
@@ -6,10 +7,15 @@
 //! Coordinates stay as the user gave them (latitude and longitude in degrees, altitude in the item's frame); the
 //! autopilot projects them into its local frame around home when it flies them.
 
+pub mod fence;
 mod file;
 mod item;
 mod plan;
+pub mod rally;
 mod waypoints;
+
+pub use fence::Fence;
+pub use rally::Rally;
 
 pub use file::{Format, MissionFile, MissionFileError, ParseError, PlannedHome, load, parse, save, to_string};
 pub use item::{

@@ -180,6 +180,7 @@ pub fn result_of(e: &MissionError) -> MavMissionResult {
         (Problem::UnsupportedCommand, _) => MavMissionResult::MAV_MISSION_UNSUPPORTED,
         (Problem::UnsupportedFrame, _) => MavMissionResult::MAV_MISSION_UNSUPPORTED_FRAME,
         (Problem::NoSpace, _) => MavMissionResult::MAV_MISSION_NO_SPACE,
+        (Problem::Infeasible, _) => MavMissionResult::MAV_MISSION_INVALID,
         (Problem::InvalidParam, Field::Param(1)) => MavMissionResult::MAV_MISSION_INVALID_PARAM1,
         (Problem::InvalidParam, Field::Param(2)) => MavMissionResult::MAV_MISSION_INVALID_PARAM2,
         (Problem::InvalidParam, Field::Param(3)) => MavMissionResult::MAV_MISSION_INVALID_PARAM3,
