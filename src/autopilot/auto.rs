@@ -98,7 +98,7 @@ pub(super) struct Leg {
 
 impl Vehicle {
     /// The local NWU position of an item's coordinates (altitude relative to home or to mean sea level per frame).
-    fn item_position(&self, item: &MissionItem) -> Vector3<f64> {
+    pub(super) fn item_position(&self, item: &MissionItem) -> Vector3<f64> {
         let geo = self.geo_origin();
         let xy = geo.to_local(item.x, item.y);
         let z = if item.relative_alt() { self.home.z + f64::from(item.z) } else { f64::from(item.z) - geo.alt_m };
@@ -514,9 +514,10 @@ impl Vehicle {
                 }
                 NavCommand::ReturnToLaunch => {
                     let z = here.z.max(rtl_alt);
+                    let dest = self.rtl_destination(&here);
                     path.push(Vector3::new(here.x, here.y, z));
-                    path.push(Vector3::new(self.home.x, self.home.y, z));
-                    path.push(self.home);
+                    path.push(Vector3::new(dest.x, dest.y, z));
+                    path.push(dest);
                     break;
                 }
                 NavCommand::ChangeSpeed => {}

@@ -25,6 +25,16 @@ pub(super) fn base_params() -> Vec<ParamValue> {
         p("MPC_LAND_SPEED", 0.7, 0.2, 3.0, "landing descent rate (m/s)"),
         p("MPC_YAWRAUTO_MAX", 45.0, 5.0, 360.0, "largest yaw rate of shaped setpoints (deg/s)"),
         p("MPC_TILTMAX_AIR", 35.0, 5.0, 80.0, "largest tilt the controllers may ask for (deg)"),
+        i(
+            "GF_ACTION",
+            2.0,
+            0.0,
+            5.0,
+            "geofence breach action: 0 none, 1 warning, 2 hold, 3 return, 4 terminate, 5 land",
+        ),
+        p("GF_MAX_HOR_DIST", 0.0, 0.0, 10000.0, "largest horizontal distance from home (m); 0 disables"),
+        p("GF_MAX_VER_DIST", 0.0, 0.0, 1000.0, "largest height above home (m); 0 disables"),
+        i("RTL_TYPE", 0.0, 0.0, 0.0, "return type: 0 the closest of home and the rally points"),
     ]
 }
 

@@ -9,10 +9,12 @@ use crate::reference::Sample;
 use crate::sim::Rates;
 
 use crate::geo::GeoHome;
-use crate::mission::{Mission, MissionError};
+use crate::mission::{Fence, Mission, MissionError, Rally};
 
 #[path = "auto.rs"]
 mod auto;
+#[path = "fence.rs"]
+mod fence;
 
 use auto::Auto;
 pub use auto::path_distance;
@@ -216,6 +218,15 @@ pub struct Vehicle {
     mission_reached: Vec<u16>,
     /// The mission's items in the local frame, while nothing they depend on changes (`None`: to be projected).
     legs: Option<Vec<Option<auto::Leg>>>,
+    /// The geofence stored (as uploaded) and its zones in the local frame.
+    fence: Fence,
+    fence_local: Vec<fence::LocalZone>,
+    /// The vehicle is outside the fence and GF_ACTION has acted (until it is inside again).
+    fence_breached: bool,
+    /// The rally points stored (as uploaded).
+    rally: Rally,
+    /// Where the return in progress goes (local frame, on the ground): home or a rally point.
+    rtl_dest: Vector3<f64>,
 }
 
 impl Vehicle {
@@ -267,6 +278,11 @@ impl Vehicle {
             auto: Auto::new(),
             mission_reached: Vec::new(),
             legs: None,
+            fence: Fence::default(),
+            fence_local: Vec::new(),
+            fence_breached: false,
+            rally: Rally::default(),
+            rtl_dest: Vector3::zeros(),
             gains,
             airframe: cfg.airframe,
         }
@@ -482,13 +498,14 @@ impl Vehicle {
         Ok(())
     }
 
-    /// AUTO.RTL: climb to RTL_RETURN_ALT, fly home, land.
+    /// AUTO.RTL: climb to RTL_RETURN_ALT, fly to the closest of home and the rally points (RTL_TYPE 0), land.
     pub fn rtl(&mut self) -> Result<(), Reject> {
         if !self.armed {
             return Err(Reject::TemporarilyRejected("return refused: disarmed".into()));
         }
         self.hold_here();
         self.rtl = RtlPhase::Climb;
+        self.rtl_dest = self.rtl_destination(&self.state.position);
         self.set_mode_internal(FlightMode::Rtl);
         Ok(())
     }
@@ -508,6 +525,7 @@ impl Vehicle {
     pub fn set_geo_origin(&mut self, geo: GeoHome) {
         self.geo = geo;
         self.legs = None;
+        self.fence_local = self.project_fence();
     }
 
     /// The local origin on the planet.
@@ -574,6 +592,9 @@ impl Vehicle {
     pub fn start_mission(&mut self, first: Option<u16>) -> Result<(), Reject> {
         if self.mission.is_empty() {
             return Err(Reject::Denied("AUTO.MISSION refused: no mission loaded".into()));
+        }
+        if let Some((i, why)) = self.mission_outside_fence() {
+            return Err(Reject::Denied(format!("AUTO.MISSION refused: item {i} is outside the geofence: {why}")));
         }
         if let Some(seq) = first {
             self.set_mission_current(seq)?;
@@ -730,6 +751,7 @@ impl Vehicle {
             self.reset_reference();
         }
         self.landing_logic(t + dt);
+        self.fence_logic();
         self.tick += 1;
     }
 
@@ -765,12 +787,12 @@ impl Vehicle {
                         self.target.z = self.target.z.max(ret);
                         if self.state.position.z >= self.target.z - 0.3 {
                             self.rtl = RtlPhase::Return;
-                            self.target.x = self.home.x;
-                            self.target.y = self.home.y;
+                            self.target.x = self.rtl_dest.x;
+                            self.target.y = self.rtl_dest.y;
                         }
                     }
                     RtlPhase::Return => {
-                        if (self.state.position.xy() - self.home.xy()).norm() < 0.3 {
+                        if (self.state.position.xy() - self.rtl_dest.xy()).norm() < 0.3 {
                             self.rtl = RtlPhase::Descend;
                         }
                     }
