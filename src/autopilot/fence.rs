@@ -159,6 +159,12 @@ impl Vehicle {
         Ok(())
     }
 
+    /// Removes the geofence (MISSION_CLEAR_ALL): GF_MAX_HOR_DIST and GF_MAX_VER_DIST still apply.
+    pub fn clear_fence(&mut self) {
+        self.fence = Fence::default();
+        self.fence_local.clear();
+    }
+
     /// Replaces the rally points (an empty set removes them).
     pub fn set_rally(&mut self, rally: Rally) {
         self.rally = rally;

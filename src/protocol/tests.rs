@@ -6,7 +6,10 @@ use std::path::Path;
 use mavlink::MavHeader;
 use mavlink::dialects::common::*;
 
-use super::mission::{self, Partner, Request, plan_type};
+use super::mission;
+
+#[path = "plan_tests.rs"]
+mod plan_tests;
 use super::{GeoHome, LinkId, Protocol};
 use crate::autopilot::{Vehicle, VehicleConfig};
 use crate::config::load_airframe;
@@ -647,36 +650,59 @@ fn count_of(out: &[(LinkId, MavMessage)]) -> Option<u16> {
 impl Sim {
     /// Uploads `items` as a ground station does: MISSION_COUNT, then each item asked for. Returns the final ACK.
     fn upload(&mut self, items: &[MISSION_ITEM_INT_DATA]) -> MavMissionResult {
-        let mut reply = self.send(0, mission_count(items.len() as u16));
+        self.upload_plan(MavMissionType::MAV_MISSION_TYPE_MISSION, items)
+    }
+
+    /// Uploads `items` as a plan of type `plan` (each item sent with that `mission_type`); returns the final ACK,
+    /// which must carry the plan type, as must every request.
+    fn upload_plan(&mut self, plan: MavMissionType, items: &[MISSION_ITEM_INT_DATA]) -> MavMissionResult {
+        let count = MISSION_COUNT_DATA {
+            count: items.len() as u16,
+            target_system: 1,
+            target_component: 1,
+            mission_type: plan,
+            opaque_id: 0,
+        };
+        let mut reply = self.send(0, MavMessage::MISSION_COUNT(count));
         for _ in 0..=items.len() {
+            for (_, m) in &reply {
+                if let MavMessage::MISSION_ACK(MISSION_ACK_DATA { mission_type, .. })
+                | MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA { mission_type, .. }) = m
+                {
+                    assert_eq!(*mission_type, plan, "{m:?}");
+                }
+            }
             if let Some(result) = acks(&reply).first() {
                 return *result;
             }
             let [(seq, true)] = requests(&reply)[..] else { panic!("expected one MISSION_REQUEST_INT: {reply:?}") };
-            reply = self.send(0, MavMessage::MISSION_ITEM_INT(items[usize::from(seq)].clone()));
+            let item = MISSION_ITEM_INT_DATA { mission_type: plan, ..items[usize::from(seq)].clone() };
+            reply = self.send(0, MavMessage::MISSION_ITEM_INT(item));
         }
         panic!("no MISSION_ACK after every item: {reply:?}");
     }
 
     /// Downloads the mission with MISSION_REQUEST_INT and ends with MISSION_ACK.
     fn download(&mut self) -> Vec<MISSION_ITEM_INT_DATA> {
+        self.download_plan(MavMissionType::MAV_MISSION_TYPE_MISSION)
+    }
+
+    /// Downloads the plan of type `plan`; every message of the download carries that type.
+    fn download_plan(&mut self, plan: MavMissionType) -> Vec<MISSION_ITEM_INT_DATA> {
         let list = MavMessage::MISSION_REQUEST_LIST(MISSION_REQUEST_LIST_DATA {
             target_system: 1,
             target_component: 1,
-            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+            mission_type: plan,
         });
-        let n = count_of(&self.send(0, list)).expect("MISSION_COUNT");
+        let reply = self.send(0, list);
+        assert!(matches!(&reply[..], [(0, MavMessage::MISSION_COUNT(c))] if c.mission_type == plan), "{reply:?}");
+        let n = count_of(&reply).expect("MISSION_COUNT");
         let mut items = Vec::new();
         for seq in 0..n {
-            let req = MISSION_REQUEST_INT_DATA {
-                seq,
-                target_system: 1,
-                target_component: 1,
-                mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
-            };
+            let req = MISSION_REQUEST_INT_DATA { seq, target_system: 1, target_component: 1, mission_type: plan };
             let reply = self.send(0, MavMessage::MISSION_REQUEST_INT(req));
             match &reply[..] {
-                [(0, MavMessage::MISSION_ITEM_INT(i))] => items.push(i.clone()),
+                [(0, MavMessage::MISSION_ITEM_INT(i))] if i.mission_type == plan => items.push(i.clone()),
                 other => panic!("expected MISSION_ITEM_INT {seq}: {other:?}"),
             }
         }
@@ -684,7 +710,7 @@ impl Sim {
             target_system: 1,
             target_component: 1,
             mavtype: MavMissionResult::MAV_MISSION_ACCEPTED,
-            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+            mission_type: plan,
             opaque_id: 0,
         };
         assert!(self.send(0, MavMessage::MISSION_ACK(done)).is_empty());
@@ -817,7 +843,8 @@ fn legacy_float_items_are_accepted_and_asked_for_in_kind() {
     assert_eq!(acks(&r), [MavMissionResult::MAV_MISSION_ACCEPTED]);
     let stored = &sim.vehicle.mission().items[1];
     assert_eq!((stored.x, stored.frame), (f64::from(47.398f32), 3));
-    // MISSION_REQUEST is answered in floats and the plain frame, MISSION_REQUEST_INT in degE7 and the _INT frame.
+    // MISSION_REQUEST is answered in floats and the plain frame, MISSION_REQUEST_INT in degE7 and the frame the item
+    // came in.
     let r = sim.send(
         0,
         MavMessage::MISSION_REQUEST(MISSION_REQUEST_DATA {
@@ -841,7 +868,7 @@ fn legacy_float_items_are_accepted_and_asked_for_in_kind() {
     };
     match &sim.send(0, MavMessage::MISSION_REQUEST_INT(req))[..] {
         [(0, MavMessage::MISSION_ITEM_INT(i))] => {
-            assert_eq!(i.frame, MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT);
+            assert_eq!(i.frame, MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT);
             assert_eq!(i.x, (f64::from(47.398f32) * 1e7).round() as i32);
         }
         other => panic!("{other:?}"),
@@ -999,64 +1026,6 @@ fn an_item_whose_command_the_dialect_does_not_know_is_unsupported() {
     assert_eq!(sim.vehicle.mission().len(), 5, "the old mission stays");
     // Any other undecodable frame is only counted.
     sim.proto.handle_undecodable(&mut sim.vehicle, 0, &GCS, (76, &[0u8; 10]), sim.wall_us, &mut out);
-}
-
-#[test]
-fn geofence_and_rally_plans_are_empty() {
-    let mut sim = Sim::new(1);
-    assert_eq!(sim.upload(&tour()), MavMissionResult::MAV_MISSION_ACCEPTED);
-    assert_eq!(plan_type(&mission_count(3)), MavMissionType::MAV_MISSION_TYPE_MISSION, "no type: the flight plan");
-    // Over the wire, with mission_type: a fence download is empty and says it is about the fence; a fence clear
-    // leaves the flight plan alone.
-    let fence_list = MavMessage::MISSION_REQUEST_LIST(MISSION_REQUEST_LIST_DATA {
-        target_system: 1,
-        target_component: 1,
-        mission_type: MavMissionType::MAV_MISSION_TYPE_FENCE,
-    });
-    let reply = sim.send(0, fence_list);
-    match &reply[..] {
-        [(0, MavMessage::MISSION_COUNT(c))] => {
-            assert_eq!((c.count, c.mission_type), (0, MavMissionType::MAV_MISSION_TYPE_FENCE));
-        }
-        other => panic!("expected an empty fence MISSION_COUNT: {other:?}"),
-    }
-    let fence_clear = MavMessage::MISSION_CLEAR_ALL(MISSION_CLEAR_ALL_DATA {
-        target_system: 1,
-        target_component: 1,
-        mission_type: MavMissionType::MAV_MISSION_TYPE_FENCE,
-    });
-    let reply = sim.send(0, fence_clear);
-    assert!(matches!(&reply[..], [(0, MavMessage::MISSION_ACK(a))]
-        if a.mavtype == MavMissionResult::MAV_MISSION_ACCEPTED && a.mission_type == MavMissionType::MAV_MISSION_TYPE_FENCE));
-    assert_eq!(sim.vehicle.mission().len(), 5, "a fence clear keeps the flight plan");
-    let p = Partner { link: 0, system: 255, component: 190 };
-    let fence = MavMissionType::MAV_MISSION_TYPE_FENCE;
-    let rally = MavMissionType::MAV_MISSION_TYPE_RALLY;
-    let mut out = Vec::new();
-    sim.proto.mission_request_list(&sim.vehicle, p, fence, 0, &mut out);
-    assert_eq!(count_of(&out), Some(0));
-    out.clear();
-    sim.proto.mission_request_list(&sim.vehicle, p, rally, 0, &mut out);
-    assert_eq!(count_of(&out), Some(0));
-    assert!(!sim.proto.mission_transfer_in_progress());
-    out.clear();
-    sim.proto.mission_request(&sim.vehicle, p, Request { seq: 0, plan: fence, int: true }, 0, &mut out);
-    assert_eq!(acks(&out), [MavMissionResult::MAV_MISSION_INVALID_SEQUENCE]);
-    out.clear();
-    sim.proto.mission_count(&mut sim.vehicle, p, 0, fence, 0, &mut out);
-    assert_eq!(acks(&out), [MavMissionResult::MAV_MISSION_ACCEPTED]);
-    out.clear();
-    sim.proto.mission_count(&mut sim.vehicle, p, 4, rally, 0, &mut out);
-    assert_eq!(acks(&out), [MavMissionResult::MAV_MISSION_UNSUPPORTED]);
-    assert!(!sim.proto.mission_transfer_in_progress());
-    out.clear();
-    sim.proto.mission_clear_all(&mut sim.vehicle, p, fence, &mut out);
-    assert_eq!(acks(&out), [MavMissionResult::MAV_MISSION_ACCEPTED]);
-    assert_eq!(sim.vehicle.mission().len(), 5, "a fence plan is not the flight plan");
-    out.clear();
-    sim.proto.mission_clear_all(&mut sim.vehicle, p, MavMissionType::MAV_MISSION_TYPE_ALL, &mut out);
-    assert_eq!(acks(&out), [MavMissionResult::MAV_MISSION_ACCEPTED]);
-    assert!(sim.vehicle.mission().is_empty());
 }
 
 fn mission_currents(out: &[(LinkId, MavMessage)], link: LinkId) -> Vec<u16> {

@@ -223,9 +223,9 @@ def test_upload_download_round_trip_and_a_bad_item_keeps_the_previous_mission(si
     assert result == mavlink.MAV_MISSION_ACCEPTED, mavlink.enums["MAV_MISSION_RESULT"][result].name
     assert requested == list(range(len(good))), "each item requested once, in order"
 
-    # PX4 answers MISSION_REQUEST_INT in the _INT frames: GLOBAL_RELATIVE_ALT (3) comes back as 6
+    # Every item comes back in the frame it was uploaded in: GLOBAL_RELATIVE_ALT (3) stays 3
     first_download = download(m, sitl)
-    assert_same_items(first_download, good, frames={3: 6, 0: 5})
+    assert_same_items(first_download, good)
 
     bad = list(good)
     bad[2] = item_int(2, 6, 16, (0.5, 1.5, 0, 90.0), e7(123.0), e7(a[1]), 4.0, m=m)
@@ -233,7 +233,7 @@ def test_upload_download_round_trip_and_a_bad_item_keeps_the_previous_mission(si
     assert result == mavlink.MAV_MISSION_INVALID_PARAM5_X, mavlink.enums["MAV_MISSION_RESULT"][result].name
     assert requested == [0, 1, 2], "the upload ends at the first bad item"
 
-    assert_same_items(download(m, sitl), good, frames={3: 6, 0: 5})
+    assert_same_items(download(m, sitl), good)
     sitl.check_alive()
 
 

@@ -90,10 +90,16 @@ pub(in crate::protocol) fn raw_item(message_id: u32, payload: &[u8]) -> Option<(
         z: f32_at(24),
         autocontinue: b[36] != 0,
     };
-    Some((b[32], b[33], Arrived { seq, int, item: Ok(item) }))
+    let plan = match b[37] {
+        1 => MavMissionType::MAV_MISSION_TYPE_FENCE,
+        2 => MavMissionType::MAV_MISSION_TYPE_RALLY,
+        255 => MavMissionType::MAV_MISSION_TYPE_ALL,
+        _ => MavMissionType::MAV_MISSION_TYPE_MISSION,
+    };
+    Some((b[32], b[33], Arrived { seq, plan, int, item: Ok(item) }))
 }
 
-/// The MAV_CMD of a stored command (stored missions hold only the commands flown here).
+/// The MAV_CMD of a stored command (stored plans hold only the commands flown or kept here).
 fn mav_cmd(id: u16) -> Option<MavCmd> {
     Some(match id {
         cmd::NAV_WAYPOINT => MavCmd::MAV_CMD_NAV_WAYPOINT,
@@ -102,20 +108,27 @@ fn mav_cmd(id: u16) -> Option<MavCmd> {
         cmd::NAV_LAND => MavCmd::MAV_CMD_NAV_LAND,
         cmd::NAV_TAKEOFF => MavCmd::MAV_CMD_NAV_TAKEOFF,
         cmd::DO_CHANGE_SPEED => MavCmd::MAV_CMD_DO_CHANGE_SPEED,
+        cmd::NAV_FENCE_RETURN_POINT => MavCmd::MAV_CMD_NAV_FENCE_RETURN_POINT,
+        cmd::NAV_FENCE_POLYGON_VERTEX_INCLUSION => MavCmd::MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
+        cmd::NAV_FENCE_POLYGON_VERTEX_EXCLUSION => MavCmd::MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION,
+        cmd::NAV_FENCE_CIRCLE_INCLUSION => MavCmd::MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION,
+        cmd::NAV_FENCE_CIRCLE_EXCLUSION => MavCmd::MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION,
+        cmd::NAV_RALLY_POINT => MavCmd::MAV_CMD_NAV_RALLY_POINT,
         _ => return None,
     })
 }
 
-/// The frame a stored item goes out in: the `_INT` variants in MISSION_ITEM_INT, the plain ones in MISSION_ITEM.
+/// The frame a stored item goes out in: in MISSION_ITEM_INT the frame it was uploaded in; in MISSION_ITEM, which
+/// carries degrees as floats, the plain twin of an `_INT` frame.
 fn mav_frame(stored: u8, int: bool) -> Option<MavFrame> {
     Some(match (stored, int) {
         (frame::MISSION, _) => MavFrame::MAV_FRAME_MISSION,
-        (frame::GLOBAL | frame::GLOBAL_INT, true) => MavFrame::MAV_FRAME_GLOBAL_INT,
-        (frame::GLOBAL | frame::GLOBAL_INT, false) => MavFrame::MAV_FRAME_GLOBAL,
-        (frame::GLOBAL_RELATIVE_ALT | frame::GLOBAL_RELATIVE_ALT_INT, true) => {
-            MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+        (frame::GLOBAL, _) | (frame::GLOBAL_INT, false) => MavFrame::MAV_FRAME_GLOBAL,
+        (frame::GLOBAL_INT, true) => MavFrame::MAV_FRAME_GLOBAL_INT,
+        (frame::GLOBAL_RELATIVE_ALT, _) | (frame::GLOBAL_RELATIVE_ALT_INT, false) => {
+            MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT
         }
-        (frame::GLOBAL_RELATIVE_ALT | frame::GLOBAL_RELATIVE_ALT_INT, false) => MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
+        (frame::GLOBAL_RELATIVE_ALT_INT, true) => MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
         _ => return None,
     })
 }
@@ -229,9 +242,21 @@ mod tests {
             assert_eq!(mav_cmd(id).map(|c| c as u16), Some(id));
             assert!(NavCommand::from_id(id).is_some());
         }
+        for id in [5000, 5001, 5002, 5003, 5004, 5100] {
+            assert_eq!(mav_cmd(id).map(|c| c as u16), Some(id));
+        }
         assert_eq!(mav_cmd(17), None);
-        assert_eq!(mav_frame(frame::GLOBAL_RELATIVE_ALT, true), Some(MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT));
-        assert_eq!(mav_frame(frame::GLOBAL_INT, false), Some(MavFrame::MAV_FRAME_GLOBAL));
+        // MISSION_ITEM_INT gives an item back in its own frame; MISSION_ITEM in the plain one.
+        for (stored, int, sent) in [
+            (frame::GLOBAL, true, MavFrame::MAV_FRAME_GLOBAL),
+            (frame::GLOBAL_INT, true, MavFrame::MAV_FRAME_GLOBAL_INT),
+            (frame::GLOBAL_RELATIVE_ALT, true, MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT),
+            (frame::GLOBAL_RELATIVE_ALT_INT, true, MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT),
+            (frame::GLOBAL_INT, false, MavFrame::MAV_FRAME_GLOBAL),
+            (frame::GLOBAL_RELATIVE_ALT_INT, false, MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT),
+        ] {
+            assert_eq!(mav_frame(stored, int), Some(sent), "{stored} int {int}");
+        }
         assert_eq!(mav_frame(frame::MISSION, true), Some(MavFrame::MAV_FRAME_MISSION));
         assert_eq!(mav_frame(1, true), None);
     }

@@ -41,29 +41,41 @@
 //!   MISSION_ITEM carries degrees as floats and so only the non-INT global frames: an `_INT` frame in it is
 //!   UNSUPPORTED_FRAME (PX4). In MISSION_ITEM_INT the plain GLOBAL and GLOBAL_RELATIVE_ALT frames carry degE7 too
 //!   (PX4).
-//! - Downloads answer MISSION_REQUEST_INT with MISSION_ITEM_INT in the `_INT` frames and MISSION_REQUEST with
-//!   MISSION_ITEM in the plain ones (PX4). A request for an existing item is answered even outside a download (it
-//!   changes nothing); one past the end gets MAV_MISSION_INVALID_SEQUENCE.
+//! - Downloads answer MISSION_REQUEST_INT with MISSION_ITEM_INT in the frame each item was uploaded in (PX4 turns
+//!   GLOBAL_RELATIVE_ALT into GLOBAL_RELATIVE_ALT_INT here; a ground station comparing its upload with the download
+//!   then sees a different item), and MISSION_REQUEST with MISSION_ITEM in the plain frames (an `_INT` frame goes
+//!   out as its plain twin: MISSION_ITEM carries no degE7). A request for an existing item is answered even outside
+//!   a download (it changes nothing); one past the end gets MAV_MISSION_INVALID_SEQUENCE.
 //! - MISSION_ITEM_INT.current in an upload is not used: a new mission starts at its first item.
 //! - If the partner's final MISSION_ACK of a download is lost, the download ends quietly at the first timeout once
 //!   the last item has gone out; a last item sent again after an accepted upload is answered ACCEPTED again (PX4).
-//! - Geofence and rally points are not flown here: their downloads count 0 items, an upload of 0 is ACCEPTED and an
-//!   upload with items is MAV_MISSION_UNSUPPORTED. MISSION_CLEAR_ALL of MAV_MISSION_TYPE_ALL clears the mission.
 //!
 //! # The plan type
 //!
 //! `mission_type` is a MAVLink 2 extension field: [`plan_type`] reads it (a MAVLink 1 peer's messages carry none and
-//! read as MAV_MISSION_TYPE_MISSION), the handlers take it as an argument, and every reply to a message about a
-//! geofence or rally plan carries that plan's type ([`set_plan_type`]).
+//! read as MAV_MISSION_TYPE_MISSION), the handlers take it as an argument, and every reply carries the plan's type.
+//! The mission, the geofence ([`crate::mission::Fence`], <https://mavlink.io/en/services/geofence.html>) and the
+//! rally points ([`crate::mission::Rally`], <https://mavlink.io/en/services/rally.html>) are three plans stored
+//! apart, each uploaded, downloaded and cleared on its own as PX4's mavlink_mission.cpp does: a transfer carries its
+//! plan type, and one transfer runs at a time, whatever its type (PX4 keeps one state too).
+//!
+//! - An upload of one plan replaces only that plan, once whole and valid; a fence item is checked with the items
+//!   before it (a polygon's vertex count), and the whole fence must contain home, and the vehicle while it flies
+//!   (MAV_MISSION_INVALID otherwise, with PX4's "Geofence invalid, doesn't contain Home position").
+//! - An item whose `mission_type` is not the upload's is answered MAV_MISSION_ERROR and the upload goes on (PX4).
+//! - MISSION_COUNT 0 clears that plan; MISSION_CLEAR_ALL clears its plan, and with MAV_MISSION_TYPE_ALL all three
+//!   (PX4). MISSION_COUNT of type ALL with items is MAV_MISSION_INVALID; a download of type ALL counts 0.
+//! - Fence and rally plans hold at most [`MAX_ITEMS`] items each, as missions do.
 
 use mavlink::MavHeader;
 use mavlink::dialects::common::*;
 
 use super::{LinkId, Protocol, reject_text, statustext};
 use crate::autopilot::Vehicle;
-use crate::mission::{MAX_ITEMS, Mission, MissionError, MissionItem};
+use crate::mission::{MAX_ITEMS, MissionError, MissionItem};
 
 mod items;
+mod upload;
 
 pub(in crate::protocol) use items::raw_item;
 pub use items::{item_from_float, item_from_int, item_to_float, item_to_int, result_of};
@@ -107,9 +119,9 @@ impl Partner {
 #[derive(Debug, Clone, Default)]
 pub(super) struct MissionState {
     transfer: Option<Transfer>,
-    /// The last accepted upload: its partner and last sequence number. That item arriving again means the partner
-    /// did not hear the ACK.
-    accepted: Option<(Partner, u16)>,
+    /// The last accepted upload: its partner, last sequence number and plan. That item arriving again means the
+    /// partner did not hear the ACK.
+    accepted: Option<(Partner, u16, MavMissionType)>,
 }
 
 #[derive(Debug, Clone)]
@@ -126,18 +138,19 @@ impl Transfer {
         }
     }
 
-    fn what(&self) -> &'static str {
+    fn what(&self) -> String {
         match self {
-            Transfer::Upload(_) => "upload",
-            Transfer::Download(_) => "download",
+            Transfer::Upload(u) => format!("{} upload", plan_name(u.plan)),
+            Transfer::Download(d) => format!("{} download", plan_name(d.plan)),
         }
     }
 }
 
-/// A mission arriving: the items so far, kept aside from the stored mission.
+/// A plan arriving: the items so far, kept aside from the stored plan of its type.
 #[derive(Debug, Clone)]
 struct Upload {
     partner: Partner,
+    plan: MavMissionType,
     count: u16,
     items: Vec<MissionItem>,
     /// Ask with MISSION_REQUEST_INT (else the legacy MISSION_REQUEST).
@@ -148,10 +161,11 @@ struct Upload {
     retries: u32,
 }
 
-/// The stored mission going out.
+/// A stored plan going out.
 #[derive(Debug, Clone)]
 struct Download {
     partner: Partner,
+    plan: MavMissionType,
     count: u16,
     /// The last message sent to the partner (MISSION_COUNT or an item), sent again on a timeout.
     last: Box<MavMessage>,
@@ -193,45 +207,74 @@ pub fn set_plan_type(msg: &mut MavMessage, plan: MavMissionType) {
     }
 }
 
-/// MISSION_ACK to `to`.
-fn ack(to: Partner, result: MavMissionResult) -> MavMessage {
+/// The plan's name, for STATUSTEXTs.
+fn plan_name(plan: MavMissionType) -> &'static str {
+    match plan {
+        MavMissionType::MAV_MISSION_TYPE_MISSION => "mission",
+        MavMissionType::MAV_MISSION_TYPE_FENCE => "geofence",
+        MavMissionType::MAV_MISSION_TYPE_RALLY => "rally point",
+        MavMissionType::MAV_MISSION_TYPE_ALL => "plan",
+    }
+}
+
+/// The stored items of `plan`; none for MAV_MISSION_TYPE_ALL.
+fn stored(vehicle: &Vehicle, plan: MavMissionType) -> &[MissionItem] {
+    match plan {
+        MavMissionType::MAV_MISSION_TYPE_MISSION => &vehicle.mission().items,
+        MavMissionType::MAV_MISSION_TYPE_FENCE => vehicle.fence().items(),
+        MavMissionType::MAV_MISSION_TYPE_RALLY => vehicle.rally().items(),
+        MavMissionType::MAV_MISSION_TYPE_ALL => &[],
+    }
+}
+
+/// Removes the stored plan(s) of `plan` (ALL: the mission, the geofence and the rally points).
+fn clear(vehicle: &mut Vehicle, plan: MavMissionType) {
+    let all = plan == MavMissionType::MAV_MISSION_TYPE_ALL;
+    if all || plan == MavMissionType::MAV_MISSION_TYPE_MISSION {
+        vehicle.clear_mission();
+    }
+    if all || plan == MavMissionType::MAV_MISSION_TYPE_FENCE {
+        vehicle.clear_fence();
+    }
+    if all || plan == MavMissionType::MAV_MISSION_TYPE_RALLY {
+        vehicle.set_rally(crate::mission::Rally::default());
+    }
+}
+
+/// MISSION_ACK to `to` about `plan`.
+fn ack(to: Partner, result: MavMissionResult, plan: MavMissionType) -> MavMessage {
     MavMessage::MISSION_ACK(MISSION_ACK_DATA {
         target_system: to.target_system(),
         target_component: to.component,
         mavtype: result,
-        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+        mission_type: plan,
         opaque_id: 0,
     })
 }
 
-/// MISSION_COUNT to `to`.
-fn count_message(to: Partner, count: u16) -> MavMessage {
+/// MISSION_COUNT to `to` about `plan`.
+fn count_message(to: Partner, count: u16, plan: MavMissionType) -> MavMessage {
     MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
         count,
         target_system: to.target_system(),
         target_component: to.component,
-        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+        mission_type: plan,
         opaque_id: 0,
     })
 }
 
-/// The request for item `seq`: MISSION_REQUEST_INT, or MISSION_REQUEST for a partner that speaks floats.
-fn request(to: Partner, seq: u16, int_mode: bool) -> MavMessage {
+/// The request for item `seq` of `plan`: MISSION_REQUEST_INT, or MISSION_REQUEST for a partner that speaks floats.
+fn request(to: Partner, seq: u16, int_mode: bool, plan: MavMissionType) -> MavMessage {
     let (target_system, target_component) = (to.target_system(), to.component);
     if int_mode {
         MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
             seq,
             target_system,
             target_component,
-            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+            mission_type: plan,
         })
     } else {
-        MavMessage::MISSION_REQUEST(MISSION_REQUEST_DATA {
-            seq,
-            target_system,
-            target_component,
-            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
-        })
+        MavMessage::MISSION_REQUEST(MISSION_REQUEST_DATA { seq, target_system, target_component, mission_type: plan })
     }
 }
 
@@ -245,10 +288,12 @@ pub(super) struct Request {
     pub int: bool,
 }
 
-/// An item as it arrived: its sequence number, the message kind, and the item (or why it cannot be one).
+/// An item as it arrived: its sequence number, plan, the message kind, and the item (or why it cannot be one).
 #[derive(Debug, Clone)]
 pub(super) struct Arrived {
     pub seq: u16,
+    /// The plan it says it belongs to.
+    pub plan: MavMissionType,
     /// MISSION_ITEM_INT (else the legacy MISSION_ITEM).
     pub int: bool,
     pub item: Result<MissionItem, MissionError>,
@@ -256,166 +301,22 @@ pub(super) struct Arrived {
 
 impl Arrived {
     pub fn from_int(d: &MISSION_ITEM_INT_DATA) -> Arrived {
-        Arrived { seq: d.seq, int: true, item: Ok(item_from_int(d)) }
+        Arrived { seq: d.seq, plan: d.mission_type, int: true, item: Ok(item_from_int(d)) }
     }
 
     pub fn from_float(d: &MISSION_ITEM_DATA) -> Arrived {
-        Arrived { seq: d.seq, int: false, item: item_from_float(d) }
+        Arrived { seq: d.seq, plan: d.mission_type, int: false, item: item_from_float(d) }
     }
 }
 
 impl Protocol {
     /// What the transfer in progress is, when it belongs to someone other than `p`.
-    fn mission_busy(&self, p: Partner) -> Option<&'static str> {
+    fn mission_busy(&self, p: Partner) -> Option<String> {
         let t = self.mission.transfer.as_ref()?;
         (t.partner() != p).then(|| t.what())
     }
 
-    /// Ends the upload in progress (if any) with `result` and a STATUSTEXT saying `why`; the stored mission stays.
-    fn refuse_upload(&mut self, p: Partner, result: MavMissionResult, why: &str, out: &mut Vec<(LinkId, MavMessage)>) {
-        if matches!(&self.mission.transfer, Some(Transfer::Upload(u)) if u.partner == p) {
-            self.mission.transfer = None;
-        }
-        self.counters.mission_refused += 1;
-        out.push((p.link, ack(p, result)));
-        statustext(p.link, MavSeverity::MAV_SEVERITY_WARNING, why, out);
-    }
-
-    /// MISSION_COUNT: starts an upload of `count` items (0 clears the plan).
-    pub(super) fn mission_count(
-        &mut self,
-        vehicle: &mut Vehicle,
-        p: Partner,
-        count: u16,
-        plan: MavMissionType,
-        now_us: u64,
-        out: &mut Vec<(LinkId, MavMessage)>,
-    ) {
-        if let Some(what) = self.mission_busy(p) {
-            let why = format!("mission upload denied: a mission {what} is in progress");
-            self.refuse_upload(p, MavMissionResult::MAV_MISSION_DENIED, &why, out);
-            return;
-        }
-        // The partner starting over ends whatever it had in progress; the stored mission is untouched.
-        if matches!(self.mission.transfer.take(), Some(Transfer::Upload(_))) {
-            self.counters.mission_abandoned += 1;
-        }
-        self.mission.accepted = None;
-        match plan {
-            MavMissionType::MAV_MISSION_TYPE_MISSION => {}
-            MavMissionType::MAV_MISSION_TYPE_FENCE | MavMissionType::MAV_MISSION_TYPE_RALLY if count == 0 => {
-                out.push((p.link, ack(p, MavMissionResult::MAV_MISSION_ACCEPTED)));
-                return;
-            }
-            MavMissionType::MAV_MISSION_TYPE_FENCE | MavMissionType::MAV_MISSION_TYPE_RALLY => {
-                let why = "geofence and rally points are not supported";
-                self.refuse_upload(p, MavMissionResult::MAV_MISSION_UNSUPPORTED, why, out);
-                return;
-            }
-            MavMissionType::MAV_MISSION_TYPE_ALL if count == 0 => {
-                vehicle.clear_mission();
-                out.push((p.link, ack(p, MavMissionResult::MAV_MISSION_ACCEPTED)));
-                return;
-            }
-            MavMissionType::MAV_MISSION_TYPE_ALL => {
-                let why = "mission upload refused: MISSION_COUNT of type ALL";
-                self.refuse_upload(p, MavMissionResult::MAV_MISSION_INVALID, why, out);
-                return;
-            }
-        }
-        if usize::from(count) > MAX_ITEMS {
-            let why = format!("mission upload refused: {count} items, at most {MAX_ITEMS}");
-            self.refuse_upload(p, MavMissionResult::MAV_MISSION_NO_SPACE, &why, out);
-            return;
-        }
-        if count == 0 {
-            vehicle.clear_mission();
-            out.push((p.link, ack(p, MavMissionResult::MAV_MISSION_ACCEPTED)));
-            return;
-        }
-        self.mission.transfer = Some(Transfer::Upload(Upload {
-            partner: p,
-            count,
-            items: Vec::with_capacity(usize::from(count)),
-            int_mode: true,
-            sent_at_us: now_us,
-            retries: 0,
-        }));
-        out.push((p.link, request(p, 0, true)));
-    }
-
-    /// MISSION_ITEM_INT or MISSION_ITEM.
-    pub(super) fn mission_item(
-        &mut self,
-        vehicle: &mut Vehicle,
-        p: Partner,
-        arrived: Arrived,
-        now_us: u64,
-        out: &mut Vec<(LinkId, MavMessage)>,
-    ) {
-        let mut up = match self.mission.transfer.take() {
-            Some(Transfer::Upload(up)) if up.partner == p => up,
-            Some(t @ Transfer::Upload(_)) => {
-                // Someone else's item in the middle of an upload: not ours to answer.
-                self.mission.transfer = Some(t);
-                self.counters.unhandled += 1;
-                return;
-            }
-            other => {
-                self.mission.transfer = other;
-                if self.mission.accepted == Some((p, arrived.seq)) {
-                    // The partner did not hear that its upload was accepted.
-                    out.push((p.link, ack(p, MavMissionResult::MAV_MISSION_ACCEPTED)));
-                } else {
-                    self.counters.mission_refused += 1;
-                    out.push((p.link, ack(p, MavMissionResult::MAV_MISSION_ERROR)));
-                    let why = format!("mission item {} ignored: no upload in progress", arrived.seq);
-                    statustext(p.link, MavSeverity::MAV_SEVERITY_WARNING, &why, out);
-                }
-                return;
-            }
-        };
-        // Ask in the kind of message the partner answers in (PX4).
-        up.int_mode = arrived.int;
-        let expected = up.items.len() as u16;
-        if arrived.seq != expected {
-            if expected > 0 && arrived.seq == expected - 1 {
-                // A repeat of the previous item: our request for the next one was lost.
-                up.sent_at_us = now_us;
-                out.push((p.link, request(p, expected, up.int_mode)));
-                self.mission.transfer = Some(Transfer::Upload(up));
-            } else {
-                let why = format!("mission upload refused: item {} arrived, {expected} expected", arrived.seq);
-                self.refuse_upload(p, MavMissionResult::MAV_MISSION_INVALID_SEQUENCE, &why, out);
-            }
-            return;
-        }
-        let checked = arrived.item.and_then(|item| item.validate(usize::from(arrived.seq)).map(|_| item));
-        let item = match checked {
-            Ok(item) => item,
-            Err(e) => {
-                self.refuse_upload(p, result_of(&e), &format!("mission refused: {e}"), out);
-                return;
-            }
-        };
-        up.items.push(item);
-        if up.items.len() < usize::from(up.count) {
-            up.sent_at_us = now_us;
-            up.retries = 0;
-            out.push((p.link, request(p, up.items.len() as u16, up.int_mode)));
-            self.mission.transfer = Some(Transfer::Upload(up));
-            return;
-        }
-        match vehicle.set_mission(Mission { items: up.items }) {
-            Ok(()) => {
-                self.mission.accepted = Some((p, up.count - 1));
-                out.push((p.link, ack(p, MavMissionResult::MAV_MISSION_ACCEPTED)));
-            }
-            Err(e) => self.refuse_upload(p, result_of(&e), &format!("mission refused: {e}"), out),
-        }
-    }
-
-    /// MISSION_REQUEST_LIST: starts a download.
+    /// MISSION_REQUEST_LIST: starts a download of `plan`.
     pub(super) fn mission_request_list(
         &mut self,
         vehicle: &Vehicle,
@@ -427,24 +328,22 @@ impl Protocol {
         if let Some(what) = self.mission_busy(p) {
             // Silence makes the ground station ask again, and by then the transfer is likely over.
             self.counters.mission_refused += 1;
-            let why = format!("mission download ignored: a mission {what} is in progress");
+            let why = format!("{} download ignored: a {what} is in progress", plan_name(plan));
             statustext(p.link, MavSeverity::MAV_SEVERITY_INFO, &why, out);
             return;
         }
         if matches!(&self.mission.transfer, Some(Transfer::Upload(_))) {
-            // The partner gave up on its upload; the stored mission is untouched.
+            // The partner gave up on its upload; the stored plan is untouched.
             self.counters.mission_abandoned += 1;
         }
         self.mission.transfer = None;
-        let count = match plan {
-            MavMissionType::MAV_MISSION_TYPE_MISSION => vehicle.mission().len() as u16,
-            _ => 0,
-        };
-        let msg = count_message(p, count);
+        let count = stored(vehicle, plan).len() as u16;
+        let msg = count_message(p, count, plan);
         out.push((p.link, msg.clone()));
         if count > 0 {
             self.mission.transfer = Some(Transfer::Download(Download {
                 partner: p,
+                plan,
                 count,
                 last: Box::new(msg),
                 complete: false,
@@ -464,35 +363,32 @@ impl Protocol {
         out: &mut Vec<(LinkId, MavMessage)>,
     ) {
         let Request { seq, plan, int } = req;
-        let mission = vehicle.mission();
-        let stored = match plan {
-            MavMissionType::MAV_MISSION_TYPE_MISSION => mission.items.get(usize::from(seq)),
-            _ => None,
-        };
-        let ours = matches!(&self.mission.transfer, Some(Transfer::Download(d)) if d.partner == p);
-        let Some(item) = stored else {
+        let items = stored(vehicle, plan);
+        let ours = matches!(&self.mission.transfer, Some(Transfer::Download(d)) if d.partner == p && d.plan == plan);
+        let Some(item) = items.get(usize::from(seq)) else {
             if ours {
                 self.mission.transfer = None;
             }
             self.counters.mission_refused += 1;
-            out.push((p.link, ack(p, MavMissionResult::MAV_MISSION_INVALID_SEQUENCE)));
-            let why = format!("mission item {seq} requested: the mission has {} items", mission.len());
+            out.push((p.link, ack(p, MavMissionResult::MAV_MISSION_INVALID_SEQUENCE, plan)));
+            let why = format!("{} item {seq} requested: there are {} items", plan_name(plan), items.len());
             statustext(p.link, MavSeverity::MAV_SEVERITY_WARNING, &why, out);
             return;
         };
-        let current = vehicle.mission_current() == seq;
+        let current = plan == MavMissionType::MAV_MISSION_TYPE_MISSION && vehicle.mission_current() == seq;
         let msg = if int { item_to_int(seq, item, current, p) } else { item_to_float(seq, item, current, p) };
-        let Some(msg) = msg else {
+        let Some(mut msg) = msg else {
             if ours {
                 self.mission.transfer = None;
             }
             self.counters.mission_refused += 1;
-            out.push((p.link, ack(p, MavMissionResult::MAV_MISSION_ERROR)));
+            out.push((p.link, ack(p, MavMissionResult::MAV_MISSION_ERROR, plan)));
             return;
         };
+        set_plan_type(&mut msg, plan);
         out.push((p.link, msg.clone()));
         if let Some(Transfer::Download(d)) = &mut self.mission.transfer
-            && d.partner == p
+            && ours
         {
             d.complete |= seq + 1 == d.count;
             *d.last = msg;
@@ -520,7 +416,7 @@ impl Protocol {
                     // It does not speak this kind of request: ask with the other (PX4).
                     up.int_mode = !up.int_mode;
                     up.sent_at_us = now_us;
-                    out.push((p.link, request(p, up.items.len() as u16, up.int_mode)));
+                    out.push((p.link, request(p, up.items.len() as u16, up.int_mode, up.plan)));
                 }
                 _ => {}
             },
@@ -528,7 +424,7 @@ impl Protocol {
         }
     }
 
-    /// MISSION_CLEAR_ALL.
+    /// MISSION_CLEAR_ALL of `plan` (ALL: the mission, the geofence and the rally points).
     pub(super) fn mission_clear_all(
         &mut self,
         vehicle: &mut Vehicle,
@@ -537,19 +433,17 @@ impl Protocol {
         out: &mut Vec<(LinkId, MavMessage)>,
     ) {
         if let Some(what) = self.mission_busy(p) {
-            let why = format!("mission clear denied: a mission {what} is in progress");
-            self.refuse_upload(p, MavMissionResult::MAV_MISSION_DENIED, &why, out);
+            let why = format!("{} clear denied: a {what} is in progress", plan_name(plan));
+            self.refuse_upload(p, MavMissionResult::MAV_MISSION_DENIED, plan, &why, out);
             return;
         }
         if matches!(&self.mission.transfer, Some(Transfer::Upload(_))) {
             self.counters.mission_abandoned += 1;
         }
         self.mission.transfer = None;
-        if matches!(plan, MavMissionType::MAV_MISSION_TYPE_MISSION | MavMissionType::MAV_MISSION_TYPE_ALL) {
-            vehicle.clear_mission();
-            self.mission.accepted = None;
-        }
-        out.push((p.link, ack(p, MavMissionResult::MAV_MISSION_ACCEPTED)));
+        clear(vehicle, plan);
+        self.mission.accepted = None;
+        out.push((p.link, ack(p, MavMissionResult::MAV_MISSION_ACCEPTED, plan)));
     }
 
     /// MISSION_SET_CURRENT: the new current item goes out as MISSION_CURRENT with the vehicle's event; a sequence
@@ -566,7 +460,7 @@ impl Protocol {
     /// (`now_us`), and abandons the transfer after [`MAX_RETRIES`].
     pub(super) fn mission_timeouts(&mut self, now_us: u64, out: &mut Vec<(LinkId, MavMessage)>) {
         let Some(t) = &mut self.mission.transfer else { return };
-        let (p, give_up) = match t {
+        let (p, plan, give_up) = match t {
             Transfer::Upload(up) => {
                 if now_us.saturating_sub(up.sent_at_us) < ITEM_TIMEOUT_US {
                     return;
@@ -574,10 +468,11 @@ impl Protocol {
                 if up.retries < MAX_RETRIES {
                     up.retries += 1;
                     up.sent_at_us = now_us;
-                    out.push((up.partner.link, request(up.partner, up.items.len() as u16, up.int_mode)));
+                    out.push((up.partner.link, request(up.partner, up.items.len() as u16, up.int_mode, up.plan)));
                     return;
                 }
-                (up.partner, format!("mission upload abandoned: no answer for item {}", up.items.len()))
+                let why = format!("{} upload abandoned: no answer for item {}", plan_name(up.plan), up.items.len());
+                (up.partner, up.plan, why)
             }
             Transfer::Download(d) => {
                 if now_us.saturating_sub(d.sent_at_us) < REPLY_TIMEOUT_US {
@@ -594,16 +489,17 @@ impl Protocol {
                     out.push((d.partner.link, (*d.last).clone()));
                     return;
                 }
-                (d.partner, "mission download abandoned: no request from the ground station".to_string())
+                let why = format!("{} download abandoned: no request from the ground station", plan_name(d.plan));
+                (d.partner, d.plan, why)
             }
         };
         self.mission.transfer = None;
         self.counters.mission_abandoned += 1;
-        out.push((p.link, ack(p, MavMissionResult::MAV_MISSION_OPERATION_CANCELLED)));
+        out.push((p.link, ack(p, MavMissionResult::MAV_MISSION_OPERATION_CANCELLED, plan)));
         statustext(p.link, MavSeverity::MAV_SEVERITY_WARNING, &give_up, out);
     }
 
-    /// True while a mission upload or download is in progress.
+    /// True while a mission, geofence or rally upload or download is in progress.
     pub fn mission_transfer_in_progress(&self) -> bool {
         self.mission.transfer.is_some()
     }
