@@ -34,7 +34,7 @@ use tokio::sync::{mpsc, oneshot};
 
 use crate::autopilot::{Vehicle, VehicleConfig};
 use crate::link::{self, BoundLink, Inbound, LinkStats, Received, Tlog};
-use crate::mission::Mission;
+use crate::mission::{Fence, Mission, Rally};
 use crate::protocol::{self, GeoHome, LinkId, Protocol};
 use crate::report::csv::CsvLogger;
 use crate::report::metrics::MetricsAccumulator;
@@ -96,6 +96,9 @@ pub struct DaemonConfig {
     pub log_dir: Option<PathBuf>,
     /// A mission to load before the first tick (`--mission`).
     pub mission: Option<Mission>,
+    /// A geofence and rally points to load before the first tick (a `--mission` plan's `geoFence`, `rallyPoints`).
+    pub fence: Fence,
+    pub rally: Rally,
     /// Arm and start the loaded mission at once (`--auto-start`).
     pub auto_start: bool,
     /// Stop once the vehicle has flown and is disarmed on the ground again (`--exit-on-land`), writing the
@@ -344,6 +347,10 @@ fn sim_loop(
             Err(e) => tracing::error!("mission refused: {e}"),
         }
     }
+    if let Err(e) = vehicle.set_fence(config.fence.clone()) {
+        tracing::error!("geofence refused: {e}");
+    }
+    vehicle.set_rally(config.rally.clone());
     if config.auto_start {
         let started = vehicle.start_mission(None).and_then(|()| vehicle.arm(false));
         match started {

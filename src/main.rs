@@ -162,6 +162,8 @@ fn main() -> ExitCode {
                 speed,
                 home,
                 log_dir,
+                fence: mission.as_ref().map(|m| m.fence.clone()).unwrap_or_default(),
+                rally: mission.as_ref().map(|m| m.rally.clone()).unwrap_or_default(),
                 mission: mission.map(|m| m.mission),
                 auto_start,
                 exit_on_land,

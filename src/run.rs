@@ -266,7 +266,7 @@ pub struct MissionFlightResult {
 }
 
 /// A vehicle ready to fly `file`: the local origin at the file's planned home (else PX4 SITL's default), the
-/// mission loaded. Shared by `fly` and by `sitl --mission`.
+/// mission, the geofence and the rally points loaded. Shared by `fly` and by `sitl --mission`.
 pub fn vehicle_for_mission(
     file: &MissionFile,
     airframe: &AirframeFile,
@@ -277,6 +277,9 @@ pub fn vehicle_for_mission(
         Vehicle::new(VehicleConfig { airframe: airframe.clone(), controller: kind, rates: MISSION_RATES });
     vehicle.set_geo_origin(file.home.unwrap_or(default_home));
     vehicle.set_mission(file.mission.clone())?;
+    vehicle.set_fence(file.fence.clone())?;
+    vehicle.check_mission_in_fence()?;
+    vehicle.set_rally(file.rally.clone());
     Ok(vehicle)
 }
 
@@ -291,9 +294,9 @@ pub fn fly_mission(
     dir: &Path,
     opts: &FlyOptions,
 ) -> Result<MissionFlightResult, RunError> {
-    fs::create_dir_all(dir).map_err(io(dir))?;
     let mut vehicle = vehicle_for_mission(file, airframe, kind, GeoHome::default())
         .map_err(|e| RunError::Mission { name: name.to_string(), source: e })?;
+    fs::create_dir_all(dir).map_err(io(dir))?;
     vehicle.start_mission(None).map_err(|e| RunError::Refused(e.to_string()))?;
     vehicle.arm(false).map_err(|e| RunError::Refused(e.to_string()))?;
     let mut mission_acc = MissionAccumulator::for_vehicle(&vehicle);

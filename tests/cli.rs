@@ -368,3 +368,43 @@ fn diverged_flight_exits_3_and_keeps_its_record() {
     assert_eq!(m["steps"].as_u64(), Some(rows as u64));
     assert_eq!(partial_files(&out), Vec::<PathBuf>::new());
 }
+
+#[test]
+fn a_fenced_plan_flies_inside_its_fence_and_returns_to_the_closest_rally_point() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("fenced");
+    let o = run(&["fly", arg(&repo_file("mission/fenced.plan")), "--out", arg(&out), "--no-figures"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let csv = fs::read_to_string(out.join("flight.csv")).unwrap();
+    let last: Vec<f64> = csv.lines().last().unwrap().split(',').take(4).map(|v| v.parse().unwrap()).collect();
+    // The rally point is 40 m north and 10.4 m east of home: closer to the last waypoint than home is.
+    assert!((last[1] - 40.0).abs() < 0.5 && (last[2] + 10.4).abs() < 0.5 && last[3] < 0.05, "landed at {last:?}");
+}
+
+#[test]
+fn a_plan_whose_fence_is_malformed_or_left_by_its_mission_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = fs::read_to_string(repo_file("mission/fenced.plan")).unwrap();
+    let bad = write(dir.path(), "bad-fence.plan", &text.replace("\"radius\": 8", "\"radius\": 0"));
+    assert_rejected(&bad, &bad, &["geoFence.circles[0].circle.radius", "a radius > 0 m"]);
+    // The second waypoint moved 100 m north, outside the inclusion polygon; an exclusion circle around home. The
+    // vehicle refuses these as it refuses a mission item out of range: the message names the mission by its stem.
+    let outside = text.replace("47.398012,\n                    8.545324", "47.398912,\n                    8.545324");
+    let home =
+        text.replace("47.397542,\n                        8.546094", "47.397742,\n                        8.545594");
+    for (name, bad, needle) in [
+        (
+            "outside",
+            outside,
+            "outside: item 2: param5 (latitude): a position inside the geofence; this one is outside the inclusion polygon from item 0",
+        ),
+        ("home", home, "home: item 4: param5 (latitude): Geofence invalid, doesn't contain Home position"),
+    ] {
+        let path = write(dir.path(), &format!("{name}.plan"), &bad);
+        let out = dir.path().join(format!("{name}-out"));
+        let o = run(&["fly", arg(&path), "--out", arg(&out), "--no-figures"]);
+        assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+        assert!(stderr(&o).contains(needle), "{}", stderr(&o));
+        assert!(!out.exists(), "a refused plan created {}", out.display());
+    }
+}

@@ -7,13 +7,16 @@ use std::path::{Path, PathBuf};
 use nalgebra::Vector3;
 use proptest::prelude::*;
 use serde_json::Value;
-use supertwist::config::load_scenario;
+use supertwist::config::{load_airframe, load_scenario};
+use supertwist::control::ControllerKind;
+use supertwist::mission::fence::Shape;
 use supertwist::mission::{
-    Format, Mission, MissionFile, MissionFileError, MissionItem, NavCommand, PlannedHome, cmd, frame, load, parse,
-    save, to_string,
+    Format, Mission, MissionFile, MissionFileError, MissionItem, NavCommand, PlannedHome, Rally, cmd, frame, load,
+    parse, save, to_string,
 };
 use supertwist::protocol::GeoHome;
 use supertwist::reference::Reference;
+use supertwist::run::vehicle_for_mission;
 
 fn shipped(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("mission").join(name)
@@ -24,7 +27,7 @@ fn load_shipped(name: &str) -> MissionFile {
     load(&path).unwrap_or_else(|e| panic!("{e}"))
 }
 
-const SHIPPED: [&str; 3] = ["survey.plan", "tour.waypoints", "paper.plan"];
+const SHIPPED: [&str; 4] = ["survey.plan", "tour.waypoints", "paper.plan", "fenced.plan"];
 
 /// The local NWU position (m) of a positional item in a relative-altitude frame, around the default home.
 fn local(item: &MissionItem) -> Vector3<f64> {
@@ -55,7 +58,7 @@ fn every_shipped_mission_round_trips_in_both_formats() {
         }
     }
     // The files written here are exactly what the writer writes (the survey is QGroundControl's layout).
-    for name in ["tour.waypoints", "paper.plan"] {
+    for name in ["tour.waypoints", "paper.plan", "fenced.plan"] {
         let text = std::fs::read_to_string(shipped(name)).unwrap();
         let format = Format::from_path(Path::new(name)).unwrap();
         assert_eq!(to_string(&load_shipped(name), format), text, "{name}");
@@ -396,6 +399,7 @@ fn any_file() -> impl Strategy<Value = MissionFile> {
             home: home.map(|(lat_deg, lon_deg, alt_m)| PlannedHome { lat_deg, lon_deg, alt_m }),
             cruise_speed_m_s: cruise,
             hover_speed_m_s: hover,
+            ..MissionFile::default()
         })
 }
 
@@ -427,5 +431,63 @@ proptest! {
             prop_assert!(single(MissionItem { x: b.x, y: b.y, ..*a }).identical(&single(*b)), "{:?} vs {:?}", a, b);
         }
         prop_assert_eq!((once.cruise_speed_m_s, once.hover_speed_m_s), (f.cruise_speed_m_s, f.hover_speed_m_s));
+    }
+}
+
+#[test]
+fn a_plan_with_a_geofence_and_rally_points_round_trips_and_loads_them() {
+    let f = load_shipped("fenced.plan");
+    let zones = f.fence.zones();
+    assert_eq!(zones.len(), 2);
+    assert!(matches!(&zones[0].shape, Shape::Polygon(v) if v.len() == 4) && zones[0].inclusion);
+    assert!(matches!(zones[1].shape, Shape::Circle { radius_m, .. } if radius_m == 8.0) && !zones[1].inclusion);
+    let ret = f.fence.return_point().expect("breachReturn");
+    assert_eq!((ret.command, ret.frame, ret.z), (cmd::NAV_FENCE_RETURN_POINT, frame::GLOBAL_RELATIVE_ALT, 15.0));
+    assert_eq!(f.fence.len(), 6, "4 vertices, a circle and the return point");
+    assert_eq!(f.rally.items(), [Rally::point(47.398102, 8.545734, 10.0)]);
+    // Through a file and back, exactly; a .waypoints file holds neither.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("copy.plan");
+    save(&path, &f).unwrap();
+    assert!(load(&path).unwrap().identical(&f));
+    let path = dir.path().join("copy.waypoints");
+    save(&path, &f).unwrap();
+    let back = load(&path).unwrap();
+    assert!(back.fence.is_empty() && back.rally.is_empty());
+    // The vehicle a mission flight builds holds them.
+    let airframe = load_airframe(Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/sitl/x500.toml"))).unwrap();
+    let v = vehicle_for_mission(&f, &airframe, ControllerKind::StSmc, GeoHome::default()).unwrap();
+    assert_eq!((v.fence(), v.rally()), (&f.fence, &f.rally));
+}
+
+#[test]
+fn malformed_geofences_and_rally_points_are_refused_naming_the_key() {
+    let text = std::fs::read_to_string(shipped("fenced.plan")).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let cases = [
+        // A polygon of two vertices.
+        (
+            text.replacen("                    [\n                        47.398242,\n                        8.546294\n                    ],\n", "", 1)
+                .replacen("                    [\n                        47.398242,\n                        8.544894\n                    ]\n", "", 1)
+                .replace("8.546294\n                    ],\n                ],", "8.546294\n                    ]\n                ],"),
+            "geoFence.polygons[0].polygon: at least 3 [latitude, longitude] vertices; got 2",
+        ),
+        (text.replace("\"radius\": 8", "\"radius\": -8"), "geoFence.circles[0].circle.radius: a radius > 0 m; got -8"),
+        (text.replace("                        47.397242,\n                        8.544894", "                        91.5,\n                        8.544894"),
+            "geoFence.polygons[0].polygon[0][0]: latitude in [-90, 90] deg; got 91.5"),
+        (text.replace("\"inclusion\": true", "\"inclusion\": \"yes\""), "geoFence.polygons[0].inclusion: invalid type"),
+        (text.replacen("\"version\": 2\n    },\n    \"groundStation\"", "\"version\": 3\n    },\n    \"groundStation\"", 1),
+            "geoFence.version: 2; got 3"),
+        (text.replace("        \"circles\": [", "        \"circlez\": ["), "geoFence: missing field `circles`"),
+        (text.replace("                8.545734,\n                10\n", "                8.545734\n"),
+            "rallyPoints.points[0]: [latitude, longitude, altitude]; got 2 values"),
+    ];
+    for (i, (bad, expected)) in cases.iter().enumerate() {
+        assert_ne!(bad, &text, "case {i} changed nothing");
+        let path = write_temp(&dir, &format!("bad{i}.plan"), bad);
+        let e = load(&path).unwrap_err();
+        assert!(matches!(e, MissionFileError::Parse { .. }), "{e}");
+        let msg = e.to_string();
+        assert!(msg.starts_with(&format!("{}: {expected}", path.display())), "case {i}: {msg}");
     }
 }

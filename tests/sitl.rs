@@ -29,6 +29,7 @@ use supertwist::config::load_airframe;
 use supertwist::control::ControllerKind;
 use supertwist::daemon::{self, DaemonConfig, DaemonError, Speed, Summary};
 use supertwist::link::{self, BoundLink, LinkCounters, LinkError, LinkSpec, LinkStats};
+use supertwist::mission::{Fence, Rally};
 use supertwist::protocol::GeoHome;
 use supertwist::sim::Rates;
 
@@ -53,6 +54,8 @@ fn config(speed: Speed, log_dir: Option<PathBuf>) -> DaemonConfig {
         home: GeoHome::default(),
         log_dir,
         mission: None,
+        fence: Fence::default(),
+        rally: Rally::default(),
         auto_start: false,
         exit_on_land: false,
     }

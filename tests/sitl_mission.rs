@@ -29,8 +29,7 @@ fn hop() -> MissionFile {
     MissionFile {
         mission: Mission { items: vec![takeoff, at(6.0, 0.0, 3.0), land] },
         home: None,
-        cruise_speed_m_s: None,
-        hover_speed_m_s: None,
+        ..MissionFile::default()
     }
 }
 

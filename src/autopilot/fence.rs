@@ -170,6 +170,24 @@ impl Vehicle {
         self.rally = rally;
     }
 
+    /// Checks that every positional item of the stored mission lies inside the geofence (and GF_MAX_HOR_DIST,
+    /// GF_MAX_VER_DIST), as AUTO.MISSION requires to start: a plan file whose mission leaves its own fence.
+    ///
+    /// # Errors
+    ///
+    /// The first item outside, [`Problem::Infeasible`].
+    pub fn check_mission_in_fence(&self) -> Result<(), MissionError> {
+        match self.mission_outside_fence() {
+            None => Ok(()),
+            Some((item, why)) => Err(MissionError {
+                item,
+                field: Field::Param(5),
+                expected: format!("a position inside the geofence; this one is {why}"),
+                problem: Problem::Infeasible,
+            }),
+        }
+    }
+
     /// The first positional item of the stored mission outside the geofence, with why.
     pub(super) fn mission_outside_fence(&self) -> Option<(usize, String)> {
         self.mission.items.iter().enumerate().find_map(|(i, item)| {

@@ -14,6 +14,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 
 use super::item::{Mission, MissionError, MissionItem};
+use super::{Fence, Rally};
 use super::{plan, waypoints};
 
 /// MAV_CMD_DO_JUMP: not flown here, but its target (param1) is a sequence number, which both formats renumber.
@@ -31,6 +32,10 @@ pub struct MissionFile {
     /// The forward speed planned for multicopters (m/s), a `.plan`'s `hoverSpeed`: what a quadcopter flies between
     /// waypoints unless a DO_CHANGE_SPEED says otherwise.
     pub hover_speed_m_s: Option<f32>,
+    /// The geofence (a `.plan`'s `geoFence`; `.waypoints` files hold none).
+    pub fence: Fence,
+    /// The rally points (a `.plan`'s `rallyPoints`; `.waypoints` files hold none).
+    pub rally: Rally,
 }
 
 /// The home position a plan was made for: a place on the planet, as the vehicle's local origin is. Default: PX4
@@ -234,10 +239,13 @@ impl MissionFile {
             (Some(a), Some(b)) => same32(a, b),
             (a, b) => a.is_none() && b.is_none(),
         };
+        let items =
+            |a: &[MissionItem], b: &[MissionItem]| a.len() == b.len() && a.iter().zip(b).all(|(a, b)| same_item(a, b));
         home && speed(self.cruise_speed_m_s, other.cruise_speed_m_s)
             && speed(self.hover_speed_m_s, other.hover_speed_m_s)
-            && self.mission.items.len() == other.mission.items.len()
-            && self.mission.items.iter().zip(&other.mission.items).all(|(a, b)| same_item(a, b))
+            && items(&self.mission.items, &other.mission.items)
+            && items(self.fence.items(), other.fence.items())
+            && items(self.rally.items(), other.rally.items())
     }
 }
 
@@ -272,6 +280,8 @@ mod tests {
             home: Some(PlannedHome::default()),
             cruise_speed_m_s: Some(15.0),
             hover_speed_m_s: Some(5.0),
+            fence: Fence::default(),
+            rally: Rally::default(),
         }
     }
 

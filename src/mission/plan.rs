@@ -10,14 +10,14 @@
 //! - A `ComplexItem` of type `survey` or `CorridorScan` is read as the simple items QGC generated for it and stored
 //!   in `TransectStyleComplexItem.Items`, in order. Other complex items (structure scans, landing patterns) store no
 //!   items (QGC regenerates them) and are refused.
-//! - `plannedHomePosition` is required, as QGC requires it. Geofence and rally points are not read (the vehicle
-//!   has neither); other keys QGC writes for its own editor (`Altitude`, `AltitudeMode`, camera settings, …) are
-//!   ignored.
+//! - `plannedHomePosition` is required, as QGC requires it. `geoFence` and `rallyPoints` are read into the plan's
+//!   fence and rally points (see [`geofence`]); other keys QGC writes for its own editor (`Altitude`,
+//!   `AltitudeMode`, camera settings, …) are ignored.
 //!
 //! Writing: simple items only (a survey is written as its generated waypoints), keys sorted and indented by four
-//! spaces as QGC writes them, with `Altitude`/`AltitudeMode` for positional items in the frames QGC edits; empty
-//! geofence and rally points; a missing home is written as PX4 SITL's default home. NaN is written `null` (so are
-//! ±∞, which JSON cannot write; they read back as NaN).
+//! spaces as QGC writes them, with `Altitude`/`AltitudeMode` for positional items in the frames QGC edits; the
+//! fence's zones and the rally points; a missing home is written as PX4 SITL's default home. NaN is written `null`
+//! (so are ±∞, which JSON cannot write; they read back as NaN).
 //!
 //! Numbers: serde_json here reads floats "best effort" (its `float_roundtrip` feature is off): for some 17-digit
 //! decimals one unit in the last place off the correctly rounded value, and a few doubles it never produces at all.
@@ -37,6 +37,9 @@ use serde_json::ser::{Formatter, PrettyFormatter};
 use super::file::{DO_JUMP, MissionFile, ParseError, Parsed, PlannedHome};
 use super::item::{Mission, MissionItem, NavCommand, frame};
 
+#[path = "plan_geofence.rs"]
+mod geofence;
+
 /// MAV_AUTOPILOT_PX4.
 const FIRMWARE_PX4: u32 = 12;
 /// MAV_TYPE_QUADROTOR.
@@ -53,6 +56,10 @@ struct PlanIn {
     file_type: String,
     version: i64,
     mission: MissionIn,
+    #[serde(rename = "geoFence", default)]
+    geo_fence: Option<Value>,
+    #[serde(rename = "rallyPoints", default)]
+    rally_points: Option<Value>,
 }
 
 #[derive(Deserialize)]
@@ -167,6 +174,8 @@ pub(super) fn parse(text: &str) -> Result<Parsed, ParseError> {
         }
     }
     renumber_jumps(&mut read)?;
+    let fence = geofence::read_fence(plan.geo_fence.as_ref())?;
+    let rally = geofence::read_rally(plan.rally_points.as_ref())?;
     let speed = |s: Option<f64>| s.map(|v| v as f32);
     Ok(Parsed {
         locations: read.iter().map(|r| r.path.clone()).collect(),
@@ -175,6 +184,8 @@ pub(super) fn parse(text: &str) -> Result<Parsed, ParseError> {
             home: Some(home),
             cruise_speed_m_s: speed(m.cruise_speed),
             hover_speed_m_s: speed(m.hover_speed),
+            fence,
+            rally,
         },
     })
 }
@@ -262,25 +273,12 @@ struct PlanOut {
     #[serde(rename = "fileType")]
     file_type: &'static str,
     #[serde(rename = "geoFence")]
-    geo_fence: GeoFenceOut,
+    geo_fence: geofence::GeoFenceOut,
     #[serde(rename = "groundStation")]
     ground_station: &'static str,
     mission: MissionOut,
     #[serde(rename = "rallyPoints")]
-    rally_points: RallyOut,
-    version: u32,
-}
-
-#[derive(Serialize)]
-struct GeoFenceOut {
-    circles: [u8; 0],
-    polygons: [u8; 0],
-    version: u32,
-}
-
-#[derive(Serialize)]
-struct RallyOut {
-    points: [u8; 0],
+    rally_points: geofence::RallyOut,
     version: u32,
 }
 
@@ -366,7 +364,7 @@ pub(super) fn write(f: &MissionFile) -> String {
     let home = f.home.unwrap_or_default();
     let plan = PlanOut {
         file_type: "Plan",
-        geo_fence: GeoFenceOut { circles: [], polygons: [], version: 2 },
+        geo_fence: geofence::write_fence(&f.fence),
         ground_station: "supertwist",
         mission: MissionOut {
             cruise_speed: f.cruise_speed_m_s,
@@ -378,7 +376,7 @@ pub(super) fn write(f: &MissionFile) -> String {
             vehicle_type: VEHICLE_QUADROTOR,
             version: 2,
         },
-        rally_points: RallyOut { points: [], version: 2 },
+        rally_points: geofence::write_rally(&f.rally),
         version: 1,
     };
     let mut out = Vec::new();
@@ -491,7 +489,7 @@ fn f32_text(x: f32) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::mission::cmd;
+    use crate::mission::{Fence, Rally, cmd};
     use proptest::prelude::*;
 
     const LAT: f64 = 47.397742;
@@ -518,6 +516,8 @@ mod tests {
             home: Some(PlannedHome::default()),
             cruise_speed_m_s: Some(15.0),
             hover_speed_m_s: Some(5.0),
+            fence: Fence::default(),
+            rally: Rally::default(),
         }
     }
 

@@ -35,6 +35,7 @@ use std::fmt::Write;
 
 use super::file::{DO_JUMP, MissionFile, ParseError, Parsed, PlannedHome};
 use super::item::{Mission, MissionItem, cmd, frame};
+use super::{Fence, Rally};
 
 const HEADER: &str = "QGC WPL 110";
 const HOME_COMMENT: &str = "# plannedHomePosition";
@@ -134,6 +135,8 @@ pub(super) fn parse(text: &str) -> Result<Parsed, ParseError> {
             home: home_row.unwrap_or(home_comment),
             cruise_speed_m_s: None,
             hover_speed_m_s: None,
+            fence: Fence::default(),
+            rally: Rally::default(),
         },
     })
 }
