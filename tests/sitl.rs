@@ -11,9 +11,9 @@ use std::time::Duration;
 
 use mavlink::Message;
 use mavlink::dialects::common::{
-    HEARTBEAT_DATA, MISSION_COUNT_DATA, MISSION_ITEM_INT_DATA, MavAutopilot, MavCmd, MavFrame, MavLandedState,
-    MavMessage, MavMissionResult, MavMissionType, MavModeFlag, MavResult, MavSeverity, MavState, MavType,
-    PARAM_REQUEST_READ_DATA, STATUSTEXT_DATA,
+    HEARTBEAT_DATA, MISSION_ACK_DATA, MISSION_COUNT_DATA, MISSION_ITEM_INT_DATA, MISSION_REQUEST_INT_DATA,
+    MISSION_REQUEST_LIST_DATA, MavAutopilot, MavCmd, MavFrame, MavLandedState, MavMessage, MavMissionResult,
+    MavMissionType, MavModeFlag, MavResult, MavSeverity, MavState, MavType, PARAM_REQUEST_READ_DATA, STATUSTEXT_DATA,
 };
 use mavlink::{MavHeader, MavlinkReader};
 use tokio::net::UdpSocket;
@@ -665,4 +665,122 @@ async fn an_unknown_item_command_is_answered_unsupported() {
     let frame = unknown_mission_item_frame(42_424);
     assert!(tlog.windows(frame.len()).any(|w| w == frame), "the undecodable frame is in the .tlog");
     assert!(!link::read_tlog(&tlog).unwrap().is_empty());
+}
+
+/// A geofence (an inclusion square and an exclusion circle) and two rally points uploaded over UDP with their
+/// `mission_type`, then downloaded as they were sent, each reply carrying the plan type; a bad vertex count is
+/// refused INVALID_PARAM1 and leaves the stored fence.
+#[tokio::test]
+async fn a_geofence_and_rally_points_upload_and_download_over_udp() {
+    let d = Daemon::start(Speed::Factor(20.0), None);
+    let mut gcs = Gcs::new(d.addr).await;
+    gcs.until("a heartbeat", |m| matches!(m, MavMessage::HEARTBEAT(_)).then_some(())).await;
+    let item = |seq: u16, command, p1: f32, x: i32, y: i32, plan| MISSION_ITEM_INT_DATA {
+        param1: p1,
+        param2: 0.0,
+        param3: 0.0,
+        param4: 0.0,
+        x,
+        y,
+        z: 0.0,
+        seq,
+        command,
+        target_system: SYSTEM_ID,
+        target_component: 1,
+        frame: MavFrame::MAV_FRAME_GLOBAL,
+        current: 0,
+        autocontinue: 1,
+        mission_type: plan,
+    };
+    let fence = MavMissionType::MAV_MISSION_TYPE_FENCE;
+    let rally = MavMissionType::MAV_MISSION_TYPE_RALLY;
+    let (lat, lon, d_e7) = (473_977_420, 85_455_940, 3_000);
+    let v = MavCmd::MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION;
+    let fence_items = vec![
+        item(0, v, 4.0, lat - d_e7, lon - d_e7, fence),
+        item(1, v, 4.0, lat - d_e7, lon + d_e7, fence),
+        item(2, v, 4.0, lat + d_e7, lon + d_e7, fence),
+        item(3, v, 4.0, lat + d_e7, lon - d_e7, fence),
+        item(4, MavCmd::MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION, 6.0, lat + d_e7 / 2, lon, fence),
+    ];
+    let rally_items = vec![
+        item(0, MavCmd::MAV_CMD_NAV_RALLY_POINT, 0.0, lat + d_e7, lon, rally),
+        item(1, MavCmd::MAV_CMD_NAV_RALLY_POINT, 0.0, lat, lon + d_e7, rally),
+    ];
+    assert_eq!(upload_plan(&mut gcs, &fence_items).await, MavMissionResult::MAV_MISSION_ACCEPTED);
+    assert_eq!(upload_plan(&mut gcs, &rally_items).await, MavMissionResult::MAV_MISSION_ACCEPTED);
+    let mut bad = fence_items.clone();
+    bad[2].param1 = 5.0;
+    assert_eq!(upload_plan(&mut gcs, &bad).await, MavMissionResult::MAV_MISSION_INVALID_PARAM1);
+    for sent in [fence_items, rally_items] {
+        let got = download_plan(&mut gcs, sent[0].mission_type).await;
+        assert_eq!(got, sent);
+    }
+    let s = d.stop().await;
+    assert_eq!(s.links[0].1.dropped(), 0);
+}
+
+/// Uploads `items` (all of one `mission_type`) and returns the MISSION_ACK's result.
+async fn upload_plan(gcs: &mut Gcs, items: &[MISSION_ITEM_INT_DATA]) -> MavMissionResult {
+    let plan = items[0].mission_type;
+    gcs.send(&MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+        count: items.len() as u16,
+        target_system: SYSTEM_ID,
+        target_component: 1,
+        mission_type: plan,
+        opaque_id: 0,
+    }))
+    .await;
+    loop {
+        let next = gcs
+            .until("a request or the ACK", |m| match m {
+                MavMessage::MISSION_REQUEST_INT(r) if r.mission_type == plan => Some(Ok(r.seq)),
+                MavMessage::MISSION_ACK(a) if a.mission_type == plan => Some(Err(a.mavtype)),
+                _ => None,
+            })
+            .await;
+        match next {
+            Ok(seq) => gcs.send(&MavMessage::MISSION_ITEM_INT(items[usize::from(seq)].clone())).await,
+            Err(result) => return result,
+        }
+    }
+}
+
+/// Downloads the plan of type `plan`, every reply of that type.
+async fn download_plan(gcs: &mut Gcs, plan: MavMissionType) -> Vec<MISSION_ITEM_INT_DATA> {
+    gcs.send(&MavMessage::MISSION_REQUEST_LIST(MISSION_REQUEST_LIST_DATA {
+        target_system: SYSTEM_ID,
+        target_component: 1,
+        mission_type: plan,
+    }))
+    .await;
+    let count = gcs
+        .until("MISSION_COUNT", |m| match m {
+            MavMessage::MISSION_COUNT(c) if c.mission_type == plan => Some(c.count),
+            _ => None,
+        })
+        .await;
+    let mut items = Vec::new();
+    for seq in 0..count {
+        let req = MISSION_REQUEST_INT_DATA { seq, target_system: SYSTEM_ID, target_component: 1, mission_type: plan };
+        gcs.send(&MavMessage::MISSION_REQUEST_INT(req)).await;
+        let mut got = gcs
+            .until("MISSION_ITEM_INT", |m| match m {
+                MavMessage::MISSION_ITEM_INT(i) if i.seq == seq && i.mission_type == plan => Some(i.clone()),
+                _ => None,
+            })
+            .await;
+        // The vehicle addresses its items to us; ours were addressed to it.
+        (got.target_system, got.target_component) = (SYSTEM_ID, 1);
+        items.push(got);
+    }
+    gcs.send(&MavMessage::MISSION_ACK(MISSION_ACK_DATA {
+        target_system: SYSTEM_ID,
+        target_component: 1,
+        mavtype: MavMissionResult::MAV_MISSION_ACCEPTED,
+        mission_type: plan,
+        opaque_id: 0,
+    }))
+    .await;
+    items
 }
