@@ -9,10 +9,11 @@
 //!   gains. No knowledge of MAVLink or flight modes.
 //! - [`reference`]: what the vehicle should do at time t, with analytic derivatives: the paper's trajectories and a
 //!   helix. No feedback.
-//! - [`autopilot`]: arming, flight modes, take-off / hold / land / return, OFFBOARD setpoints and their failsafe,
-//!   the parameter store, around one simulated vehicle. Pure: it advances only when stepped.
+//! - [`autopilot`]: arming, flight modes, take-off / hold / land / return (to home or a rally point), OFFBOARD
+//!   setpoints and their failsafe, the geofence failsafe, the parameter store, around one simulated vehicle. Pure:
+//!   it advances only when stepped.
 //! - [`geo`]: the local origin on the planet ([`geo::GeoHome`]) and PX4's projection around it.
-//! - [`mission`]: mission items, their validation, and the `.plan` / `.waypoints` files.
+//! - [`mission`]: mission, geofence and rally items, their validation, and the `.plan` / `.waypoints` files.
 //! - [`config`]: airframe and scenario files (TOML), validated once, with errors that name the file and the key.
 //! - [`sim`]: one vehicle stepping: plant + controller + reference at fixed rates, divergence detection, the flight
 //!   record. Pure and deterministic; no files, no clock.

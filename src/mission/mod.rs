@@ -1,7 +1,6 @@
 //! Missions as users plan them: the items MAVLink's mission protocol carries ([`MissionItem`], [`Mission`], the
-//! geofence [`Fence`] and the [`Rally`] points), their
-//! validation (each refusal names the item and the field, and maps onto a specific MAV_MISSION_RESULT), and the
-//! files ground stations write (`.plan`, `.waypoints`): parsing and writing are pure; [`load`] and [`save`] are
+//! geofence [`Fence`] and the [`Rally`] points), their validation (each refusal names the item and the field, and
+//! maps onto a specific MAV_MISSION_RESULT), and the files ground stations write (`.plan`, `.waypoints`): parsing and writing are pure; [`load`] and [`save`] are
 //! the only functions here that touch the file system.
 //!
 //! Coordinates stay as the user gave them (latitude and longitude in degrees, altitude in the item's frame); the
