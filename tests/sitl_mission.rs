@@ -116,3 +116,14 @@ fn fly_refuses_a_broken_mission_file_with_status_2() {
     assert!(err.contains("bad.waypoints") && err.contains("line 2") && err.contains("item 0"), "{err}");
     assert!(!Path::new(&manifest_dir().join("out/bad-st-smc")).exists(), "nothing written");
 }
+
+#[test]
+fn a_preloaded_plan_brings_its_fence_and_rally_points_and_returns_to_the_rally_point() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("fenced");
+    assert_eq!(fly(&manifest_dir().join("mission/fenced.plan"), "max", &dir), 0);
+    let csv = std::fs::read_to_string(dir.join("flight.csv")).unwrap();
+    let last: Vec<f64> = csv.lines().last().unwrap().split(',').take(4).map(|v| v.parse().unwrap()).collect();
+    // The rally point 40 m north, 10.4 m east of home, not home: the daemon loaded the plan's rally points.
+    assert!((last[1] - 40.0).abs() < 0.5 && (last[2] + 10.4).abs() < 0.5, "landed at {last:?}");
+}

@@ -219,3 +219,24 @@ fn downloaded_items_carry_their_uploaded_frames() {
         matches!(&out[..], [(0, MavMessage::MISSION_ITEM(i))] if i.frame == MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT)
     );
 }
+
+#[test]
+fn mission_start_with_an_item_outside_the_fence_is_denied_naming_it() {
+    let mut sim = Sim::new(1);
+    assert_eq!(sim.upload_plan(FENCE, &fence()), MavMissionResult::MAV_MISSION_ACCEPTED);
+    let rel = MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT;
+    let takeoff = item_int(0, MavCmd::MAV_CMD_NAV_TAKEOFF, rel, [0.0; 4], HOME_LAT_E7, HOME_LON_E7, 3.0);
+    // 5 m west of home is inside; 55 m north is outside the square of about ±22 m.
+    let inside = item_int(1, MavCmd::MAV_CMD_NAV_WAYPOINT, rel, [0.0; 4], HOME_LAT_E7, HOME_LON_E7 + 660, 3.0);
+    let mission = [takeoff, inside, waypoint(2, 5_000)];
+    assert_eq!(sim.upload(&mission), MavMissionResult::MAV_MISSION_ACCEPTED);
+    let start = cmd(MavCmd::MAV_CMD_MISSION_START, [0.0; 7]);
+    let reply = sim.send(0, start.clone());
+    assert_eq!(ack(&reply), Some((MavCmd::MAV_CMD_MISSION_START, MavResult::MAV_RESULT_DENIED)));
+    let said = texts(&reply).join(" ");
+    assert!(said.contains("item 2 is outside the geofence"), "{said}");
+    assert!(!sim.vehicle.telemetry().armed);
+    // Without the fence the same mission starts.
+    clear_all(&mut sim, FENCE);
+    assert_eq!(ack(&sim.send(0, start)), Some((MavCmd::MAV_CMD_MISSION_START, MavResult::MAV_RESULT_ACCEPTED)));
+}
