@@ -13,7 +13,8 @@
 //! the vehicle is already returning or landing is told but does not interrupt that (a hold would stop a return that is
 //! on its way back inside); terminate always acts.
 //!
-//! A fence must contain home, and, while the vehicle flies with GF_ACTION set, the vehicle too: PX4 drops such a zone
+//! Arming outside a zone is refused while GF_ACTION is set (PX4's pre-arm geofence check), since home would move
+//! there. A fence must contain home, and, while the vehicle flies with GF_ACTION set, the vehicle too: PX4 drops such a zone
 //! with "Geofence invalid, doesn't contain Home position" (`checkHomeRequirementsForGeofence`); here the whole upload
 //! is refused with MAV_MISSION_INVALID and that reason, so the stored fence stays as it was and a network upload
 //! cannot trigger the failsafe. AUTO.MISSION is refused (DENIED, with the item named) when an item lies outside.
@@ -27,7 +28,7 @@ use nalgebra::{Vector2, Vector3};
 use crate::mission::fence::Shape;
 use crate::mission::{Fence, Field, MissionError, NavCommand, Problem, Rally};
 
-use super::{Event, FlightMode, LandedState, Vehicle};
+use super::{Event, FlightMode, LandedState, Reject, Vehicle};
 
 /// A fence zone in the local frame (NWU, m).
 #[derive(Debug, Clone, PartialEq)]
@@ -246,6 +247,19 @@ impl Vehicle {
             "hold" => self.hold(),
             _ => Ok(()),
         };
+    }
+
+    /// Refuses arming outside a geofence zone while GF_ACTION is set (PX4's pre-arm geofence check): home would
+    /// move there, outside, and the failsafe would act on the ground.
+    pub(super) fn arming_fence_check(&self) -> Result<(), Reject> {
+        if self.params.get("GF_ACTION") as i32 == 0 {
+            return Ok(());
+        }
+        let here = self.state.position.xy();
+        match self.fence_local.iter().find(|z| !z.passes(&here)) {
+            None => Ok(()),
+            Some(z) => Err(Reject::Denied(format!("arming refused: outside the geofence ({})", z.describe()))),
+        }
     }
 
     /// Where a return that starts at `from` goes (local frame, on the ground): RTL_TYPE 0, the closest of home and

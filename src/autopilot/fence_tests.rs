@@ -204,3 +204,21 @@ fn rtl_lands_at_the_closest_of_home_and_the_rally_points() {
         assert!((p.xy() - expected).norm() < 0.5, "from {start}: landed at {p}, expected {expected}");
     }
 }
+
+#[test]
+fn arming_outside_the_fence_is_refused_and_rtl_type_is_zero_only() {
+    let mut v = vehicle();
+    // Landed 30 m north (at a rally point, say) with a fence of ±20 m around the origin.
+    v.set_fence(square_fence(20.0)).unwrap();
+    hovering_in_offboard(&mut v);
+    v.set_param("GF_ACTION", 0.0).unwrap();
+    fly(&mut v, 30.0, Some(Vector3::new(30.0, 0.0, 3.0)), |v| v.telemetry().state.position.x > 29.7);
+    v.land().unwrap();
+    assert!(fly(&mut v, 30.0, None, |v| !v.telemetry().armed));
+    v.set_param("GF_ACTION", 2.0).unwrap();
+    let Err(Reject::Denied(why)) = v.arm(false) else { panic!("armed outside the fence") };
+    assert!(why.contains("outside the geofence"), "{why}");
+    v.set_param("GF_ACTION", 0.0).unwrap();
+    v.arm(false).unwrap();
+    assert!(v.set_param("RTL_TYPE", 1.0).is_err());
+}

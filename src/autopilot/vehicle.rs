@@ -406,6 +406,7 @@ impl Vehicle {
         if self.mode == FlightMode::Offboard && !self.setpoint_fresh() {
             return Err(Reject::Denied("arming refused: OFFBOARD without a setpoint stream".into()));
         }
+        self.arming_fence_check()?;
         self.armed = true;
         self.armed_at = self.time_s();
         self.home = Vector3::new(self.state.position.x, self.state.position.y, 0.0);
