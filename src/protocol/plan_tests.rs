@@ -240,3 +240,26 @@ fn mission_start_with_an_item_outside_the_fence_is_denied_naming_it() {
     clear_all(&mut sim, FENCE);
     assert_eq!(ack(&sim.send(0, start)), Some((MavCmd::MAV_CMD_MISSION_START, MavResult::MAV_RESULT_ACCEPTED)));
 }
+
+#[test]
+fn a_fence_item_whose_command_the_dialect_does_not_know_is_unsupported_for_the_fence() {
+    let mut sim = Sim::new(1);
+    assert_eq!(sim.upload_plan(FENCE, &fence()), MavMissionResult::MAV_MISSION_ACCEPTED);
+    let stored = sim.vehicle.fence().clone();
+    let count =
+        MISSION_COUNT_DATA { count: 1, target_system: 1, target_component: 1, mission_type: FENCE, opaque_id: 0 };
+    assert_eq!(requests(&sim.send(0, MavMessage::MISSION_COUNT(count))), [(0, true)]);
+    let mut buf = [0u8; 255];
+    let circle = MISSION_ITEM_INT_DATA { seq: 0, ..fence()[4].clone() };
+    let n = mavlink::Message::ser(&MavMessage::MISSION_ITEM_INT(circle), mavlink::MavlinkVersion::V2, &mut buf);
+    let mut payload = buf[..n.max(38)].to_vec();
+    payload[30..32].copy_from_slice(&5_010u16.to_le_bytes());
+    let mut out = Vec::new();
+    sim.proto.handle_undecodable(&mut sim.vehicle, 0, &GCS, (73, &payload), sim.wall_us, &mut out);
+    assert!(
+        matches!(&out[0].1, MavMessage::MISSION_ACK(a)
+        if a.mavtype == MavMissionResult::MAV_MISSION_UNSUPPORTED && a.mission_type == FENCE),
+        "{out:?}"
+    );
+    assert_eq!(sim.vehicle.fence(), &stored);
+}
