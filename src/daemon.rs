@@ -96,8 +96,9 @@ pub struct DaemonConfig {
     pub log_dir: Option<PathBuf>,
     /// A mission to load before the first tick (`--mission`).
     pub mission: Option<Mission>,
-    /// A geofence and rally points to load before the first tick (a `--mission` plan's `geoFence`, `rallyPoints`).
+    /// A geofence to load before the first tick (a `--mission` plan's `geoFence`; empty: none).
     pub fence: Fence,
+    /// Rally points to load before the first tick (a `--mission` plan's `rallyPoints`; empty: none).
     pub rally: Rally,
     /// Arm and start the loaded mission at once (`--auto-start`).
     pub auto_start: bool,
