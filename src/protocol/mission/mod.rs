@@ -7,11 +7,12 @@
 //! # Transfers
 //!
 //! One transfer at a time, with one partner: the (link, system id, component id) that started it. An upload is
-//! kept aside until its last item has arrived and the whole mission validates; only then does it replace the stored
-//! one ([`Vehicle::set_mission`]). Every failure, cancellation or timeout leaves the stored mission as it was. Each
-//! item is checked as it arrives ([`MissionItem::validate`]) and the first problem ends the upload with the
-//! MAV_MISSION_RESULT that names it (UNSUPPORTED, UNSUPPORTED_FRAME, INVALID_PARAM1 … INVALID_PARAM7, NO_SPACE),
-//! and a STATUSTEXT saying what was expected.
+//! kept aside until its last item has arrived and the whole plan validates; only then does it replace the stored
+//! plan of its type ([`Vehicle::set_mission`], [`Vehicle::set_fence`], [`Vehicle::set_rally`]). Every failure,
+//! cancellation or timeout leaves the stored plans as they were. Each item is checked as it arrives
+//! ([`MissionItem::validate`], or the fence's and rally points' own checks) and the first problem ends the upload
+//! with the MAV_MISSION_RESULT that names it (UNSUPPORTED, UNSUPPORTED_FRAME, INVALID_PARAM1 … INVALID_PARAM7,
+//! NO_SPACE), and a STATUSTEXT saying what was expected.
 //!
 //! # Time
 //!
