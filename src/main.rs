@@ -139,7 +139,8 @@ fn main() -> ExitCode {
                 Ok(a) => a,
                 Err(e) => return config_error(&e),
             };
-            let mission = match mission.as_deref().map(supertwist::mission::load).transpose() {
+            let mission_path = mission;
+            let mission = match mission_path.as_deref().map(supertwist::mission::load).transpose() {
                 Ok(m) => m,
                 Err(e) => {
                     eprintln!("error: {e}");
@@ -147,6 +148,15 @@ fn main() -> ExitCode {
                 }
             };
             let home = home.or(mission.as_ref().and_then(|m| m.home)).unwrap_or_default();
+            // A plan the vehicle would refuse (an item out of range, a fence without home, a mission leaving its
+            // fence) stops start-up, as `fly` does, instead of the daemon flying without it.
+            if let (Some(path), Some(m)) = (&mission_path, &mission) {
+                let at_home = supertwist::mission::MissionFile { home: Some(home), ..m.clone() };
+                if let Err(e) = run::vehicle_for_mission(&at_home, &airframe, controller, home) {
+                    eprintln!("error: {}: {e}", path.display());
+                    return ExitCode::from(EXIT_CONFIG);
+                }
+            }
             let specs = if mavlink.is_empty() { LinkSpec::defaults(instance) } else { mavlink };
             let links = match BoundLink::bind_all(specs) {
                 Ok(l) => l,

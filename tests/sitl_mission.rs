@@ -127,3 +127,27 @@ fn a_preloaded_plan_brings_its_fence_and_rally_points_and_returns_to_the_rally_p
     // The rally point 40 m north, 10.4 m east of home, not home: the daemon loaded the plan's rally points.
     assert!((last[1] - 40.0).abs() < 0.5 && (last[2] + 10.4).abs() < 0.5, "landed at {last:?}");
 }
+
+#[test]
+fn a_plan_whose_fence_leaves_home_out_stops_sitl_with_status_2() {
+    let tmp = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(manifest_dir().join("mission/fenced.plan")).unwrap();
+    // The exclusion circle moved onto home.
+    let bad =
+        text.replace("47.397542,\n                        8.546094", "47.397742,\n                        8.545594");
+    assert_ne!(bad, text);
+    let mission = tmp.path().join("home.plan");
+    std::fs::write(&mission, bad).unwrap();
+    let out = Command::new(BIN)
+        .current_dir(manifest_dir())
+        .args(["sitl", "--mavlink", "udpin:127.0.0.1:0", "--auto-start", "--exit-on-land", "--mission"])
+        .arg(&mission)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("home.plan") && err.contains("item 4") && err.contains("doesn't contain Home position"),
+        "{err}"
+    );
+}
