@@ -1,5 +1,5 @@
 """Geofence and rally points against `supertwist sitl` from pymavlink: MISSION_ITEM_INT with `mission_type` FENCE and
-RALLY sent directly (pymavlink's mavwp has no fence helper for them), downloaded back as sent, a bad vertex count
+RALLY sent directly (pymavlink's mavwp has no fence functions for them), downloaded back as sent, a bad vertex count
 refused, and a breach of GF_MAX_VER_DIST during a take-off holding (AUTO.LOITER) with a STATUSTEXT saying so."""
 
 import math
