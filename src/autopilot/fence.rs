@@ -28,7 +28,29 @@ use nalgebra::{Vector2, Vector3};
 use crate::mission::fence::Shape;
 use crate::mission::{Fence, Field, MissionError, NavCommand, Problem, Rally};
 
-use super::{Event, FlightMode, LandedState, Reject, Vehicle};
+use super::{Event, FlightMode, LandedState, ParamStore, Reject, Vehicle};
+
+/// The geofence parameters, read from the store when one changes: the check runs every tick and a lookup by name
+/// costs more than the check itself.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct FenceParams {
+    /// GF_ACTION.
+    action: i32,
+    /// GF_MAX_HOR_DIST (m; 0 off).
+    max_hor_m: f64,
+    /// GF_MAX_VER_DIST (m; 0 off).
+    max_ver_m: f64,
+}
+
+impl FenceParams {
+    pub(super) fn read(store: &ParamStore) -> FenceParams {
+        FenceParams {
+            action: store.get("GF_ACTION") as i32,
+            max_hor_m: f64::from(store.get("GF_MAX_HOR_DIST")),
+            max_ver_m: f64::from(store.get("GF_MAX_VER_DIST")),
+        }
+    }
+}
 
 /// A fence zone in the local frame (NWU, m).
 #[derive(Debug, Clone, PartialEq)]
@@ -101,8 +123,7 @@ impl Vehicle {
 
     /// Why `p` (local frame) is outside the geofence, or `None` when it is inside.
     pub(super) fn fence_violation(&self, p: &Vector3<f64>) -> Option<String> {
-        let hor = f64::from(self.params.get("GF_MAX_HOR_DIST"));
-        let ver = f64::from(self.params.get("GF_MAX_VER_DIST"));
+        let (hor, ver) = (self.gf.max_hor_m, self.gf.max_ver_m);
         let d = (p.xy() - self.home.xy()).norm();
         if hor > 0.0 && d >= hor {
             return Some(format!("{d:.1} m from home, GF_MAX_HOR_DIST {hor} m"));
@@ -136,7 +157,7 @@ impl Vehicle {
         let projected = self.project_fence();
         let home = self.home.xy();
         let here = self.state.position.xy();
-        let flying = self.armed && self.landed != LandedState::OnGround && self.params.get("GF_ACTION") as i32 != 0;
+        let flying = self.armed && self.landed != LandedState::OnGround && self.gf.action != 0;
         let refusal = projected.iter().find_map(|z| {
             if !z.passes(&home) {
                 Some((z, "Geofence invalid, doesn't contain Home position"))
@@ -225,7 +246,7 @@ impl Vehicle {
             return;
         }
         self.fence_breached = true;
-        let action = self.params.get("GF_ACTION") as i32;
+        let action = self.gf.action;
         let busy = matches!(self.mode, FlightMode::Rtl | FlightMode::Land);
         let what = match action {
             0 => return,
@@ -252,7 +273,7 @@ impl Vehicle {
     /// Refuses arming outside a geofence zone while GF_ACTION is set (PX4's pre-arm geofence check): home would
     /// move there, outside, and the failsafe would act on the ground.
     pub(super) fn arming_fence_check(&self) -> Result<(), Reject> {
-        if self.params.get("GF_ACTION") as i32 == 0 {
+        if self.gf.action == 0 {
             return Ok(());
         }
         let here = self.state.position.xy();

@@ -221,6 +221,8 @@ pub struct Vehicle {
     /// The geofence stored (as uploaded) and its zones in the local frame.
     fence: Fence,
     fence_local: Vec<fence::LocalZone>,
+    /// GF_ACTION, GF_MAX_HOR_DIST, GF_MAX_VER_DIST as set.
+    gf: fence::FenceParams,
     /// The vehicle is outside the fence and GF_ACTION has acted (until it is inside again).
     fence_breached: bool,
     /// The rally points stored (as uploaded).
@@ -246,6 +248,7 @@ impl Vehicle {
         let state = State::at_rest(Vector3::zeros(), 0.0, 0.0);
         let controller = cfg.controller.build(&cfg.airframe.airframe, &gains);
         let reference = Sample::hold(Vector3::zeros(), 0.0);
+        let gf = fence::FenceParams::read(&params);
         Vehicle {
             plant,
             state,
@@ -280,6 +283,7 @@ impl Vehicle {
             legs: None,
             fence: Fence::default(),
             fence_local: Vec::new(),
+            gf,
             fence_breached: false,
             rally: Rally::default(),
             rtl_dest: Vector3::zeros(),
@@ -681,6 +685,7 @@ impl Vehicle {
         })?;
         // MIS_TAKEOFF_ALT places take-off items.
         self.legs = None;
+        self.gf = fence::FenceParams::read(&self.params);
         if name == "CTRL_TYPE" {
             let kind = ControllerKind::ALL[v as usize];
             if kind != self.kind {
