@@ -141,7 +141,8 @@ fn main() -> ExitCode {
                 Err(e) => return config_error(&e),
             };
             let banner = source.banner(&airframe);
-            let mission = match mission.as_deref().map(supertwist::mission::load).transpose() {
+            let mission_path = mission;
+            let mission = match mission_path.as_deref().map(supertwist::mission::load).transpose() {
                 Ok(m) => m,
                 Err(e) => {
                     eprintln!("error: {e}");
@@ -149,6 +150,15 @@ fn main() -> ExitCode {
                 }
             };
             let home = home.or(mission.as_ref().and_then(|m| m.home)).unwrap_or_default();
+            // A plan the vehicle would refuse (an item out of range, a fence without home, a mission leaving its
+            // fence) stops start-up, as `fly` does, instead of the daemon flying without it.
+            if let (Some(path), Some(m)) = (&mission_path, &mission) {
+                let at_home = supertwist::mission::MissionFile { home: Some(home), ..m.clone() };
+                if let Err(e) = run::vehicle_for_mission(&at_home, &airframe, controller, home) {
+                    eprintln!("error: {}: {e}", path.display());
+                    return ExitCode::from(EXIT_CONFIG);
+                }
+            }
             let specs = if mavlink.is_empty() { LinkSpec::defaults(instance) } else { mavlink };
             let links = match BoundLink::bind_all(specs) {
                 Ok(l) => l,
@@ -164,6 +174,8 @@ fn main() -> ExitCode {
                 speed,
                 home,
                 log_dir,
+                fence: mission.as_ref().map(|m| m.fence.clone()).unwrap_or_default(),
+                rally: mission.as_ref().map(|m| m.rally.clone()).unwrap_or_default(),
                 mission: mission.map(|m| m.mission),
                 auto_start,
                 exit_on_land,

@@ -29,8 +29,7 @@ fn hop() -> MissionFile {
     MissionFile {
         mission: Mission { items: vec![takeoff, at(6.0, 0.0, 3.0), land] },
         home: None,
-        cruise_speed_m_s: None,
-        hover_speed_m_s: None,
+        ..MissionFile::default()
     }
 }
 
@@ -116,4 +115,39 @@ fn fly_refuses_a_broken_mission_file_with_status_2() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("bad.waypoints") && err.contains("line 2") && err.contains("item 0"), "{err}");
     assert!(!Path::new(&manifest_dir().join("out/bad-st-smc")).exists(), "nothing written");
+}
+
+#[test]
+fn a_preloaded_plan_brings_its_fence_and_rally_points_and_returns_to_the_rally_point() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("fenced");
+    assert_eq!(fly(&manifest_dir().join("mission/fenced.plan"), "max", &dir), 0);
+    let csv = std::fs::read_to_string(dir.join("flight.csv")).unwrap();
+    let last: Vec<f64> = csv.lines().last().unwrap().split(',').take(4).map(|v| v.parse().unwrap()).collect();
+    // The rally point 40 m north, 10.4 m east of home, not home: the daemon loaded the plan's rally points.
+    assert!((last[1] - 40.0).abs() < 0.5 && (last[2] + 10.4).abs() < 0.5, "landed at {last:?}");
+}
+
+#[test]
+fn a_plan_whose_fence_leaves_home_out_stops_sitl_with_status_2() {
+    let tmp = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(manifest_dir().join("mission/fenced.plan")).unwrap();
+    // The exclusion circle moved onto home.
+    let bad =
+        text.replace("47.397542,\n                        8.546094", "47.397742,\n                        8.545594");
+    assert_ne!(bad, text);
+    let mission = tmp.path().join("home.plan");
+    std::fs::write(&mission, bad).unwrap();
+    let out = Command::new(BIN)
+        .current_dir(manifest_dir())
+        .args(["sitl", "--mavlink", "udpin:127.0.0.1:0", "--auto-start", "--exit-on-land", "--mission"])
+        .arg(&mission)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("home.plan") && err.contains("item 4") && err.contains("doesn't contain Home position"),
+        "{err}"
+    );
 }

@@ -8,13 +8,15 @@ use crate::model::{Plant, State};
 use crate::reference::Sample;
 use crate::sim::Rates;
 
-use crate::mission::{Mission, MissionError};
-use crate::protocol::GeoHome;
+use crate::geo::GeoHome;
+use crate::mission::{Fence, Mission, MissionError, Rally};
 
 #[path = "auto.rs"]
 mod auto;
 #[path = "datalink.rs"]
 mod datalink;
+#[path = "fence.rs"]
+mod fence;
 
 use auto::Auto;
 pub use auto::path_distance;
@@ -225,6 +227,17 @@ pub struct Vehicle {
     mission_reached: Vec<u16>,
     /// The mission's items in the local frame, while nothing they depend on changes (`None`: to be projected).
     legs: Option<Vec<Option<auto::Leg>>>,
+    /// The geofence stored (as uploaded) and its zones in the local frame.
+    fence: Fence,
+    fence_local: Vec<fence::LocalZone>,
+    /// GF_ACTION, GF_MAX_HOR_DIST, GF_MAX_VER_DIST as set.
+    gf: fence::FenceParams,
+    /// The vehicle is outside the fence and GF_ACTION has acted (until it is inside again).
+    fence_breached: bool,
+    /// The rally points stored (as uploaded).
+    rally: Rally,
+    /// Where the return in progress goes (local frame, on the ground): home or a rally point.
+    rtl_dest: Vector3<f64>,
 }
 
 impl Vehicle {
@@ -244,6 +257,7 @@ impl Vehicle {
         let state = State::at_rest(Vector3::zeros(), 0.0, 0.0);
         let controller = cfg.controller.build(&cfg.airframe.airframe, &gains);
         let reference = Sample::hold(Vector3::zeros(), 0.0);
+        let gf = fence::FenceParams::read(&params);
         Vehicle {
             plant,
             state,
@@ -278,6 +292,12 @@ impl Vehicle {
             auto: Auto::new(),
             mission_reached: Vec::new(),
             legs: None,
+            fence: Fence::default(),
+            fence_local: Vec::new(),
+            gf,
+            fence_breached: false,
+            rally: Rally::default(),
+            rtl_dest: Vector3::zeros(),
             gains,
             airframe: cfg.airframe,
         }
@@ -402,6 +422,7 @@ impl Vehicle {
         if self.mode == FlightMode::Offboard && !self.setpoint_fresh() {
             return Err(Reject::Denied("arming refused: OFFBOARD without a setpoint stream".into()));
         }
+        self.arming_fence_check()?;
         self.armed = true;
         self.armed_at = self.time_s();
         self.home = Vector3::new(self.state.position.x, self.state.position.y, 0.0);
@@ -494,13 +515,14 @@ impl Vehicle {
         Ok(())
     }
 
-    /// AUTO.RTL: climb to RTL_RETURN_ALT, fly home, land.
+    /// AUTO.RTL: climb to RTL_RETURN_ALT, fly to the closest of home and the rally points (RTL_TYPE 0), land.
     pub fn rtl(&mut self) -> Result<(), Reject> {
         if !self.armed {
             return Err(Reject::TemporarilyRejected("return refused: disarmed".into()));
         }
         self.hold_here();
         self.rtl = RtlPhase::Climb;
+        self.rtl_dest = self.rtl_destination(&self.state.position);
         self.set_mode_internal(FlightMode::Rtl);
         Ok(())
     }
@@ -520,6 +542,7 @@ impl Vehicle {
     pub fn set_geo_origin(&mut self, geo: GeoHome) {
         self.geo = geo;
         self.legs = None;
+        self.fence_local = self.project_fence();
     }
 
     /// The local origin on the planet.
@@ -586,6 +609,9 @@ impl Vehicle {
     pub fn start_mission(&mut self, first: Option<u16>) -> Result<(), Reject> {
         if self.mission.is_empty() {
             return Err(Reject::Denied("AUTO.MISSION refused: no mission loaded".into()));
+        }
+        if let Some((i, why)) = self.mission_outside_fence() {
+            return Err(Reject::Denied(format!("AUTO.MISSION refused: item {i} is outside the geofence: {why}")));
         }
         if let Some(seq) = first {
             self.set_mission_current(seq)?;
@@ -682,6 +708,7 @@ impl Vehicle {
         })?;
         // MIS_TAKEOFF_ALT places take-off items.
         self.legs = None;
+        self.gf = fence::FenceParams::read(&self.params);
         if name == "CTRL_TYPE" {
             let kind = ControllerKind::ALL[v as usize];
             if kind != self.kind {
@@ -756,6 +783,7 @@ impl Vehicle {
             self.reset_reference();
         }
         self.landing_logic(t + dt);
+        self.fence_logic();
         self.tick += 1;
     }
 
@@ -793,12 +821,12 @@ impl Vehicle {
                         self.target.z = self.target.z.max(ret);
                         if self.state.position.z >= self.target.z - 0.3 {
                             self.rtl = RtlPhase::Return;
-                            self.target.x = self.home.x;
-                            self.target.y = self.home.y;
+                            self.target.x = self.rtl_dest.x;
+                            self.target.y = self.rtl_dest.y;
                         }
                     }
                     RtlPhase::Return => {
-                        if (self.state.position.xy() - self.home.xy()).norm() < 0.3 {
+                        if (self.state.position.xy() - self.rtl_dest.xy()).norm() < 0.3 {
                             self.rtl = RtlPhase::Descend;
                         }
                     }
