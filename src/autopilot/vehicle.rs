@@ -259,7 +259,12 @@ impl Vehicle {
             landed_since: Some(0.0),
             armed_at: 0.0,
             reference,
-            output: ControlOutput { u: [0.0; 4], sliding: [0.0; 6], attitude_target: Vector3::zeros() },
+            output: ControlOutput {
+                u: [0.0; 4],
+                sliding: [0.0; 6],
+                integrals: [0.0; 6],
+                attitude_target: Vector3::zeros(),
+            },
             events: Vec::new(),
             geo: GeoHome::default(),
             mission: Mission::default(),
@@ -717,6 +722,7 @@ impl Vehicle {
             ControlOutput {
                 u: [0.0; 4],
                 sliding: [0.0; 6],
+                integrals: [0.0; 6],
                 attitude_target: Vector3::new(0.0, 0.0, self.state.euler.z),
             }
         };

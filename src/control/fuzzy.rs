@@ -206,7 +206,12 @@ impl Controller for It2Fuzzy {
         let u_psi = iz * (r.yaw_acceleration + self.axis(5, wrap_angle(r.yaw - eta.z), r.yaw_rate - eta_dot.z));
 
         let u = saturate_inputs(af, &[uz, u_phi, u_theta, u_psi]);
-        ControlOutput { u, sliding: [f64::NAN; 6], attitude_target: Vector3::new(phi_d, theta_d, r.yaw) }
+        ControlOutput {
+            u,
+            sliding: [f64::NAN; 6],
+            integrals: [f64::NAN; 6],
+            attitude_target: Vector3::new(phi_d, theta_d, r.yaw),
+        }
     }
 }
 

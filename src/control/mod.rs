@@ -34,6 +34,9 @@ pub struct ControlOutput {
     pub u: [f64; 4],
     /// Sliding variables (s_x, s_y, s_z, s_φ, s_θ, s_ψ); NaN for controllers that have none.
     pub sliding: [f64; 6],
+    /// The super-twisting integral terms W of the same six axes after this tick's integration (in units of ṡ, as
+    /// `U_st·g = c₁|s|^½ sign(s) + W`); NaN for controllers that have none, so that a log can show them.
+    pub integrals: [f64; 6],
     /// (φ_d, θ_d, ψ_d) (rad): the attitude the inner loop is tracking.
     pub attitude_target: Vector3<f64>,
 }

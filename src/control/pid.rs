@@ -254,7 +254,12 @@ impl Controller for Pid {
             self.rate_int.z = integrate(self.rate_int.z, &g.yaw_rate, e_w.z, dt, blocked(3));
         }
 
-        ControlOutput { u: u_sat, sliding: [f64::NAN; 6], attitude_target: Vector3::new(phi_d, theta_d, psi_d) }
+        ControlOutput {
+            u: u_sat,
+            sliding: [f64::NAN; 6],
+            integrals: [f64::NAN; 6],
+            attitude_target: Vector3::new(phi_d, theta_d, psi_d),
+        }
     }
 }
 

@@ -34,6 +34,8 @@ pub trait Switching: Send + Copy {
     fn integrate(&mut self, s: f64, dt: f64, blocked: f64);
     /// Forgets internal state.
     fn reset(&mut self);
+    /// The integral term W (NaN for a law without one).
+    fn integral(&self) -> f64;
 }
 
 /// The super-twisting law of one axis, with anti-windup on W.
@@ -75,6 +77,10 @@ impl Switching for SuperTwist {
     fn reset(&mut self) {
         self.w = 0.0;
     }
+
+    fn integral(&self) -> f64 {
+        self.w
+    }
 }
 
 /// The classical law `v = k sign(s)`: the hard sign that chatters in the paper's Fig. 8.
@@ -91,6 +97,9 @@ impl Switching for HardSign {
     }
     fn integrate(&mut self, _s: f64, _dt: f64, _blocked: f64) {}
     fn reset(&mut self) {}
+    fn integral(&self) -> f64 {
+        f64::NAN
+    }
 }
 
 /// A two-loop sliding-mode controller with the switching law `S` on all six axes (x, y, z, φ, θ, ψ).
@@ -239,7 +248,12 @@ impl<S: Switching> Controller for SlidingMode<S> {
         self.law[4].integrate(s_theta, dt, blocked(2));
         self.law[5].integrate(s_psi, dt, blocked(3));
 
-        ControlOutput { u: u_sat, sliding: s, attitude_target: nalgebra::Vector3::new(phi_d, theta_d, r.yaw) }
+        ControlOutput {
+            u: u_sat,
+            sliding: s,
+            integrals: self.law.map(|l| l.integral()),
+            attitude_target: nalgebra::Vector3::new(phi_d, theta_d, r.yaw),
+        }
     }
 }
 

@@ -373,6 +373,7 @@ mod tests {
             output: ControlOutput {
                 u: [20.0, 0.1 * t, -0.1, 1e-9 * t],
                 sliding: [f64::NAN; 6],
+                integrals: [f64::NAN; 6],
                 attitude_target: Vector3::new(0.0, 0.0, 0.2),
             },
         }

@@ -741,6 +741,7 @@ mod tests {
                 let output = ControlOutput {
                     u: [15.0 + 2.0 * decay + chatter * sign, 0.01 * (w * t).cos() + 0.01 * chatter * sign, 0.0, 0.001],
                     sliding: [f64::NAN; 6],
+                    integrals: [f64::NAN; 6],
                     attitude_target,
                 };
                 Record { t, state, reference, output }
