@@ -15,8 +15,13 @@
 //! is always `k × control_dt`, so a slow tick is caught up by running the next ones back to back. `--speed max`
 //! runs unpaced.
 //!
+//! With a log directory the simulation thread also writes `flight.ulg` ([`crate::report::ulog_topics`]) itself,
+//! encoding at PX4-like rates into 64 kB blocks: the parameters in force at the start, a `P` message for each
+//! parameter a message changed, and each STATUSTEXT the tick produced as a logged string, once however many links
+//! it went to.
+//!
 //! Shutdown: when the `shutdown` future completes the simulation thread is told to stop; it finishes its tick,
-//! flushes `flight.csv` and drops its senders; each link task then sends what is still queued and ends; the `.tlog`
+//! flushes `flight.csv` and `flight.ulg` and drops its senders; each link task then sends what is still queued and ends; the `.tlog`
 //! is flushed last.
 
 use std::fmt;
@@ -39,6 +44,7 @@ use crate::protocol::{self, GeoHome, LinkId, Protocol};
 use crate::report::csv::CsvLogger;
 use crate::report::metrics::MetricsAccumulator;
 use crate::report::mission::{MissionAccumulator, MissionMetrics};
+use crate::report::ulog_topics::{FlightLog, LogVehicle, Status};
 use crate::sim::Record;
 
 /// Messages queued from the links to the simulation thread before new ones are dropped.
@@ -92,7 +98,7 @@ pub struct DaemonConfig {
     pub speed: Speed,
     /// The local frame's origin on the planet.
     pub home: GeoHome,
-    /// Where to write `flight.csv` and `mavlink.tlog` (none: no records).
+    /// Where to write `flight.csv`, `flight.ulg` and `mavlink.tlog` (none: no records).
     pub log_dir: Option<PathBuf>,
     /// A mission to load before the first tick (`--mission`).
     pub mission: Option<Mission>,
@@ -163,10 +169,18 @@ struct SimReport {
     outbound_dropped: Vec<u64>,
     protocol: protocol::Counters,
     csv: Option<io::Result<()>>,
+    ulog: Option<io::Result<()>>,
     mission: Option<MissionMetrics>,
 }
 
 type Csv = CsvLogger<fs::File>;
+
+/// The flight's logs, written by the simulation thread.
+struct Logs {
+    csv: Option<Csv>,
+    /// `flight.ulg`, opened; the log starts on the thread, once the vehicle exists.
+    ulog: Option<fs::File>,
+}
 
 /// Runs the daemon on already bound `links` until `shutdown` completes, then stops cleanly and returns what it did.
 /// Must be called inside a tokio runtime (any flavour).
@@ -184,17 +198,19 @@ pub async fn run(
         let path = path.to_path_buf();
         move |source| DaemonError::Io { path, source }
     };
-    let (csv, tlog) = match &config.log_dir {
+    let (logs, tlog) = match &config.log_dir {
         Some(dir) => {
             fs::create_dir_all(dir).map_err(io_err(dir))?;
             let csv_path = dir.join("flight.csv");
             let file = fs::File::create(&csv_path).map_err(io_err(&csv_path))?;
             let csv = CsvLogger::new(file).map_err(io_err(&csv_path))?;
+            let ulog_path = dir.join("flight.ulg");
+            let ulog = fs::File::create(&ulog_path).map_err(io_err(&ulog_path))?;
             let tlog_path = dir.join("mavlink.tlog");
             let tlog = Tlog::create(&tlog_path).map_err(io_err(&tlog_path))?;
-            (Some(csv), Some(Arc::new(Mutex::new(tlog))))
+            (Logs { csv: Some(csv), ulog: Some(ulog) }, Some(Arc::new(Mutex::new(tlog))))
         }
-        None => (None, None),
+        None => (Logs { csv: None, ulog: None }, None),
     };
 
     let (in_tx, in_rx) = mpsc::channel(INBOUND_QUEUE);
@@ -217,7 +233,7 @@ pub async fn run(
         std::thread::Builder::new()
             .name("sim".into())
             .spawn(move || {
-                let report = sim_loop(&config, in_rx, out_txs, &stop, csv);
+                let report = sim_loop(&config, in_rx, out_txs, &stop, logs);
                 let _ = done_tx.send(report);
             })
             .map_err(DaemonError::Thread)?
@@ -259,6 +275,9 @@ pub async fn run(
     }
     if let (Some(Err(source)), Some(dir)) = (report.csv, &config.log_dir) {
         return Err(DaemonError::Io { path: dir.join("flight.csv"), source });
+    }
+    if let (Some(Err(source)), Some(dir)) = (report.ulog, &config.log_dir) {
+        return Err(DaemonError::Io { path: dir.join("flight.ulg"), source });
     }
     if let (Some(Err(source)), Some(dir)) = (tlog_result, &config.log_dir) {
         return Err(DaemonError::Io { path: dir.join("mavlink.tlog"), source });
@@ -333,8 +352,9 @@ fn sim_loop(
     mut inbound: mpsc::Receiver<Inbound>,
     outbound: Vec<mpsc::Sender<MavMessage>>,
     stop: &AtomicBool,
-    mut csv: Option<Csv>,
+    logs: Logs,
 ) -> SimReport {
+    let mut csv = logs.csv;
     let mut vehicle = Vehicle::new(config.vehicle.clone());
     vehicle.set_geo_origin(config.home);
     let mut protocol = Protocol::new(config.system_id, outbound.len(), config.home);
@@ -351,6 +371,17 @@ fn sim_loop(
             Err(e) => tracing::error!("mission not started: {e}"),
         }
     }
+    let mut ulog_error = None;
+    let mut ulog = logs.ulog.and_then(|file| {
+        let v = LogVehicle {
+            system_id: config.system_id,
+            thrust_max: vehicle.airframe().airframe.thrust_max(),
+            omega_max: vehicle.telemetry().omega_max,
+            geo: config.home,
+            params: vehicle.params(),
+        };
+        FlightLog::new(file, &v).map_err(|e| tracing::error!("flight.ulg: {e}; nothing more is written")).ok()
+    });
     // With --exit-on-land: the mission's metrics, and the flight's against its reference.
     let mut verdict = config.exit_on_land.then(|| {
         (MissionAccumulator::for_vehicle(&vehicle), MetricsAccumulator::new(0.0, vehicle.control_dt()), false)
@@ -391,7 +422,9 @@ fn sim_loop(
         // The mission protocol's timeouts run on the wall clock: at `--speed max` simulated time outruns any
         // ground station.
         let wall_us = start.elapsed().as_micros() as u64;
+        let mut heard = false;
         while let Ok(m) = inbound.try_recv() {
+            heard = true;
             match &m.message {
                 Received::Message(msg) => protocol.handle(&mut vehicle, m.link, &m.header, msg, wall_us, &mut out),
                 Received::Undecodable { message_id, payload } => {
@@ -400,7 +433,16 @@ fn sim_loop(
                 }
             }
         }
-        let before = (csv.is_some() || verdict.is_some()).then(|| vehicle.telemetry());
+        // A message may have changed parameters: PX4's logger writes a change as it happens.
+        if heard
+            && let Some(w) = ulog.as_mut()
+            && let Err(e) = w.params_changed(vehicle.params())
+        {
+            ulog = None;
+            ulog_failed(&mut ulog_error, e);
+        }
+        let tick_us = vehicle.time_us();
+        let before = (csv.is_some() || ulog.is_some() || verdict.is_some()).then(|| vehicle.telemetry());
         vehicle.step();
         if let Some(b) = before {
             let after = vehicle.telemetry();
@@ -411,6 +453,12 @@ fn sim_loop(
             {
                 tracing::error!("flight.csv: {e}; no more rows are written");
                 csv_error = Some(e);
+            }
+            if let Some(w) = ulog.as_mut()
+                && let Err(e) = w.write(&rec, Status::of(&after))
+            {
+                ulog = None;
+                ulog_failed(&mut ulog_error, e);
             }
             if let Some((mission, flight, flew)) = verdict.as_mut() {
                 flight.push(&rec);
@@ -424,6 +472,12 @@ fn sim_loop(
             }
         }
         protocol.tick(&mut vehicle, wall_us, &mut out);
+        if let Some(w) = ulog.as_mut()
+            && let Err(e) = log_statustexts(w, tick_us, &out)
+        {
+            ulog = None;
+            ulog_failed(&mut ulog_error, e);
+        }
         for (link, msg) in out.drain(..) {
             match outbound.get(link) {
                 Some(tx) => {
@@ -453,6 +507,11 @@ fn sim_loop(
         Some(e) => Err(e),
         None => w.finish().map(|_| ()),
     });
+    let ulog = match (ulog, ulog_error) {
+        (_, Some(e)) => Some(Err(e)),
+        (Some(w), None) => Some(w.finish().map(|_| ())),
+        (None, None) => None,
+    };
     SimReport {
         ticks: vehicle.ticks(),
         sim_time_s: vehicle.time_s(),
@@ -462,8 +521,32 @@ fn sim_loop(
         outbound_dropped: dropped,
         protocol: protocol.counters(),
         csv,
+        ulog,
         mission,
     }
+}
+
+/// Notes the error that stopped `flight.ulg`.
+fn ulog_failed(error: &mut Option<io::Error>, e: io::Error) {
+    tracing::error!("flight.ulg: {e}; nothing more is written");
+    *error = Some(e);
+}
+
+/// Logs each STATUSTEXT among `out` (this tick's messages) as a logged string at `t_us`, once: an event goes to
+/// every link, and the same text to two links in one tick is one event.
+fn log_statustexts(log: &mut FlightLog<fs::File>, t_us: u64, out: &[(LinkId, MavMessage)]) -> io::Result<()> {
+    let mut seen: Vec<(u8, &str)> = Vec::new();
+    for (_, msg) in out {
+        if let MavMessage::STATUSTEXT(d) = msg {
+            let text = d.text.to_str().unwrap_or("");
+            let said = (d.severity as u8, text);
+            if !seen.contains(&said) {
+                seen.push(said);
+                log.statustext(said.0, t_us, text)?;
+            }
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]

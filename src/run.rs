@@ -1,5 +1,5 @@
 //! Headless flights, the I/O shell around [`crate::sim`]: load a scenario, fly one controller (`fly`) or several on
-//! the same scenario (`compare`), and write the flight CSV, metrics, tables and figures. Files are written under a
+//! the same scenario (`compare`), and write the flight CSV, the ULog flight log, metrics, tables and figures. Files are written under a
 //! temporary name and renamed when complete, so an interrupted run leaves nothing half-written under the real name.
 
 use std::fs::{self, File};
@@ -20,6 +20,7 @@ use crate::report::metrics::{Metrics, MetricsAccumulator};
 use crate::report::mission::{MissionAccumulator, MissionMetrics};
 use crate::report::plot::{self, Series};
 use crate::report::table::comparison_markdown;
+use crate::report::ulog_topics::{FlightLog, LogVehicle, Status};
 use crate::sim::{Flight, Record};
 
 /// A headless run that could not write its results.
@@ -96,6 +97,58 @@ impl PartialCsv {
     }
 }
 
+/// `flight.ulg` being written, as [`PartialCsv`]: to `.flight.ulg.partial`, renamed when complete, removed on an
+/// error.
+struct PartialUlog {
+    path: PathBuf,
+    tmp: PathBuf,
+    log: Option<FlightLog<File>>,
+    error: Option<std::io::Error>,
+}
+
+impl PartialUlog {
+    /// Starts `dir/flight.ulg` for the vehicle `vehicle` describes (its parameters in force at the start), or
+    /// writes nothing when `enabled` is false.
+    fn create(dir: &Path, enabled: bool, vehicle: &Vehicle) -> Result<Self, RunError> {
+        let tmp = dir.join(".flight.ulg.partial");
+        let log = if enabled {
+            let f = File::create(&tmp).map_err(io(&tmp))?;
+            let tm = vehicle.telemetry();
+            let v = LogVehicle {
+                system_id: 1,
+                thrust_max: vehicle.airframe().airframe.thrust_max(),
+                omega_max: tm.omega_max,
+                geo: vehicle.geo_origin(),
+                params: vehicle.params(),
+            };
+            Some(FlightLog::new(f, &v).map_err(io(&tmp))?)
+        } else {
+            None
+        };
+        Ok(PartialUlog { path: dir.join("flight.ulg"), tmp, log, error: None })
+    }
+
+    /// Logs one control tick; after the first error, nothing more is logged and [`PartialUlog::finish`] reports it.
+    fn write(&mut self, r: &Record, status: Status) {
+        if let Some(w) = self.log.as_mut()
+            && self.error.is_none()
+            && let Err(e) = w.write(r, status)
+        {
+            self.error = Some(e);
+        }
+    }
+
+    /// Flushes and renames into place, or removes the partial file and says why.
+    fn finish(self) -> Result<(), RunError> {
+        let Some(w) = self.log else { return Ok(()) };
+        if let Some(e) = self.error.or_else(|| w.finish().err()) {
+            let _ = fs::remove_file(&self.tmp);
+            return Err(RunError::Io { path: self.tmp, source: e });
+        }
+        fs::rename(&self.tmp, &self.path).map_err(io(&self.path))
+    }
+}
+
 /// What flying one controller produced.
 #[derive(Debug, Clone)]
 pub struct FlightResult {
@@ -110,7 +163,7 @@ pub struct FlightResult {
 /// Options for one flight.
 #[derive(Debug, Clone, Default)]
 pub struct FlyOptions {
-    /// Write `flight.csv`.
+    /// Write the flight records, `flight.csv` and `flight.ulg`.
     pub csv: bool,
     /// Draw figures.
     pub figures: bool,
@@ -118,7 +171,9 @@ pub struct FlyOptions {
     pub progress: bool,
 }
 
-/// Flies `kind` on `scenario`, writing `flight.csv`, `metrics.json` and figures into `dir`.
+/// Flies `kind` on `scenario`, writing `flight.csv`, `flight.ulg`, `metrics.json` and figures into `dir`. The ULog
+/// log's parameters are those of a vehicle with this airframe and controller (the gains in force; the MPC_ and COM_
+/// limits do not act on a scenario, which follows its analytic reference), and its status is OFFBOARD, armed.
 pub fn fly(scenario: &Scenario, kind: ControllerKind, dir: &Path, opts: &FlyOptions) -> Result<FlightResult, RunError> {
     fs::create_dir_all(dir).map_err(io(dir))?;
     let plant = Plant::new(scenario.airframe.airframe.clone());
@@ -138,6 +193,10 @@ pub fn fly(scenario: &Scenario, kind: ControllerKind, dir: &Path, opts: &FlyOpti
     };
 
     let mut csv = PartialCsv::create(dir, opts.csv)?;
+    let table =
+        Vehicle::new(VehicleConfig { airframe: scenario.airframe.clone(), controller: kind, rates: scenario.rates });
+    let mut ulog = PartialUlog::create(dir, opts.csv, &table)?;
+    let status = Status::scenario(kind);
     let mut acc = MetricsAccumulator::new(scenario.duration_s, scenario.rates.control_dt());
     let mut records = Vec::with_capacity(ticks as usize);
     let start = Instant::now();
@@ -153,6 +212,7 @@ pub fn fly(scenario: &Scenario, kind: ControllerKind, dir: &Path, opts: &FlyOpti
     let outcome = flight.run(|r| {
         acc.push(r);
         csv.write(r);
+        ulog.write(r, status);
         records.push(*r);
         if records.len() % 10_000 == 0 {
             bar.set_position(records.len() as u64);
@@ -162,6 +222,7 @@ pub fn fly(scenario: &Scenario, kind: ControllerKind, dir: &Path, opts: &FlyOpti
     let wall = start.elapsed().as_secs_f64();
     bar.finish_and_clear();
     csv.finish()?;
+    ulog.finish()?;
     let metrics = acc.finish(
         kind.name(),
         &scenario.airframe.airframe.name,
@@ -282,7 +343,8 @@ pub fn vehicle_for_mission(
 
 /// Flies the mission of `file` headless with `kind` on `airframe`: arms on the ground at home, starts
 /// AUTO.MISSION, and flies until the mission has ended (landed and disarmed, or its last item done), the flight
-/// diverges, or [`MISSION_TIME_LIMIT_S`] pass. Writes `flight.csv`, `metrics.json` and figures into `dir`.
+/// diverges, or [`MISSION_TIME_LIMIT_S`] pass. Writes `flight.csv`, `flight.ulg`, `metrics.json` and figures into
+/// `dir`.
 pub fn fly_mission(
     name: &str,
     file: &MissionFile,
@@ -299,6 +361,7 @@ pub fn fly_mission(
     let mut mission_acc = MissionAccumulator::for_vehicle(&vehicle);
 
     let mut csv = PartialCsv::create(dir, opts.csv)?;
+    let mut ulog = PartialUlog::create(dir, opts.csv, &vehicle)?;
     let dt = vehicle.control_dt();
     let mut acc = MetricsAccumulator::new(MISSION_TIME_LIMIT_S, dt);
     let mut records = Vec::new();
@@ -313,6 +376,7 @@ pub fn fly_mission(
         let rec = Record { t: before.t, state: before.state, reference: after.reference, output: after.output };
         acc.push(&rec);
         csv.write(&rec);
+        ulog.write(&rec, Status::of(&after));
         records.push(rec);
         mission_acc.push(&after, vehicle.mission_finished());
         divergence = crate::sim::divergence(&after.state, MISSION_BOUND_M);
@@ -322,6 +386,7 @@ pub fn fly_mission(
     }
     let wall = start.elapsed().as_secs_f64();
     csv.finish()?;
+    ulog.finish()?;
     let substeps = u64::from(MISSION_RATES.substeps());
     let flight =
         acc.finish(kind.name(), &airframe.airframe.name, name, records.len() as u64 * substeps, divergence, wall);
