@@ -219,18 +219,20 @@ fn fly_writes_csv_metrics_and_figures() {
 fn fly_is_deterministic() {
     let tmp = tempfile::tempdir().unwrap();
     let scenario = short_ramp(tmp.path());
-    let csv: Vec<Vec<u8>> = ["a", "b"]
+    let logs: Vec<(Vec<u8>, Vec<u8>)> = ["a", "b"]
         .iter()
         .map(|name| {
             let out = tmp.path().join(name);
             let o = run(&["fly", arg(&scenario), "--controller", "st-smc", "--no-figures", "--out", arg(&out)]);
             assert!(o.status.success(), "status {:?}, stderr:\n{}", o.status, stderr(&o));
             assert!(!out.join("path3d.png").exists(), "--no-figures drew figures");
-            fs::read(out.join("flight.csv")).unwrap()
+            (fs::read(out.join("flight.csv")).unwrap(), fs::read(out.join("flight.ulg")).unwrap())
         })
         .collect();
-    assert!(!csv[0].is_empty());
-    assert!(csv[0] == csv[1], "two flights of the same scenario wrote different flight.csv");
+    assert!(!logs[0].0.is_empty());
+    assert!(logs[0].0 == logs[1].0, "two flights of the same scenario wrote different flight.csv");
+    assert!(logs[0].1.starts_with(b"ULog\x01\x12\x35\x01"), "flight.ulg is not a ULog file");
+    assert!(logs[0].1 == logs[1].1, "two flights of the same scenario wrote different flight.ulg");
 }
 
 #[test]

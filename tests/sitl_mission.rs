@@ -1,6 +1,7 @@
 //! Headless SITL missions: `supertwist sitl --mission FILE --auto-start --exit-on-land` with no client at all, the
 //! verdict in its exit status and `metrics.json`, and the lockstep check: the same mission flown at `--speed 1`,
-//! `--speed 20` and `--speed max` writes byte-identical `flight.csv` files (speed-up does not change the flight).
+//! `--speed 20` and `--speed max` writes byte-identical `flight.csv` and `flight.ulg` files (speed-up does not change
+//! the flight, nor its log).
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -55,6 +56,7 @@ fn a_preloaded_mission_flies_headless_and_the_same_at_every_speed() {
     let mission = tmp.path().join("hop.plan");
     file::save(&mission, &hop()).unwrap();
     let mut csvs = Vec::new();
+    let mut ulogs = Vec::new();
     for speed in ["max", "20", "1"] {
         let dir = tmp.path().join(format!("speed-{speed}"));
         assert_eq!(fly(&mission, speed, &dir), 0, "speed {speed}: the mission did not complete");
@@ -63,10 +65,14 @@ fn a_preloaded_mission_flies_headless_and_the_same_at_every_speed() {
         assert_eq!(metrics["items_reached"], serde_json::json!([0, 1, 2]));
         assert!(metrics["path_max_error_m"].as_f64().unwrap() < 0.5, "{metrics}");
         csvs.push(std::fs::read(dir.join("flight.csv")).unwrap());
+        ulogs.push(std::fs::read(dir.join("flight.ulg")).unwrap());
     }
     assert!(csvs[0].len() > 1000);
     assert!(csvs[0] == csvs[1], "flight.csv differs between --speed max and --speed 20");
     assert!(csvs[0] == csvs[2], "flight.csv differs between --speed max and --speed 1");
+    assert!(ulogs[0].len() > 1000);
+    assert!(ulogs[0] == ulogs[1], "flight.ulg differs between --speed max and --speed 20");
+    assert!(ulogs[0] == ulogs[2], "flight.ulg differs between --speed max and --speed 1");
 }
 
 #[test]
