@@ -1,17 +1,20 @@
 //! Speed of the flying core: one plant + controller step, and a whole 100 s flight with and without the flight CSV.
 //! Target: at least 2,000,000 plant steps per second on one core for x500 + ST-SMC at 1 kHz, and CSV logging
-//! slowing a 100 s flight by at most 2× (`x500_st_smc_csv` against `x500_st_smc_no_log`). The same-thread writer
-//! and the formatting alone are there to show where the time goes. Run: `cargo bench --bench flight`.
+//! slowing a 100 s flight by at most 2× (`x500_st_smc_csv` against `x500_st_smc_no_log`), and writing `flight.ulg`
+//! beside it costing at most 20 % more (`x500_st_smc_csv_ulog` against `x500_st_smc_csv`). The same-thread writer,
+//! the formatting alone and the ULog alone are there to show where the time goes. Run: `cargo bench --bench flight`.
 
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::Path;
 
 use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
+use supertwist::autopilot::{Vehicle, VehicleConfig};
 use supertwist::config::{Scenario, load_scenario};
 use supertwist::control::ControllerKind;
 use supertwist::model::Plant;
 use supertwist::report::csv::{CsvLogger, CsvWriter, row};
+use supertwist::report::ulog_topics::{FlightLog, LogVehicle, Status};
 use supertwist::sim::Flight;
 
 fn x500_scenario() -> Scenario {
@@ -91,6 +94,53 @@ fn flight(c: &mut Criterion) {
             BatchSize::PerIteration,
         )
     });
+    // `fly` and the daemon: flight.csv on its logging thread, and flight.ulg encoded on the flight's thread.
+    let table = Vehicle::new(VehicleConfig {
+        airframe: sc.airframe.clone(),
+        controller: ControllerKind::StSmc,
+        rates: sc.rates,
+    });
+    let vehicle = LogVehicle {
+        system_id: 1,
+        thrust_max: sc.airframe.airframe.thrust_max(),
+        omega_max: table.telemetry().omega_max,
+        geo: table.geo_origin(),
+        params: table.params(),
+    };
+    let status = Status::scenario(ControllerKind::StSmc);
+    let ulg = dir.path().join("flight.ulg");
+    let fresh_ulg = || {
+        let _ = std::fs::remove_file(&ulg);
+        File::create(&ulg).unwrap()
+    };
+    g.bench_function("x500_st_smc_csv_ulog", |b| {
+        b.iter_batched(
+            || (fresh(), fresh_ulg()),
+            |(csv, ulog)| {
+                let mut w = CsvLogger::new(csv).unwrap();
+                let mut u = FlightLog::new(ulog, &vehicle).unwrap();
+                run(&mut |r| {
+                    w.write(r).unwrap();
+                    u.write(r, status).unwrap();
+                });
+                w.finish().unwrap();
+                u.finish().unwrap();
+            },
+            BatchSize::PerIteration,
+        )
+    });
+    // flight.ulg alone.
+    g.bench_function("x500_st_smc_ulog", |b| {
+        b.iter_batched(
+            fresh_ulg,
+            |ulog| {
+                let mut u = FlightLog::new(ulog, &vehicle).unwrap();
+                run(&mut |r| u.write(r, status).unwrap());
+                u.finish().unwrap();
+            },
+            BatchSize::PerIteration,
+        )
+    });
     // The same rows formatted and written on the flight's own thread.
     g.bench_function("x500_st_smc_csv_same_thread", |b| {
         b.iter_batched(
@@ -113,6 +163,18 @@ fn flight(c: &mut Criterion) {
                 w.write_row(r).unwrap();
             }
             std::hint::black_box(w.finish().unwrap().len())
+        })
+    });
+    // The ULog alone: the same flight's records encoded into memory.
+    let mut records = Vec::with_capacity(ticks as usize);
+    run(&mut |r| records.push(*r));
+    g.bench_function("encode_ulog_only", |b| {
+        b.iter(|| {
+            let mut u = FlightLog::new(Vec::with_capacity(16 << 20), &vehicle).unwrap();
+            for r in &records {
+                u.write(r, status).unwrap();
+            }
+            std::hint::black_box(u.finish().unwrap().len())
         })
     });
     g.finish();

@@ -15,7 +15,8 @@ cpu     `--speed 1` with the default telemetry streams going to two ground stati
         10 s). Figures: CPU as (utime + stime) / SC_CLK_TCK over wall time from /proc/PID/stat, between the first
         telemetry received and the end; peak resident memory (VmHWM) and VmRSS at the end from /proc/PID/status; the
         drift of simulated time against speed × wall time. Targets: CPU <= 5 % of one core, VmHWM <= 30 MB, drift
-        within 2 ms over the run (10 min by default).
+        within 2 ms over the run (10 min by default). `--log-dir` runs it with the daemon writing its records
+        (flight.csv, flight.ulg, mavlink.tlog) into the work directory, as `sitl --log-dir` does.
 max     `--speed max` with one `udpin:` link nobody talks to (so no telemetry leaves the process), for `--max-seconds`
         wall seconds, then SIGINT; the ratio comes from the daemon's own "stopped after X s simulated in Y s wall"
         line. Target: at least 1000x real time.
@@ -362,6 +363,8 @@ def measure_cpu(args, workdir, log):
             s.setblocking(False)
             socks.append(s)
         argv = [args.bin, "sitl", "--speed", "1"]
+        if args.log_dir:
+            argv += ["--log-dir", str(Path(workdir) / "cpu-logs")]
         daemon_port = None
         if args.peers == "udpout":
             for s in socks:
@@ -766,6 +769,8 @@ def main(argv=None):
     g = ap.add_argument_group("cpu")
     g.add_argument("--duration", type=float, help="wall seconds at --speed 1 (default 600; --quick 20)")
     g.add_argument("--peers", choices=["udpout", "udpin"], default="udpout", help="how the two ground stations connect (default udpout)")
+    g.add_argument("--log-dir", action="store_true",
+                   help="run the daemon with --log-dir (flight.csv, flight.ulg, mavlink.tlog into the work directory)")
     g.add_argument("--window", type=float, default=1.0, help="wall seconds per drift window (default 1)")
     g.add_argument("--sample-every", type=float, help="wall seconds between CPU/RSS samples (default 30; --quick 5)")
     g = ap.add_argument_group("max")

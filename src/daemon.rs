@@ -534,7 +534,7 @@ fn ulog_failed(error: &mut Option<io::Error>, e: io::Error) {
 
 /// Logs each STATUSTEXT among `out` (this tick's messages) as a logged string at `t_us`, once: an event goes to
 /// every link, and the same text to two links in one tick is one event.
-fn log_statustexts(log: &mut FlightLog<fs::File>, t_us: u64, out: &[(LinkId, MavMessage)]) -> io::Result<()> {
+fn log_statustexts<W: io::Write>(log: &mut FlightLog<W>, t_us: u64, out: &[(LinkId, MavMessage)]) -> io::Result<()> {
     let mut seen: Vec<(u8, &str)> = Vec::new();
     for (_, msg) in out {
         if let MavMessage::STATUSTEXT(d) = msg {
@@ -552,6 +552,49 @@ fn log_statustexts(log: &mut FlightLog<fs::File>, t_us: u64, out: &[(LinkId, Mav
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_statustext_sent_to_every_link_is_logged_once() {
+        let vehicle = Vehicle::new(VehicleConfig {
+            airframe: crate::config::load_airframe(Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/sitl/x500.toml")))
+                .unwrap(),
+            controller: crate::control::ControllerKind::StSmc,
+            rates: crate::run::MISSION_RATES,
+        });
+        let v = LogVehicle {
+            system_id: 1,
+            thrust_max: 1.0,
+            omega_max: 1.0,
+            geo: GeoHome::default(),
+            params: vehicle.params(),
+        };
+        let mut log = FlightLog::new(Vec::new(), &v).unwrap();
+        let text = |severity, s: &str| {
+            MavMessage::STATUSTEXT(mavlink::dialects::common::STATUSTEXT_DATA {
+                severity,
+                text: s.into(),
+                id: 0,
+                chunk_seq: 0,
+            })
+        };
+        use mavlink::dialects::common::MavSeverity::{MAV_SEVERITY_INFO as INFO, MAV_SEVERITY_WARNING as WARNING};
+        let out = vec![(0, text(INFO, "Armed")), (1, text(INFO, "Armed")), (1, text(WARNING, "refused"))];
+        log_statustexts(&mut log, 7_000, &out).unwrap();
+        let bytes = log.finish().unwrap();
+        // The logged strings: type 'L', level, timestamp, text.
+        let mut logged = Vec::new();
+        let mut at = 16;
+        while at < bytes.len() {
+            let size = usize::from(u16::from_le_bytes([bytes[at], bytes[at + 1]]));
+            let body = &bytes[at + 3..at + 3 + size];
+            if bytes[at + 2] == b'L' {
+                let t = u64::from_le_bytes(body[1..9].try_into().unwrap());
+                logged.push((body[0], t, String::from_utf8(body[9..].to_vec()).unwrap()));
+            }
+            at += 3 + size;
+        }
+        assert_eq!(logged, [(b'6', 7_000, "Armed".to_string()), (b'4', 7_000, "refused".to_string())]);
+    }
 
     #[test]
     fn speeds_parse() {

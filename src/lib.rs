@@ -15,13 +15,13 @@
 //! - [`config`]: airframe and scenario files (TOML), validated once, with errors that name the file and the key.
 //! - [`sim`]: one vehicle stepping: plant + controller + reference at fixed rates, divergence detection, the flight
 //!   record. Pure and deterministic; no files, no clock.
-//! - [`report`]: the flight CSV, metrics JSON, comparison tables and PNG figures.
+//! - [`report`]: the flight CSV, the ULog flight log (PX4's topics), metrics JSON, comparison tables and PNG figures.
 //! - [`run`]: the headless shell: load a scenario or a mission, fly, write the results (with [`daemon`] and
 //!   [`mission::save`], the only code that writes files).
 //! - [`link`]: the MAVLink shell: tokio UDP endpoints with a peer table, frame decoding and encoding with garbage
 //!   counted, the `.tlog` recording.
 //! - [`daemon`]: the `sitl` shell: the simulation thread paced against wall-clock deadlines × speed, channels to the
-//!   links, clean shutdown, `flight.csv`.
+//!   links, clean shutdown, `flight.csv` and `flight.ulg`.
 
 pub mod autopilot;
 pub mod config;
