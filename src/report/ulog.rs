@@ -35,6 +35,9 @@ const BLOCK: usize = 64 * 1024;
 /// PX4's logger limits a logged string to 128 bytes (`ulog_message_logging_s::message`).
 const LOG_TEXT_MAX: usize = 128;
 
+/// The largest data record a format may have (bytes).
+pub const RECORD_MAX: usize = 512;
+
 /// A field's C type, as the format strings spell them.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Ty {
@@ -106,6 +109,7 @@ impl Format {
     pub fn new(name: &'static str, fields: &[Field]) -> Self {
         assert_eq!(fields.first(), Some(&(Ty::U64, 0, "timestamp")), "{name}: the first field must be the timestamp");
         let size = fields.iter().map(|(t, n, _)| t.size() * (*n).max(1)).sum::<usize>();
+        assert!(size <= RECORD_MAX, "{name}: {size} bytes, more than {RECORD_MAX}");
         Format { name, fields: fields.to_vec(), size, padding: (8 - size % 8) % 8 }
     }
 
@@ -235,7 +239,7 @@ impl<W: Write> Definitions<W> {
 
     /// Ends the definitions: what follows is data.
     pub fn start_data(self) -> UlogWriter<W> {
-        UlogWriter { buf: self.buf, formats: self.formats, subscribed: Vec::new() }
+        UlogWriter { buf: self.buf, formats: self.formats, subscribed: Vec::new(), scratch: [0; RECORD_MAX] }
     }
 }
 
@@ -246,6 +250,8 @@ pub struct UlogWriter<W: Write> {
     formats: Vec<Format>,
     /// Record size of each subscription, by msg_id.
     subscribed: Vec<usize>,
+    /// The record being written: fields go into a fixed array, which is cheaper per field than growing the buffer.
+    scratch: [u8; RECORD_MAX],
 }
 
 impl<W: Write> UlogWriter<W> {
@@ -274,12 +280,14 @@ impl<W: Write> UlogWriter<W> {
     /// Handing a full block to the writer.
     pub fn data(&mut self, msg_id: u16, f: impl FnOnce(&mut Record<'_>)) -> io::Result<()> {
         let size = self.subscribed[usize::from(msg_id)];
+        let mut record = Record { bytes: &mut self.scratch, n: 0 };
+        f(&mut record);
+        let n = record.n;
+        debug_assert_eq!(n, size, "topic {msg_id}: {n} bytes written, the format holds {size}");
+        let scratch = &self.scratch[..n];
         self.buf.message(b'D', |b| {
-            let start = b.len();
             b.extend_from_slice(&msg_id.to_le_bytes());
-            f(&mut Record(b));
-            let written = b.len() - start - 2;
-            debug_assert_eq!(written, size, "topic {msg_id}: {written} bytes written, the format holds {size}");
+            b.extend_from_slice(scratch);
         });
         self.buf.maybe_flush()
     }
@@ -326,50 +334,52 @@ impl<W: Write> UlogWriter<W> {
 }
 
 /// The fields of one data record being written, in the format's order.
-pub struct Record<'a>(&'a mut Vec<u8>);
+pub struct Record<'a> {
+    bytes: &'a mut [u8; RECORD_MAX],
+    n: usize,
+}
 
 impl Record<'_> {
+    #[inline]
+    fn put<const N: usize>(&mut self, b: [u8; N]) -> &mut Self {
+        self.bytes[self.n..self.n + N].copy_from_slice(&b);
+        self.n += N;
+        self
+    }
     /// A `uint64_t`.
     #[inline]
     pub fn u64(&mut self, v: u64) -> &mut Self {
-        self.0.extend_from_slice(&v.to_le_bytes());
-        self
+        self.put(v.to_le_bytes())
     }
     /// A `uint32_t`.
     #[inline]
     pub fn u32(&mut self, v: u32) -> &mut Self {
-        self.0.extend_from_slice(&v.to_le_bytes());
-        self
+        self.put(v.to_le_bytes())
     }
     /// An `int32_t`.
     #[inline]
     pub fn i32(&mut self, v: i32) -> &mut Self {
-        self.0.extend_from_slice(&v.to_le_bytes());
-        self
+        self.put(v.to_le_bytes())
     }
     /// A `uint16_t`.
     #[inline]
     pub fn u16(&mut self, v: u16) -> &mut Self {
-        self.0.extend_from_slice(&v.to_le_bytes());
-        self
+        self.put(v.to_le_bytes())
     }
     /// A `uint8_t`.
     #[inline]
     pub fn u8(&mut self, v: u8) -> &mut Self {
-        self.0.push(v);
-        self
+        self.put([v])
     }
     /// A `bool`.
     #[inline]
     pub fn bool(&mut self, v: bool) -> &mut Self {
-        self.0.push(u8::from(v));
-        self
+        self.put([u8::from(v)])
     }
     /// A `float`, from the simulation's double precision.
     #[inline]
     pub fn f32(&mut self, v: f64) -> &mut Self {
-        self.0.extend_from_slice(&(v as f32).to_le_bytes());
-        self
+        self.put((v as f32).to_le_bytes())
     }
     /// A `float[N]`.
     #[inline]
@@ -382,8 +392,7 @@ impl Record<'_> {
     /// A `double`.
     #[inline]
     pub fn f64(&mut self, v: f64) -> &mut Self {
-        self.0.extend_from_slice(&v.to_le_bytes());
-        self
+        self.put(v.to_le_bytes())
     }
 }
 

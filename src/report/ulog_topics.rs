@@ -1,19 +1,20 @@
 //! `flight.ulg`: a flight as PX4's logger would have written it, so that Flight Review, PlotJuggler and pyulog
 //! read it as a PX4 log. Encoded by [`super::ulog`]; this module maps the vehicle's records to PX4's uORB topics,
 //! with PX4's field names, types and units (the `msg/*.msg` definitions of PX4 v1.15: NED earth frame, FRD body
-//! frame, quaternions w x y z, rad, m, m/s), a subset of each topic's fields where the simulation has no value for
-//! the others.
+//! frame, quaternions w x y z, rad, m, m/s): a subset of each topic's fields, leaving out those the simulation has
+//! no value for (reset counters and deltas, accuracies) and `timestamp_sample`, which would repeat `timestamp`.
 //!
-//! Topics and rates, in simulated time (PX4's logger logs each topic at an interval; these are a little above its
-//! default profile, so a flight can be read at the controller's time scale):
+//! Topics and rates, in simulated time (PX4's logger logs each topic at an interval; these are above its default
+//! profile, so that a flight can be read at the controllers' time scale, and low enough that the log costs a 100 s
+//! flight about 5 ms of encoding and 5 MB):
 //!
 //! | topic | rate | from |
 //! |---|---|---|
-//! | `vehicle_attitude` | 250 Hz | `q` of the attitude (w, x, y, z; body FRD to NED) |
-//! | `vehicle_attitude_setpoint` | 250 Hz | `q_d` of the attitude target (φ_d, θ_d, ψ_d); `thrust_body[2]` = −U_z / U_z,max |
-//! | `vehicle_angular_velocity` | 250 Hz | `xyz` body rates (FRD); `xyz_derivative` their difference over one control tick |
-//! | `vehicle_rates_setpoint` | 250 Hz | the body rates (FRD) the attitude target's change over one control tick implies: no controller here has a rate loop of its own but the PID's, so this is the same quantity for all four |
-//! | `supertwist_control` | 250 Hz | this project's own: the six sliding variables `s_*`, the integrals `w_*` and the inputs `u_*`, in the paper's frame (NWU/FLU) as `flight.csv` has them |
+//! | `vehicle_attitude` | 200 Hz | `q` of the attitude (w, x, y, z; body FRD to NED) |
+//! | `vehicle_attitude_setpoint` | 200 Hz | `q_d` of the attitude target (φ_d, θ_d, ψ_d); `thrust_body[2]` = −U_z / U_z,max |
+//! | `vehicle_angular_velocity` | 200 Hz | `xyz` body rates (FRD); `xyz_derivative` their difference over one control tick |
+//! | `vehicle_rates_setpoint` | 200 Hz | the body rates (FRD) the attitude target's change over one control tick implies: no controller here has a rate loop of its own but the PID's, so this is the same quantity for all four |
+//! | `supertwist_control` | 200 Hz | this project's own: the six sliding variables `s_*`, the integrals `w_*` and the inputs `u_*`, in the paper's frame (NWU/FLU) as `flight.csv` has them |
 //! | `vehicle_local_position` | 50 Hz | position, velocity (NED), heading, the origin on the planet, `dist_bottom` (the ground is z = 0) |
 //! | `vehicle_local_position_setpoint` | 50 Hz | the reference being tracked: position, velocity, acceleration, yaw, yaw rate (NED) |
 //! | `actuator_outputs` | 50 Hz | the four motors as PWM, 1000 + 1000 ω/ω_max µs, as SERVO_OUTPUT_RAW |
@@ -42,7 +43,7 @@ use crate::protocol::frames::{euler_to_ned, nwu_to_ned, quaternion, rates_to_frd
 use crate::sim::Record;
 
 /// Logging intervals (µs of simulated time).
-const FAST_US: u64 = 4_000;
+const FAST_US: u64 = 5_000;
 const MID_US: u64 = 20_000;
 const SLOW_US: u64 = 200_000;
 
@@ -121,10 +122,7 @@ pub fn formats() -> Vec<Format> {
     use Ty::*;
     let t = (U64, 0, "timestamp");
     vec![
-        Format::new(
-            "vehicle_attitude",
-            &[t, (U64, 0, "timestamp_sample"), (F32, 4, "q"), (F32, 4, "delta_q_reset"), (U8, 0, "quat_reset_counter")],
-        ),
+        Format::new("vehicle_attitude", &[t, (F32, 4, "q")]),
         Format::new(
             "vehicle_attitude_setpoint",
             &[
@@ -136,10 +134,7 @@ pub fn formats() -> Vec<Format> {
                 (Bool, 0, "fw_control_yaw_wheel"),
             ],
         ),
-        Format::new(
-            "vehicle_angular_velocity",
-            &[t, (U64, 0, "timestamp_sample"), (F32, 3, "xyz"), (F32, 3, "xyz_derivative")],
-        ),
+        Format::new("vehicle_angular_velocity", &[t, (F32, 3, "xyz"), (F32, 3, "xyz_derivative")]),
         Format::new(
             "vehicle_rates_setpoint",
             &[
@@ -178,8 +173,6 @@ pub fn formats() -> Vec<Format> {
             "vehicle_local_position",
             &[
                 t,
-                (U64, 0, "timestamp_sample"),
-                (U64, 0, "ref_timestamp"),
                 (F64, 0, "ref_lat"),
                 (F64, 0, "ref_lon"),
                 (F32, 0, "x"),
@@ -218,15 +211,11 @@ pub fn formats() -> Vec<Format> {
             ],
         ),
         Format::new("actuator_outputs", &[t, (U32, 0, "noutputs"), (F32, 16, "output")]),
-        Format::new(
-            "actuator_motors",
-            &[t, (U64, 0, "timestamp_sample"), (F32, 12, "control"), (U16, 0, "reversible_flags")],
-        ),
+        Format::new("actuator_motors", &[t, (F32, 12, "control"), (U16, 0, "reversible_flags")]),
         Format::new(
             "vehicle_gps_position",
             &[
                 t,
-                (U64, 0, "timestamp_sample"),
                 (U64, 0, "time_utc_usec"),
                 (F64, 0, "latitude_deg"),
                 (F64, 0, "longitude_deg"),
@@ -404,7 +393,7 @@ impl<W: Write> FlightLog<W> {
         let e = euler_to_ned(&s.euler);
         let q = quaternion(e.x, e.y, e.z);
         self.ulog.data(ATTITUDE, |m| {
-            m.u64(t).u64(t).f32s(&q).f32s(&[0.0; 4]).u8(0);
+            m.u64(t).f32s(&q);
         })?;
         let target = euler_to_ned(&o.attitude_target);
         let q_d = quaternion(target.x, target.y, target.z);
@@ -425,7 +414,7 @@ impl<W: Write> FlightLog<W> {
             None => (Vector3::zeros(), Vector3::zeros()),
         };
         self.ulog.data(ANGULAR_VELOCITY, |m| {
-            m.u64(t).u64(t).f32s(w.as_slice()).f32s(dw.as_slice());
+            m.u64(t).f32s(w.as_slice()).f32s(dw.as_slice());
         })?;
         self.ulog.data(RATES_SP, |m| {
             m.u64(t).f32s(target_rates.as_slice()).f32s(&[0.0, 0.0, -thrust]).bool(false);
@@ -443,7 +432,7 @@ impl<W: Write> FlightLog<W> {
         let heading = euler_to_ned(&s.euler).z;
         let geo = self.geo;
         self.ulog.data(LOCAL_POSITION, |m| {
-            m.u64(t).u64(t).u64(0).f64(geo.lat_deg).f64(geo.lon_deg);
+            m.u64(t).f64(geo.lat_deg).f64(geo.lon_deg);
             m.f32s(p.as_slice()).f32s(v.as_slice()).f32(v.z).f32(heading).f32(geo.alt_m).f32(s.position.z);
             for _ in 0..8 {
                 m.bool(true);
@@ -464,7 +453,7 @@ impl<W: Write> FlightLog<W> {
             m.f32s(&[0.0; 12]);
         })?;
         self.ulog.data(ACTUATOR_MOTORS, |m| {
-            m.u64(t).u64(t).f32s(&fraction).f32s(&[f64::NAN; 8]).u16(0);
+            m.u64(t).f32s(&fraction).f32s(&[f64::NAN; 8]).u16(0);
         })
     }
 
@@ -476,7 +465,7 @@ impl<W: Write> FlightLog<W> {
         let ground = v.xy().norm();
         let cog = if ground > 0.1 { v.y.atan2(v.x) } else { 0.0 };
         self.ulog.data(GPS, |m| {
-            m.u64(t).u64(t).u64(0).f64(lat).f64(lon).f64(alt).u32(0);
+            m.u64(t).u64(0).f64(lat).f64(lon).f64(alt).u32(0);
             m.f32(0.0).f32(0.0).f32(1.0).f32(1.0).f32(ground).f32s(v.as_slice()).f32(cog).f32(f64::NAN);
             m.u8(3).u8(12).bool(true);
         })

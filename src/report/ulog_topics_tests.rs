@@ -158,9 +158,9 @@ fn timestamps_rise_per_topic_at_the_documented_rates() {
     let (p, _) = one_second();
     let count = |n: &str| p.data[n].len();
     for n in ["vehicle_attitude", "vehicle_attitude_setpoint", "vehicle_angular_velocity", "vehicle_rates_setpoint"] {
-        assert_eq!(count(n), 250, "{n}");
+        assert_eq!(count(n), 200, "{n}");
     }
-    assert_eq!(count("supertwist_control"), 250);
+    assert_eq!(count("supertwist_control"), 200);
     for n in ["vehicle_local_position", "vehicle_local_position_setpoint", "actuator_outputs", "actuator_motors"] {
         assert_eq!(count(n), 50, "{n}");
     }
@@ -171,7 +171,7 @@ fn timestamps_rise_per_topic_at_the_documented_rates() {
         let ts: Vec<u64> = records.iter().map(|r| timestamp(r)).collect();
         assert!(ts.windows(2).all(|w| w[0] < w[1]), "{name}: timestamps do not rise: {ts:?}");
     }
-    assert_eq!(timestamp(&p.data["vehicle_attitude"][1]), 4_000);
+    assert_eq!(timestamp(&p.data["vehicle_attitude"][1]), 5_000);
 }
 
 #[test]
@@ -192,14 +192,14 @@ fn positions_are_ned_and_the_attitude_a_px4_quaternion() {
     let (p, _) = one_second();
     let lp = &p.data["vehicle_local_position"][1];
     assert_eq!(timestamp(lp), 20_000);
-    // x, y, z after three u64 and two f64.
-    let at = 8 * 5;
+    // x, y, z after the timestamp and two f64.
+    let at = 8 * 3;
     assert_eq!([f32_at(lp, at), f32_at(lp, at + 4), f32_at(lp, at + 8)], [1.02, -2.0, -3.0]);
     assert_eq!([f32_at(lp, at + 12), f32_at(lp, at + 16), f32_at(lp, at + 20)], [1.0, -0.5, 0.25]);
     assert_eq!(f32_at(lp, at + 28), -0.5, "heading: ψ = 0.5 counter-clockwise is −0.5 in NED");
     assert_eq!(f32_at(lp, at + 36), 3.0, "dist_bottom is the height");
     let att = &p.data["vehicle_attitude"][0];
-    let q: Vec<f32> = (0..4).map(|i| f32_at(att, 16 + 4 * i)).collect();
+    let q: Vec<f32> = (0..4).map(|i| f32_at(att, 8 + 4 * i)).collect();
     let want = quaternion(0.0, 0.0, -0.5);
     assert!(q.iter().zip(want).all(|(a, b)| (f64::from(*a) - b).abs() < 1e-7), "{q:?}");
     // The same yaw read back as pyulog's add_roll_pitch_yaw does.
@@ -213,10 +213,10 @@ fn positions_are_ned_and_the_attitude_a_px4_quaternion() {
 fn rates_and_their_setpoints_are_frd() {
     let (p, _) = one_second();
     let av = &p.data["vehicle_angular_velocity"][1];
-    // Ω = (0.1, 0.2 t, 0.3) FLU at t = 4 ms: (0.1, −0.0008, −0.3) FRD; dΩ_y/dt = 0.2 → −0.2.
-    let xyz = [f32_at(av, 16), f32_at(av, 20), f32_at(av, 24)];
-    assert!(xyz.iter().zip([0.1, -0.0008, -0.3]).all(|(a, b)| (a - b).abs() < 1e-7), "{xyz:?}");
-    assert!((f32_at(av, 32) + 0.2).abs() < 1e-4, "{}", f32_at(av, 32));
+    // Ω = (0.1, 0.2 t, 0.3) FLU at t = 5 ms: (0.1, −0.001, −0.3) FRD; dΩ_y/dt = 0.2 → −0.2.
+    let xyz = [f32_at(av, 8), f32_at(av, 12), f32_at(av, 16)];
+    assert!(xyz.iter().zip([0.1, -0.001, -0.3]).all(|(a, b)| (a - b).abs() < 1e-7), "{xyz:?}");
+    assert!((f32_at(av, 24) + 0.2).abs() < 1e-4, "{}", f32_at(av, 24));
     // φ_d = 0.01 t changes at 0.01 rad/s, level: a roll rate of 0.01 rad/s.
     let rs = &p.data["vehicle_rates_setpoint"][1];
     assert!((f32_at(rs, 8) - 0.01).abs() < 1e-5 && f32_at(rs, 12).abs() < 1e-6 && f32_at(rs, 16).abs() < 1e-6);

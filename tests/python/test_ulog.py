@@ -16,12 +16,12 @@ mavlink = mavutil.mavlink
 
 # Topic: (rate in Hz of simulated time, fields every record has).
 TOPICS = {
-    "vehicle_attitude": (250, ["q[0]", "q[1]", "q[2]", "q[3]", "timestamp_sample"]),
-    "vehicle_attitude_setpoint": (250, ["q_d[0]", "q_d[3]", "thrust_body[2]", "yaw_sp_move_rate"]),
-    "vehicle_angular_velocity": (250, ["xyz[0]", "xyz[1]", "xyz[2]", "xyz_derivative[2]"]),
-    "vehicle_rates_setpoint": (250, ["roll", "pitch", "yaw", "thrust_body[2]"]),
+    "vehicle_attitude": (200, ["q[0]", "q[1]", "q[2]", "q[3]"]),
+    "vehicle_attitude_setpoint": (200, ["q_d[0]", "q_d[3]", "thrust_body[2]", "yaw_sp_move_rate"]),
+    "vehicle_angular_velocity": (200, ["xyz[0]", "xyz[1]", "xyz[2]", "xyz_derivative[2]"]),
+    "vehicle_rates_setpoint": (200, ["roll", "pitch", "yaw", "thrust_body[2]"]),
     "supertwist_control": (
-        250,
+        200,
         [f"s_{a}" for a in ("x", "y", "z", "phi", "theta", "psi")]
         + [f"w_{a}" for a in ("x", "y", "z", "phi", "theta", "psi")]
         + ["u_z", "u_phi", "u_theta", "u_psi", "controller"],
@@ -167,7 +167,8 @@ def test_fly_scenario_writes_a_px4_log_matching_flight_csv(tmp_path):
     # ST-SMC has integrals; the first record is before any integration.
     c = ulog.get_dataset("supertwist_control").data
     assert np.all(np.isfinite(c["w_z"])) and np.any(c["w_z"] != 0)
-    assert ulog.last_timestamp == pytest.approx(60e6, abs=4000)
+    last_row_us = csv["t_s"][-1] * 1e6  # 60 s at 1 kHz: the last tick is at 59.999 s
+    assert 0 <= last_row_us - ulog.last_timestamp < 5000, "the log runs to within one 200 Hz interval of the end"
 
 
 def test_fly_mission_logs_px4_nav_states_and_the_disarm(tmp_path):
