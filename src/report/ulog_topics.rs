@@ -5,8 +5,8 @@
 //! no value for (reset counters and deltas, accuracies) and `timestamp_sample`, which would repeat `timestamp`.
 //!
 //! Topics and rates, in simulated time (PX4's logger logs each topic at an interval; these are above its default
-//! profile, so that a flight can be read at the controllers' time scale, and low enough that the log costs a 100 s
-//! flight about 5 ms of encoding and 5 MB):
+//! profile, so that a flight can be read at the controllers' time scale, and low enough that a 100 s flight's log
+//! is 6 MB and costs it little; README "Speed" has the figures):
 //!
 //! | topic | rate | from |
 //! |---|---|---|
@@ -19,7 +19,7 @@
 //! | `vehicle_local_position_setpoint` | 50 Hz | the reference being tracked: position, velocity, acceleration, yaw, yaw rate (NED) |
 //! | `actuator_outputs` | 50 Hz | the four motors as PWM, 1000 + 1000 ω/ω_max µs, as SERVO_OUTPUT_RAW |
 //! | `actuator_motors` | 50 Hz | ω/ω_max per motor, as ACTUATOR_OUTPUT_STATUS; the eight unused slots NaN (PX4: no motor) |
-//! | `vehicle_gps_position` | 5 Hz | the true position through the home projection, as GPS_RAW_INT: a 3-D fix of 12 satellites, DOP 1 |
+//! | `vehicle_gps_position` | 5 Hz | the true position through the home projection, as GPS_RAW_INT: a 3-D fix of 12 satellites, DOP 1, `eph` and `epv` 0 (no GPS error is simulated) |
 //! | `vehicle_status` | 5 Hz and at each change | `nav_state` (PX4's NAVIGATION_STATE_*), `arming_state` (1 disarmed, 2 armed) |
 //!
 //! Motors keep this airframe's numbering (1 nose, 2 right, 3 tail, 4 left), as the MAVLink outputs do. No battery is
