@@ -4,9 +4,10 @@
 //! frame, quaternions w x y z, rad, m, m/s): a subset of each topic's fields, leaving out those the simulation has
 //! no value for (reset counters and deltas, accuracies) and `timestamp_sample`, which would repeat `timestamp`.
 //!
-//! Topics and rates, in simulated time (PX4's logger logs each topic at an interval; these are above its default
-//! profile, so that a flight can be read at the controllers' time scale, and low enough that a 100 s flight's log
-//! is 6 MB and costs it little; README "Speed" has the figures):
+//! Topics and rates, in simulated time. PX4's logger logs each topic at an interval (`logged_topics.cpp`: 2–50 Hz
+//! for these in its default profile, the attitude and rate topics at full rate in its high-rate one); these are in
+//! between, so that a flight can be read at the controllers' time scale while a 100 s flight's log is 6 MB and costs
+//! it little (README "Speed" has the figures):
 //!
 //! | topic | rate | from |
 //! |---|---|---|
