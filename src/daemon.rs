@@ -21,8 +21,8 @@
 //! it went to.
 //!
 //! Shutdown: when the `shutdown` future completes the simulation thread is told to stop; it finishes its tick,
-//! flushes `flight.csv` and `flight.ulg` and drops its senders; each link task then sends what is still queued and ends; the `.tlog`
-//! is flushed last.
+//! flushes `flight.csv` and `flight.ulg` and drops its senders; each link task then sends what is still queued and
+//! ends; the `.tlog` is flushed last.
 
 use std::fmt;
 use std::fs;
@@ -380,7 +380,7 @@ fn sim_loop(
             geo: config.home,
             params: vehicle.params(),
         };
-        FlightLog::new(file, &v).map_err(|e| tracing::error!("flight.ulg: {e}; nothing more is written")).ok()
+        FlightLog::new(file, &v).map_err(|e| ulog_failed(&mut ulog_error, e)).ok()
     });
     // With --exit-on-land: the mission's metrics, and the flight's against its reference.
     let mut verdict = config.exit_on_land.then(|| {

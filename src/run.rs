@@ -1,6 +1,7 @@
 //! Headless flights, the I/O shell around [`crate::sim`]: load a scenario, fly one controller (`fly`) or several on
-//! the same scenario (`compare`), and write the flight CSV, the ULog flight log, metrics, tables and figures. Files are written under a
-//! temporary name and renamed when complete, so an interrupted run leaves nothing half-written under the real name.
+//! the same scenario (`compare`), and write the flight CSV, the ULog flight log, metrics, tables and figures. Files
+//! are written under a temporary name and renamed when complete, so an interrupted run leaves nothing half-written
+//! under the real name.
 
 use std::fs::{self, File};
 use std::path::{Path, PathBuf};
