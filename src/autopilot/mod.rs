@@ -1,18 +1,29 @@
 //! The autopilot: what the vehicle decides, as PX4 would — arming, flight modes, take-off, hold, land and
-//! return-to-launch (to home or the closest rally point), OFFBOARD setpoints with their loss failsafe, the geofence
-//! failsafe, and the parameter store — around one simulated
-//! vehicle (plant + controller). Pure and deterministic: it advances only when [`Vehicle::step`] is called, and
-//! knows no time but the simulated one. It speaks in the paper's frame (NWU, z up); MAVLink's NED is converted at
-//! the protocol boundary.
+//! return-to-launch (to home or the closest rally point), OFFBOARD setpoint streams with their loss failsafe, the
+//! data-link-loss and geofence failsafes, and the parameter store — around one simulated vehicle (plant +
+//! controller). Pure and deterministic: it advances only when [`Vehicle::step`] is called, and knows no time but the
+//! simulated one. It speaks in the paper's frame (NWU, z up); MAVLink's NED is converted at the protocol boundary.
+//!
+//! # Layout
+//!
+//! - `types`: flight modes, landed states, refusals, setpoints, events, the telemetry snapshot.
+//! - `vehicle`: the [`Vehicle`] and its control tick (mode logic, landing, arming, parameters), with its concerns in
+//!   files of their own beside it: `setpoints` (OFFBOARD setpoints taken), `plan` (the stored mission), `auto`
+//!   (AUTO.MISSION flown), `fence` (geofence and rally points), `datalink` (data-link loss).
+//! - `offboard`: the setpoint stream followed, with the derivatives a stream leaves out taken from it.
+//! - `shaper`: the jerk-limited reference shaper and the yaw shaper.
+//! - `params`, `param_table`: the parameter store and every parameter with its range.
 
 mod offboard;
 mod param_table;
 mod params;
 mod shaper;
+mod types;
 mod vehicle;
 
 pub use params::{ParamError, ParamKind, ParamStore, ParamValue};
-pub use vehicle::{Event, FlightMode, LandedState, Reject, Setpoint, Telemetry, Vehicle, VehicleConfig, path_distance};
+pub use types::{Event, FlightMode, LandedState, Reject, Setpoint, Telemetry, VehicleConfig};
+pub use vehicle::{Vehicle, path_distance};
 
 #[cfg(test)]
 mod tests;
