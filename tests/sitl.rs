@@ -393,16 +393,9 @@ fn sigterm_stops_the_command_cleanly() {
         .expect("the banner names the port");
     let gcs = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
     gcs.set_read_timeout(Some(PATIENCE)).unwrap();
-    let hb = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
-        custom_mode: 0,
-        mavtype: MavType::MAV_TYPE_GCS,
-        autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
-        base_mode: MavModeFlag::empty(),
-        system_status: MavState::MAV_STATE_ACTIVE,
-        mavlink_version: 3,
-    });
     let mut frame = Vec::new();
-    mavlink::write_v2_msg(&mut frame, MavHeader { system_id: 255, component_id: 190, sequence: 0 }, &hb).unwrap();
+    let header = MavHeader { system_id: 255, component_id: 190, sequence: 0 };
+    mavlink::write_v2_msg(&mut frame, header, &gcs_heartbeat()).unwrap();
     gcs.send_to(&frame, ("127.0.0.1", port)).unwrap();
     let mut buf = [0u8; 512];
     assert!(gcs.recv_from(&mut buf).is_ok(), "no answer from the daemon");

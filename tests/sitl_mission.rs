@@ -81,14 +81,7 @@ fn an_unflyable_mission_file_exits_2_naming_the_item() {
     f.mission.items[1].x = 123.0;
     let mission = tmp.path().join("bad.plan");
     std::fs::write(&mission, file::to_string(&f, file::Format::Plan)).unwrap();
-    let out = Command::new(BIN)
-        .current_dir(manifest_dir())
-        .args(["sitl", "--mavlink", "udpin:127.0.0.1:0", "--auto-start", "--exit-on-land", "--mission"])
-        .arg(&mission)
-        .output()
-        .unwrap();
-    assert_eq!(out.status.code(), Some(2));
-    let err = String::from_utf8_lossy(&out.stderr);
+    let err = refused_at_start(&mission);
     assert!(err.contains("bad.plan") && err.contains("item 1") && err.contains("latitude"), "{err}");
 }
 
@@ -144,16 +137,21 @@ fn a_plan_whose_fence_leaves_home_out_stops_sitl_with_status_2() {
     assert_ne!(bad, text);
     let mission = tmp.path().join("home.plan");
     std::fs::write(&mission, bad).unwrap();
-    let out = Command::new(BIN)
-        .current_dir(manifest_dir())
-        .args(["sitl", "--mavlink", "udpin:127.0.0.1:0", "--auto-start", "--exit-on-land", "--mission"])
-        .arg(&mission)
-        .output()
-        .unwrap();
-    assert_eq!(out.status.code(), Some(2));
-    let err = String::from_utf8_lossy(&out.stderr);
+    let err = refused_at_start(&mission);
     assert!(
         err.contains("home.plan") && err.contains("item 4") && err.contains("doesn't contain Home position"),
         "{err}"
     );
+}
+
+/// `sitl --mission FILE --auto-start --exit-on-land` on a file it must refuse: exits 2 before flying; its stderr.
+fn refused_at_start(mission: &Path) -> String {
+    let out = Command::new(BIN)
+        .current_dir(manifest_dir())
+        .args(["sitl", "--mavlink", "udpin:127.0.0.1:0", "--auto-start", "--exit-on-land", "--mission"])
+        .arg(mission)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    String::from_utf8_lossy(&out.stderr).into_owned()
 }
