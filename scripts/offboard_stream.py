@@ -103,7 +103,10 @@ class Stream:
             return self.v.last_time_boot_ms / 1000.0
         now = time.monotonic()
         speed = self.v.speed_factor
-        return max(t_ms / 1000.0 + (now - wall) * speed for wall, t_ms in list(w)[-50:])
+        # Only messages read in the last 20 ms: extrapolating older ones multiplies any error in the speed estimate.
+        recent = [t_ms / 1000.0 + (now - wall) * speed for wall, t_ms in list(w)[-50:] if now - wall < 0.02]
+        wall, t_ms = w[-1]
+        return max(recent) if recent else t_ms / 1000.0 + (now - wall) * speed
 
     def send(self, kind, p, vel=(0.0, 0.0, 0.0), acc=(0.0, 0.0, 0.0)):
         v = self.v
