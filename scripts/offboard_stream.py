@@ -82,6 +82,8 @@ class Stream:
         self.targets = []  # (t_ms, x, y, z, vx, vy, afx, afy) from POSITION_TARGET_LOCAL_NED
         self.positions = []  # (t_ms, x, y, z)
         self.recording = False
+        self.last_sent = None  # simulated time of the last setpoint sent
+        self.max_gap_s = 0.0  # the largest gap between two setpoints, simulated s
         self._handle = v._handle
         v._handle = self._observe
 
@@ -145,6 +147,9 @@ class Stream:
                 return
             if self.next_t is None or t >= self.next_t:
                 self.send(*setpoint(t))
+                if self.last_sent is not None:
+                    self.max_gap_s = max(self.max_gap_s, t - self.last_sent)
+                self.last_sent = t
                 self.next_t = t + period if self.next_t is None or t - self.next_t > period else self.next_t + period
             wait = max(0.0, (self.next_t - t) / max(self.v.speed_factor, 1e-3))
             msg = self.v.m.recv_match(blocking=True, timeout=min(wait, 0.02))
@@ -186,6 +191,7 @@ def fly(master, kinds=KINDS, laps=2, step_m=10.0, rate_hz=10.0, log=print):
         t_start = s.sim_now()
         s.positions.clear()
         s.recording = True
+        s.max_gap_s = 0.0
 
         def path(t, kind=kind, t_start=t_start):
             p, vel, acc = figure_eight(t - t_start, origin)
@@ -199,8 +205,12 @@ def fly(master, kinds=KINDS, laps=2, step_m=10.0, rate_hz=10.0, log=print):
             if lap_s <= tau <= laps * lap_s:
                 sq.append(math.dist((x, y, z), figure_eight(tau, origin)[0]) ** 2)
         rms = math.sqrt(sum(sq) / len(sq)) if sq else None
-        result["kinds"][kind] = {"rms_m": rms, "samples": len(sq)}
-        log(f"  {kind}: {rms:.3f} m RMS from the path over {len(sq)} samples" if rms is not None else f"  {kind}: no samples")
+        result["kinds"][kind] = {"rms_m": rms, "samples": len(sq), "max_setpoint_gap_s": s.max_gap_s}
+        log(
+            f"  {kind}: {rms:.3f} m RMS from the path over {len(sq)} samples; largest setpoint gap {s.max_gap_s:.3f} s"
+            if rms is not None
+            else f"  {kind}: no samples"
+        )
         t1 = s.sim_now()
         s.run(hover, lambda t, t1=t1: t - t1 > 8.0, wall(8.0))
     if step_m:

@@ -12,27 +12,30 @@
 //!   the previous setpoint's motion predicts, within `0.02 m + MPC_ACC_HOR·Δt² + 2·|v|·30 ms` (what a change of
 //!   acceleration of MPC_ACC_HOR, or an arrival a few ticks late, could explain). A setpoint after a longer gap,
 //!   or a jump, is not.
-//! - A masked velocity and acceleration (positions alone) are those of the least-squares parabola through the last
-//!   six positions of the consistent run, at the newest: a difference of two would do for a perfectly timed stream,
-//!   but arrival times jitter and a difference amplifies that. A setpoint that is not consistent has neither (a
-//!   jump is a jump to a point at rest).
-//! - A masked acceleration with a given velocity is the difference of the last two velocities, when both setpoints
-//!   are consistent with their predecessors; otherwise zero.
-//! - The jerk, which no message carries, is the difference of the last two accelerations (given or taken), when
-//!   both are known; it keeps the shaper from lagging a curving path by j/ω³. Everything taken from differences is
-//!   bounded by MPC_ACC_HOR and MPC_JERK_AUTO.
+//! - What a consistent stream leaves out comes from least-squares parabolas through its last six setpoints (the
+//!   run since it last jumped), at the newest: positions alone give their velocity and acceleration, given
+//!   velocities their acceleration, and the accelerations (given or taken) the jerk, which no message carries and
+//!   without which the shaper lags a curving path by j/ω³. Differences of two setpoints would do for a perfectly
+//!   timed stream, but arrival times jitter by a tick or more (at 20× real time a millisecond of the sender's is
+//!   20 ms here), and a difference over a shortened step amplifies that; a parabola is exact for a path of constant
+//!   acceleration and averages the jitter. With fewer than three points a masked velocity is the last difference
+//!   and a masked acceleration the last difference of velocities, or zero. Everything taken is bounded by
+//!   MPC_ACC_HOR and MPC_JERK_AUTO.
+//! - A setpoint that is not consistent, or that changes which fields it gives, starts a new run and has nothing
+//!   taken from the stream (a jump is a jump to a point at rest, unless it gives its own velocity).
 //! - Between setpoints the target moves with its derivatives (p + v τ + ½ a τ² + ⅙ j τ³, …), for at most
 //!   [`STREAM_GAP_S`]; a stream that stops arriving leaves the target at rest where that took it (and
 //!   COM_OF_LOSS_T later the setpoint-loss failsafe acts).
 //!
 //! So a position + velocity stream (MAVSDK's `set_position_velocity_ned`, MAVROS `setpoint_raw`) is followed with
-//! its velocity and its velocity changes as feed-forward, a full stream with all three, a position-only stream with
-//! its own differences (no lag, where PX4's proportional loop lags by v / MPC_XY_P), and a single far setpoint is
+//! its velocity and the acceleration its velocities imply as feed-forward, a full stream with all three, a
+//! position-only stream with its own fitted motion (where PX4's proportional loop lags by v / MPC_XY_P), and a
+//! single far setpoint is
 //! flown within MPC_XY_VEL_MAX, MPC_ACC_HOR and MPC_JERK_AUTO as any other jump.
 
 use std::collections::VecDeque;
 
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::{DMatrix, Vector3};
 
 use super::Setpoint;
 use super::shaper::Target;
@@ -63,7 +66,7 @@ pub(super) struct Received {
     raw_v: Option<Vector3<f64>>,
     /// Consistent with the setpoint before.
     pub(super) consistent: bool,
-    /// The acceleration is known: given, or taken from two consistent steps.
+    /// The acceleration is known: given, or fitted to the stream.
     a_known: bool,
 }
 
@@ -71,11 +74,12 @@ pub(super) struct Received {
 #[derive(Debug, Clone, PartialEq, Default)]
 pub(super) struct Stream {
     last: Option<Received>,
-    /// Arrival times and positions of the current run of consistent setpoints, newest last, at most [`FIT_POINTS`].
-    run: VecDeque<(f64, Vector3<f64>)>,
+    /// The current run of consistent setpoints as followed (arrival time, target, whether its acceleration is
+    /// known: given or fitted), newest last, at most [`FIT_POINTS`].
+    run: VecDeque<(f64, Target, bool)>,
 }
 
-/// How many of a position-only stream's latest setpoints its velocity and acceleration are fitted to.
+/// How many of a stream's latest setpoints the derivatives it leaves out are fitted to.
 const FIT_POINTS: usize = 6;
 
 impl Stream {
@@ -95,15 +99,9 @@ impl Stream {
             let target =
                 Target { p, v: setpoint.velocity.unwrap_or(zero), a: setpoint.acceleration.unwrap_or(zero), j: zero };
             self.run.clear();
-            self.run.push_back((t, p));
-            let received = Received {
-                t,
-                setpoint,
-                target,
-                raw_v: None,
-                consistent: false,
-                a_known: setpoint.acceleration.is_some(),
-            };
+            self.run.push_back((t, target, setpoint.acceleration.is_some()));
+            let a_known = setpoint.acceleration.is_some();
+            let received = Received { t, setpoint, target, raw_v: None, consistent: false, a_known };
             self.last = Some(received);
             return received;
         };
@@ -118,33 +116,39 @@ impl Stream {
             None if prev.consistent => Some(prev.target.p + prev.target.v * dt + 0.5 * prev.target.a * dt * dt),
             None => prev.raw_v.map(|rv| prev.target.p + rv * dt),
         };
-        let consistent = predicted.is_some_and(|q| (p - q).norm() <= tolerance);
+        let same_fields = setpoint.velocity.is_some() == prev.setpoint.velocity.is_some()
+            && setpoint.acceleration.is_some() == prev.setpoint.acceleration.is_some();
+        let consistent = same_fields && predicted.is_some_and(|q| (p - q).norm() <= tolerance);
         if !consistent {
             self.run.clear();
-            self.run.push_back((prev.t, prev.target.p));
+            self.run.push_back((prev.t, prev.target, prev.a_known));
         }
         if self.run.len() == FIT_POINTS {
             self.run.pop_front();
         }
-        self.run.push_back((t, p));
+        // What the stream leaves out comes from parabolas fitted (least squares) through the run's last points, at
+        // the newest: differences of single steps would do for a perfectly timed stream, but a setpoint's arrival
+        // jitters by a tick or more, and a difference over a shortened step amplifies that.
         let clamp = |x: Vector3<f64>, max: f64| if x.norm() > max { x * (max / x.norm()) } else { x };
-        // Positions alone: a parabola through the run's last points (least squares), whose slope and curvature at
-        // the newest are its velocity and acceleration. Differences of single steps would do for a perfectly timed
-        // stream, but a setpoint's arrival time jitters by a tick or more and a difference amplifies that.
-        let fitted = if setpoint.velocity.is_none() && consistent { fit_parabola(&self.run, t) } else { None };
-        let (a, a_known) = match (setpoint.acceleration, setpoint.velocity, fitted) {
-            (Some(a), ..) => (a, true),
-            (None, Some(v), _) if consistent && prev.consistent => (clamp((v - prev.target.v) / dt, acc_max), true),
-            (None, None, Some((_, a))) => (clamp(a, acc_max), true),
-            _ => (zero, false),
+        let positions = self.run.iter().map(|e| (e.0, e.1.p)).chain([(t, p)]);
+        let velocities = self.run.iter().map(|e| (e.0, e.1.v)).chain(setpoint.velocity.map(|v| (t, v)));
+        let (v, a, a_known) = match (setpoint.velocity, setpoint.acceleration) {
+            (Some(v), Some(a)) => (v, a, true),
+            (Some(v), None) if consistent => match fit(velocities, t, 2) {
+                Some(d) => (v, clamp(d[0], acc_max), true),
+                None => (v, clamp((v - prev.target.v) / dt, acc_max), prev.consistent),
+            },
+            (None, _) if consistent => match fit(positions, t, 2) {
+                Some(d) => (d[0], clamp(d[1], acc_max), true),
+                None => (raw_v, zero, false),
+            },
+            (Some(v), None) => (v, zero, false),
+            (None, _) => (zero, zero, false),
         };
-        let j = if consistent && a_known && prev.a_known { clamp((a - prev.target.a) / dt, jerk_max) } else { zero };
-        let v = match (setpoint.velocity, fitted) {
-            (Some(v), _) => v,
-            (None, Some((v, _))) => v,
-            (None, None) if consistent => raw_v,
-            (None, None) => zero,
-        };
+        // The jerk, which no message carries: the slope of a parabola through the run's known accelerations.
+        let known = self.run.iter().filter(|e| e.2).map(|e| (e.0, e.1.a)).chain(a_known.then_some((t, a)));
+        let j = if consistent { fit(known, t, 2).map_or(zero, |d| clamp(d[0], jerk_max)) } else { zero };
+        self.run.push_back((t, Target { p, v, a, j }, a_known));
         let received = Received { t, setpoint, target: Target { p, v, a, j }, raw_v: Some(raw_v), consistent, a_known };
         self.last = Some(received);
         received
@@ -165,29 +169,41 @@ impl Stream {
     }
 }
 
-/// The least-squares parabola p(τ) = c₀ + c₁ τ + ½ c₂ τ² through `points` (τ = t − `now`): its velocity c₁ and
-/// acceleration c₂ at `now`. `None` for fewer than three points.
-fn fit_parabola(points: &VecDeque<(f64, Vector3<f64>)>, now: f64) -> Option<(Vector3<f64>, Vector3<f64>)> {
-    if points.len() < 3 {
+/// The least-squares polynomial of `degree` through `points`, in τ = t − `now`: its derivatives at `now`,
+/// first to `degree`-th. `None` with fewer points than coefficients, or points too close in time to tell apart.
+/// Fitted to the offsets from the newest point, so that a stream standing still has exactly no motion.
+fn fit(
+    points: impl Iterator<Item = (f64, Vector3<f64>)> + Clone,
+    now: f64,
+    degree: usize,
+) -> Option<Vec<Vector3<f64>>> {
+    let n = degree + 1;
+    if points.clone().count() < n {
         return None;
     }
-    // Fitted to the offsets from the newest point, so that a stream standing still has exactly no motion.
-    let newest = points.back()?.1;
-    let mut m = Matrix3::<f64>::zeros();
-    let mut rhs = [Vector3::zeros(); 3];
-    for (t, p) in points {
+    let newest = points.clone().last()?.1;
+    let mut m = DMatrix::<f64>::zeros(n, n);
+    let mut rhs = DMatrix::<f64>::zeros(n, 3);
+    for (t, x) in points {
         let tau = t - now;
-        let basis = [1.0, tau, 0.5 * tau * tau];
-        for r in 0..3 {
-            for c in 0..3 {
+        // Basis τ^k / k!, so that coefficient k is the k-th derivative.
+        let mut basis = vec![1.0; n];
+        for k in 1..n {
+            basis[k] = basis[k - 1] * tau / k as f64;
+        }
+        for r in 0..n {
+            for c in 0..n {
                 m[(r, c)] += basis[r] * basis[c];
             }
-            rhs[r] += basis[r] * (p - newest);
+            for axis in 0..3 {
+                rhs[(r, axis)] += basis[r] * (x[axis] - newest[axis]);
+            }
         }
     }
-    let inv = m.try_inverse()?;
-    let coeff = |k: usize| (0..3).fold(Vector3::<f64>::zeros(), |acc, r| acc + rhs[r] * inv[(k, r)]);
-    Some((coeff(1), coeff(2)))
+    let coeff = m.lu().solve(&rhs)?;
+    let derivatives: Vec<Vector3<f64>> =
+        (1..n).map(|k| Vector3::new(coeff[(k, 0)], coeff[(k, 1)], coeff[(k, 2)])).collect();
+    derivatives.iter().all(|d| d.iter().all(|x| x.is_finite())).then_some(derivatives)
 }
 
 #[cfg(test)]

@@ -98,8 +98,9 @@ fn controller_code(kind: ControllerKind) -> f32 {
 
 /// Before the stream was followed with its own derivatives, this flight lagged by 1.35 m (position only), 0.62 m
 /// (position + velocity: a masked acceleration was taken as zero, so the reference braked against the stream) and
-/// 0.12 m (all three: no jerk feed-forward). The bounds are half the daemon's targets (0.15 m, 0.10 m) and, for
-/// position only, a seventh of the lag of PX4's proportional position loop (v / MPC_XY_P = 1 m/s / 0.95 s⁻¹).
+/// 0.12 m (all three: no jerk feed-forward); now by 0.10 m, 0.011 m and 0.005 m. The bounds are half the daemon's
+/// targets (0.15 m, 0.10 m) and, for position only, a seventh of the lag of PX4's proportional position loop
+/// (v / MPC_XY_P = 1 m/s / 0.95 s⁻¹).
 #[test]
 fn a_consistent_stream_is_followed_without_lag_whatever_it_carries() {
     for kind in [ControllerKind::StSmc, ControllerKind::Pid] {
