@@ -9,8 +9,9 @@ from conftest import SPEED
 import offboard_stream
 
 # The issue's targets are 0.15 m (position + velocity) and 0.10 m (all three); position alone must do no worse than
-# PX4's proportional position loop, whose lag at 1 m/s is v / MPC_XY_P = 1 / 0.95 ≈ 1.05 m. Measured here: about
-# 0.02, 0.01 and 0.1 m at --speed 2–4 (scripts/offboard_stream.py --bench; README).
+# PX4's proportional position loop, whose lag at 1 m/s is v / MPC_XY_P = 1 / 0.95 ≈ 1.05 m. Measured: about 0.01 m
+# (position + velocity), 0.005 m (all three) and 0.1 m (position only) at --speed 2 and 20
+# (scripts/offboard_stream.py --bench; README).
 BOUNDS_M = {"posvel": 0.15, "posvelacc": 0.10, "pos": 0.5}
 
 
