@@ -55,33 +55,56 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> RunError + '_ {
     move |source| RunError::Io { path: path.to_path_buf(), source }
 }
 
-/// `flight.csv` being written: rows go to `.flight.csv.partial`, renamed to `flight.csv` when complete; on an error
-/// the partial file is removed, so nothing half-written is left under the real name.
-struct PartialCsv {
+/// A record file being written: to `.NAME.partial`, renamed to NAME when complete; on an error the partial file
+/// is removed, so nothing half-written is left under the real name.
+struct Partial<W> {
     path: PathBuf,
     tmp: PathBuf,
-    writer: Option<CsvLogger<File>>,
+    writer: Option<W>,
     error: Option<std::io::Error>,
 }
 
-impl PartialCsv {
-    /// Starts `dir/flight.csv`, or writes nothing when `enabled` is false.
-    fn create(dir: &Path, enabled: bool) -> Result<Self, RunError> {
-        let tmp = dir.join(".flight.csv.partial");
+/// A record writer that flushes when done.
+trait Finish {
+    fn finish_records(self) -> std::io::Result<()>;
+}
+
+impl Finish for CsvLogger<File> {
+    fn finish_records(self) -> std::io::Result<()> {
+        self.finish().map(drop)
+    }
+}
+
+impl Finish for FlightLog<File> {
+    fn finish_records(self) -> std::io::Result<()> {
+        self.finish().map(drop)
+    }
+}
+
+impl<W: Finish> Partial<W> {
+    /// Starts `dir/name` with the writer `open` makes of its file, or writes nothing when `enabled` is false.
+    fn create(
+        dir: &Path,
+        name: &str,
+        enabled: bool,
+        open: impl FnOnce(File) -> std::io::Result<W>,
+    ) -> Result<Self, RunError> {
+        let tmp = dir.join(format!(".{name}.partial"));
         let writer = if enabled {
             let f = File::create(&tmp).map_err(io(&tmp))?;
-            Some(CsvLogger::new(f).map_err(io(&tmp))?)
+            Some(open(f).map_err(io(&tmp))?)
         } else {
             None
         };
-        Ok(PartialCsv { path: dir.join("flight.csv"), tmp, writer, error: None })
+        Ok(Partial { path: dir.join(name), tmp, writer, error: None })
     }
 
-    /// Writes one row; after the first error, rows are dropped and [`PartialCsv::finish`] reports it.
-    fn write(&mut self, r: &Record) {
+    /// Writes one record with `write`; after the first error, records are dropped and [`Partial::finish`] reports
+    /// it.
+    fn write(&mut self, write: impl FnOnce(&mut W) -> std::io::Result<()>) {
         if let Some(w) = self.writer.as_mut()
             && self.error.is_none()
-            && let Err(e) = w.write(r)
+            && let Err(e) = write(w)
         {
             self.error = Some(e);
         }
@@ -90,7 +113,7 @@ impl PartialCsv {
     /// Flushes and renames into place, or removes the partial file and says why.
     fn finish(self) -> Result<(), RunError> {
         let Some(w) = self.writer else { return Ok(()) };
-        if let Some(e) = self.error.or_else(|| w.finish().err()) {
+        if let Some(e) = self.error.or_else(|| w.finish_records().err()) {
             let _ = fs::remove_file(&self.tmp);
             return Err(RunError::Io { path: self.tmp, source: e });
         }
@@ -98,56 +121,25 @@ impl PartialCsv {
     }
 }
 
-/// `flight.ulg` being written, as [`PartialCsv`]: to `.flight.ulg.partial`, renamed when complete, removed on an
-/// error.
-struct PartialUlog {
-    path: PathBuf,
-    tmp: PathBuf,
-    log: Option<FlightLog<File>>,
-    error: Option<std::io::Error>,
+/// `flight.csv`, or nothing when `enabled` is false.
+fn partial_csv(dir: &Path, enabled: bool) -> Result<Partial<CsvLogger<File>>, RunError> {
+    Partial::create(dir, "flight.csv", enabled, CsvLogger::new)
 }
 
-impl PartialUlog {
-    /// Starts `dir/flight.ulg` for the vehicle `vehicle` describes (its parameters in force at the start), or
-    /// writes nothing when `enabled` is false.
-    fn create(dir: &Path, enabled: bool, vehicle: &Vehicle) -> Result<Self, RunError> {
-        let tmp = dir.join(".flight.ulg.partial");
-        let log = if enabled {
-            let f = File::create(&tmp).map_err(io(&tmp))?;
-            let tm = vehicle.telemetry();
-            let v = LogVehicle {
-                system_id: 1,
-                thrust_max: vehicle.airframe().airframe.thrust_max(),
-                omega_max: tm.omega_max,
-                geo: vehicle.geo_origin(),
-                params: vehicle.params(),
-            };
-            Some(FlightLog::new(f, &v).map_err(io(&tmp))?)
-        } else {
-            None
+/// `flight.ulg` for the vehicle `vehicle` describes (its parameters in force at the start), or nothing when
+/// `enabled` is false.
+fn partial_ulog(dir: &Path, enabled: bool, vehicle: &Vehicle) -> Result<Partial<FlightLog<File>>, RunError> {
+    Partial::create(dir, "flight.ulg", enabled, |f| {
+        let tm = vehicle.telemetry();
+        let v = LogVehicle {
+            system_id: 1,
+            thrust_max: vehicle.airframe().airframe.thrust_max(),
+            omega_max: tm.omega_max,
+            geo: vehicle.geo_origin(),
+            params: vehicle.params(),
         };
-        Ok(PartialUlog { path: dir.join("flight.ulg"), tmp, log, error: None })
-    }
-
-    /// Logs one control tick; after the first error, nothing more is logged and [`PartialUlog::finish`] reports it.
-    fn write(&mut self, r: &Record, status: Status) {
-        if let Some(w) = self.log.as_mut()
-            && self.error.is_none()
-            && let Err(e) = w.write(r, status)
-        {
-            self.error = Some(e);
-        }
-    }
-
-    /// Flushes and renames into place, or removes the partial file and says why.
-    fn finish(self) -> Result<(), RunError> {
-        let Some(w) = self.log else { return Ok(()) };
-        if let Some(e) = self.error.or_else(|| w.finish().err()) {
-            let _ = fs::remove_file(&self.tmp);
-            return Err(RunError::Io { path: self.tmp, source: e });
-        }
-        fs::rename(&self.tmp, &self.path).map_err(io(&self.path))
-    }
+        FlightLog::new(f, &v)
+    })
 }
 
 /// What flying one controller produced.
@@ -193,10 +185,10 @@ pub fn fly(scenario: &Scenario, kind: ControllerKind, dir: &Path, opts: &FlyOpti
         ProgressBar::hidden()
     };
 
-    let mut csv = PartialCsv::create(dir, opts.csv)?;
+    let mut csv = partial_csv(dir, opts.csv)?;
     let table =
         Vehicle::new(VehicleConfig { airframe: scenario.airframe.clone(), controller: kind, rates: scenario.rates });
-    let mut ulog = PartialUlog::create(dir, opts.csv, &table)?;
+    let mut ulog = partial_ulog(dir, opts.csv, &table)?;
     let status = Status::scenario(kind);
     let mut acc = MetricsAccumulator::new(scenario.duration_s, scenario.rates.control_dt());
     let mut records = Vec::with_capacity(ticks as usize);
@@ -212,8 +204,8 @@ pub fn fly(scenario: &Scenario, kind: ControllerKind, dir: &Path, opts: &FlyOpti
     };
     let outcome = flight.run(|r| {
         acc.push(r);
-        csv.write(r);
-        ulog.write(r, status);
+        csv.write(|w| w.write(r));
+        ulog.write(|w| w.write(r, status));
         records.push(*r);
         if records.len() % 10_000 == 0 {
             bar.set_position(records.len() as u64);
@@ -364,8 +356,8 @@ pub fn fly_mission(
     vehicle.arm(false).map_err(|e| RunError::Refused(e.to_string()))?;
     let mut mission_acc = MissionAccumulator::for_vehicle(&vehicle);
 
-    let mut csv = PartialCsv::create(dir, opts.csv)?;
-    let mut ulog = PartialUlog::create(dir, opts.csv, &vehicle)?;
+    let mut csv = partial_csv(dir, opts.csv)?;
+    let mut ulog = partial_ulog(dir, opts.csv, &vehicle)?;
     let dt = vehicle.control_dt();
     let mut acc = MetricsAccumulator::new(MISSION_TIME_LIMIT_S, dt);
     let mut records = Vec::new();
@@ -379,8 +371,8 @@ pub fn fly_mission(
         let after = vehicle.telemetry();
         let rec = Record { t: before.t, state: before.state, reference: after.reference, output: after.output };
         acc.push(&rec);
-        csv.write(&rec);
-        ulog.write(&rec, Status::of(&after));
+        csv.write(|w| w.write(&rec));
+        ulog.write(|w| w.write(&rec, Status::of(&after)));
         records.push(rec);
         mission_acc.push(&after, vehicle.mission_finished());
         divergence = crate::sim::divergence(&after.state, MISSION_BOUND_M);
