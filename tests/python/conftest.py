@@ -278,6 +278,37 @@ def read_param(m, name, timeout=5.0, daemon=None):
     return recv(m, "PARAM_VALUE", timeout, lambda p: p.param_id == name, daemon)
 
 
+def download_plan(m, plan, daemon, timeout=10.0):
+    """MISSION_REQUEST_LIST of `plan` (a MAV_MISSION_TYPE), MISSION_COUNT, then MISSION_REQUEST_INT for each item and
+    the closing MISSION_ACK; returns the MISSION_ITEM_INTs. Every reply must carry `plan` and be addressed to us."""
+    drain(m)
+    ours = m.mav.srcSystem
+    count = None
+    for _ in range(3):
+        m.mav.mission_request_list_send(m.target_system, m.target_component, plan)
+        count = recv(m, "MISSION_COUNT", 2.0, lambda x: x.target_system == ours and x.mission_type == plan, daemon)
+        if count is not None:
+            break
+    assert count is not None, f"no MISSION_COUNT for MISSION_REQUEST_LIST of plan type {plan}"
+    items = []
+    deadline = time.monotonic() + timeout
+    for seq in range(count.count):
+        got = None
+        while got is None:
+            assert time.monotonic() < deadline, f"download stalled at item {seq} of {count.count}"
+            m.mav.mission_request_int_send(m.target_system, m.target_component, seq, plan)
+            got = recv(
+                m,
+                "MISSION_ITEM_INT",
+                1.0,
+                lambda x: x.seq == seq and x.target_system == ours and x.mission_type == plan,
+                daemon,
+            )
+        items.append(got)
+    m.mav.mission_ack_send(m.target_system, m.target_component, mavlink.MAV_MISSION_ACCEPTED, plan)
+    return items
+
+
 def finite(x):
     return isinstance(x, (int, float)) and math.isfinite(x)
 

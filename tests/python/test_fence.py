@@ -5,7 +5,7 @@ refused, and a breach of GF_MAX_VER_DIST during a take-off holding (AUTO.LOITER)
 import math
 import time
 
-from conftest import drain, recv
+from conftest import download_plan, drain, recv
 from pymavlink import mavutil
 
 from test_missions import offset
@@ -54,25 +54,6 @@ def upload(m, items, plan, daemon, timeout=10.0):
         m.mav.send(items[msg.seq])
 
 
-def download(m, plan, daemon, timeout=10.0):
-    drain(m)
-    ours = m.mav.srcSystem
-    m.mav.mission_request_list_send(m.target_system, m.target_component, plan)
-    count = recv(m, "MISSION_COUNT", 3.0, lambda x: x.target_system == ours and x.mission_type == plan, daemon)
-    assert count is not None, "no MISSION_COUNT"
-    items = []
-    deadline = time.monotonic() + timeout
-    for seq in range(count.count):
-        got = None
-        while got is None:
-            assert time.monotonic() < deadline, f"download stalled at {seq}"
-            m.mav.mission_request_int_send(m.target_system, m.target_component, seq, plan)
-            got = recv(m, "MISSION_ITEM_INT", 1.0, lambda x: x.seq == seq and x.mission_type == plan, daemon)
-        items.append(got)
-    m.mav.mission_ack_send(m.target_system, m.target_component, mavlink.MAV_MISSION_ACCEPTED, plan)
-    return items
-
-
 FIELDS = ("seq", "frame", "command", "param1", "param2", "param3", "param4", "x", "y", "z", "mission_type")
 
 
@@ -93,8 +74,8 @@ def test_fence_and_rally_round_trip_and_a_breach_holds(sitl):
         item(m, 1, mavlink.MAV_CMD_NAV_RALLY_POINT, 0, *offset(0.0, -15.0), 10.0, RALLY, frame=rel),
     ]
     assert upload(m, rally, RALLY, sitl) == mavlink.MAV_MISSION_ACCEPTED
-    assert_same(download(m, FENCE, sitl), fence)
-    assert_same(download(m, RALLY, sitl), rally)
+    assert_same(download_plan(m, FENCE, sitl), fence)
+    assert_same(download_plan(m, RALLY, sitl), rally)
 
     # A polygon vertex with another vertex count: INVALID_PARAM1, and the stored fence stays.
     bad = list(fence)
@@ -109,7 +90,7 @@ def test_fence_and_rally_round_trip_and_a_breach_holds(sitl):
                             math.nan, 8.545594, 0, FENCE)
     ack = recv(m, "MISSION_ACK", 3.0, lambda x: x.mission_type == FENCE, sitl)
     assert ack is not None and ack.type == mavlink.MAV_MISSION_INVALID_PARAM5_X, ack
-    assert_same(download(m, FENCE, sitl), fence)
+    assert_same(download_plan(m, FENCE, sitl), fence)
 
     # A breach: GF_MAX_VER_DIST 3 m and a take-off to 6 m: GF_ACTION 2 holds at about 3 m.
     drain(m)

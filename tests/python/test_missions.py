@@ -13,7 +13,7 @@ import sys
 import time
 
 import pytest
-from conftest import REPO, SCRIPTS, SPEED, attach_log, drain, recv, wall
+from conftest import REPO, SCRIPTS, SPEED, attach_log, download_plan, drain, recv, wall
 from pymavlink import mavutil
 
 import fly_mission
@@ -147,27 +147,8 @@ def upload(m, items, daemon, timeout=10.0):
 
 
 def download(m, daemon, timeout=10.0):
-    """MISSION_REQUEST_LIST, MISSION_COUNT, then MISSION_REQUEST_INT for each item; returns the MISSION_ITEM_INTs."""
-    drain(m)
-    ours = m.mav.srcSystem
-    count = None
-    for _ in range(3):
-        m.mav.mission_request_list_send(m.target_system, m.target_component, MISSION)
-        count = recv(m, "MISSION_COUNT", 2.0, lambda x: x.target_system == ours, daemon)
-        if count is not None:
-            break
-    assert count is not None, "no MISSION_COUNT for MISSION_REQUEST_LIST"
-    items = []
-    deadline = time.monotonic() + timeout
-    for seq in range(count.count):
-        got = None
-        while got is None:
-            assert time.monotonic() < deadline, f"download stalled at item {seq} of {count.count}"
-            m.mav.mission_request_int_send(m.target_system, m.target_component, seq, MISSION)
-            got = recv(m, "MISSION_ITEM_INT", 1.0, lambda x: x.seq == seq and x.target_system == ours, daemon)
-        items.append(got)
-    m.mav.mission_ack_send(m.target_system, m.target_component, mavlink.MAV_MISSION_ACCEPTED, MISSION)
-    return items
+    """The stored mission, downloaded item by item."""
+    return download_plan(m, MISSION, daemon, timeout)
 
 
 def same(a, b):
