@@ -178,6 +178,7 @@ impl Vehicle {
             return Err(e);
         }
         self.fence_local = projected;
+        self.generations.fence += 1;
         Ok(())
     }
 
@@ -185,11 +186,13 @@ impl Vehicle {
     pub fn clear_fence(&mut self) {
         self.fence = Fence::default();
         self.fence_local.clear();
+        self.generations.fence += 1;
     }
 
     /// Replaces the rally points (an empty set removes them).
     pub fn set_rally(&mut self, rally: Rally) {
         self.rally = rally;
+        self.generations.rally += 1;
     }
 
     /// Checks that every positional item of the stored mission lies inside the geofence (and GF_MAX_HOR_DIST,

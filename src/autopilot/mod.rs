@@ -24,7 +24,9 @@ mod types;
 mod vehicle;
 
 pub use params::{ParamError, ParamKind, ParamStore, ParamValue};
-pub use types::{BatteryWarning, Event, FlightMode, LandedState, Reject, Setpoint, Telemetry, VehicleConfig};
+pub use types::{
+    BatteryWarning, Event, FlightMode, Generations, LandedState, Reject, Setpoint, Telemetry, VehicleConfig,
+};
 pub use vehicle::{Vehicle, path_distance};
 
 #[cfg(test)]

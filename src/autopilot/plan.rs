@@ -34,6 +34,7 @@ impl Vehicle {
         self.legs = None;
         self.set_mission_current_internal(0);
         self.mission_replaced();
+        self.generations.mission += 1;
         Ok(())
     }
 
@@ -43,6 +44,7 @@ impl Vehicle {
         self.legs = None;
         self.set_mission_current_internal(0);
         self.mission_replaced();
+        self.generations.mission += 1;
     }
 
     /// Makes item `seq` the current one (MISSION_SET_CURRENT, MAV_CMD_DO_SET_MISSION_CURRENT).

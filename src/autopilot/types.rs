@@ -190,3 +190,18 @@ pub struct VehicleConfig {
     /// The world the vehicle flies in, with its seed (0 when it names none).
     pub world: WorldSpec,
 }
+
+/// Counters of the changes to the state a ground station stores on the vehicle, each raised by one whenever that
+/// state is replaced or cleared (even by an equal value), so that a shell can tell cheaply that it has something
+/// new to save. They start at 0 and say nothing about what changed.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Generations {
+    /// Parameters: a value accepted by [`crate::autopilot::Vehicle::set_param`].
+    pub params: u64,
+    /// The mission: stored or cleared.
+    pub mission: u64,
+    /// The geofence: stored or cleared.
+    pub fence: u64,
+    /// The rally points: stored or cleared.
+    pub rally: u64,
+}

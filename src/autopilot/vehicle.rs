@@ -40,7 +40,7 @@ use super::param_table::{base_params, controller_code, gain_params};
 use super::params::{ParamError, ParamKind, ParamStore, ParamValue};
 pub(super) use super::shaper::ShapeLimits;
 use super::shaper::{Shaper, Target, YawShaper};
-use super::types::{Event, FlightMode, LandedState, Reject, Setpoint, Telemetry, VehicleConfig};
+use super::types::{Event, FlightMode, Generations, LandedState, Reject, Setpoint, Telemetry, VehicleConfig};
 
 /// How far below the ground a landing target goes, so that the vehicle settles on the ground (m).
 const GROUND_PRESS_M: f64 = -0.3;
@@ -121,6 +121,8 @@ pub struct Vehicle {
     rally: Rally,
     /// Where the return in progress goes (local frame, on the ground): home or a rally point.
     rtl_dest: Vector3<f64>,
+    /// Changes to the parameters, mission, fence and rally, counted for the shell that saves them.
+    pub(super) generations: Generations,
 }
 
 impl Vehicle {
@@ -193,6 +195,7 @@ impl Vehicle {
             fence_breached: false,
             rally: Rally::default(),
             rtl_dest: Vector3::zeros(),
+            generations: Generations::default(),
             gains,
             airframe: cfg.airframe,
         };
@@ -458,6 +461,19 @@ impl Vehicle {
     /// Sets a parameter; returns the value now in force. Out-of-range or invalid values are refused and the value
     /// in force is kept. Gains take effect on the next control tick; CTRL_TYPE switches the flying controller.
     pub fn set_param(&mut self, name: &str, value: f32) -> Result<f32, (Reject, f32)> {
+        let set = self.apply_param(name, value);
+        if set.is_ok() {
+            self.generations.params += 1;
+        }
+        set
+    }
+
+    /// How often the parameters, mission, fence and rally have changed ([`Generations`]).
+    pub fn generations(&self) -> Generations {
+        self.generations
+    }
+
+    fn apply_param(&mut self, name: &str, value: f32) -> Result<f32, (Reject, f32)> {
         let current = self.params.find(name).map(|(_, p)| p.value);
         let Some(current) = current else {
             return Err((Reject::Param(format!("unknown parameter {name}")), f32::NAN));
