@@ -20,9 +20,12 @@
 //! parameter a message changed, and each STATUSTEXT the tick produced as a logged string, once however many links
 //! it went to.
 //!
+//! With a data directory ([`crate::persist`]) the stored state is applied before the first tick, and after each
+//! tick's messages the simulation thread hands what changed to the persistence thread, which writes it.
+//!
 //! Shutdown: when the `shutdown` future completes the simulation thread is told to stop; it finishes its tick,
-//! flushes `flight.csv` and `flight.ulg` and drops its senders; each link task then sends what is still queued and
-//! ends; the `.tlog` is flushed last.
+//! flushes `flight.csv` and `flight.ulg` and drops its senders; the persistence thread writes what is pending;
+//! each link task then sends what is still queued and ends; the `.tlog` is flushed last.
 
 use std::fmt;
 use std::fs;
@@ -40,6 +43,7 @@ use tokio::sync::{mpsc, oneshot};
 use crate::autopilot::{Vehicle, VehicleConfig};
 use crate::link::{self, BoundLink, Inbound, LinkStats, Received, Tlog};
 use crate::mission::{Fence, Mission, Rally};
+use crate::persist::{self, Persisted, Submitter};
 use crate::protocol::{self, GeoHome, LinkId, Protocol};
 use crate::report::csv::CsvLogger;
 use crate::report::metrics::MetricsAccumulator;
@@ -111,6 +115,8 @@ pub struct DaemonConfig {
     /// Stop once the vehicle has flown and is disarmed on the ground again (`--exit-on-land`), writing the
     /// mission's metrics.
     pub exit_on_land: bool,
+    /// The data directory (`--data-dir`), opened and checked (none: nothing is kept).
+    pub data: Option<Persisted>,
 }
 
 /// Why the daemon could not run or did not end cleanly.
@@ -229,6 +235,11 @@ pub async fn run(
     }
     drop(in_tx);
 
+    let writer = match &config.data {
+        Some(d) => Some(persist::Writer::spawn(Arc::clone(&d.dir)).map_err(DaemonError::Thread)?),
+        None => None,
+    };
+    let submitter = writer.as_ref().map(persist::Writer::submitter);
     let stop = Arc::new(AtomicBool::new(false));
     let (done_tx, done_rx) = oneshot::channel();
     let sim = {
@@ -237,7 +248,7 @@ pub async fn run(
         std::thread::Builder::new()
             .name("sim".into())
             .spawn(move || {
-                let report = sim_loop(&config, in_rx, out_txs, &stop, logs);
+                let report = sim_loop(&config, in_rx, out_txs, &stop, logs, submitter);
                 let _ = done_tx.send(report);
             })
             .map_err(DaemonError::Thread)?
@@ -256,6 +267,7 @@ pub async fn run(
         None => done_rx.await,
     };
     let joined = sim.join();
+    let persisted = writer.map(persist::Writer::finish);
     let report = match (report, joined) {
         (Ok(r), Ok(())) => Ok(r),
         _ => Err(DaemonError::SimPanicked),
@@ -276,6 +288,12 @@ pub async fn run(
     let report = report?;
     if let Some(e) = link_err {
         return Err(e);
+    }
+    if let Some(r) = persisted {
+        persist::writer::log_report(&r);
+        if let Some((path, source)) = r.errors.into_iter().next() {
+            return Err(DaemonError::Io { path, source });
+        }
     }
     if let (Some(Err(source)), Some(dir)) = (report.csv, &config.log_dir) {
         return Err(DaemonError::Io { path: dir.join("flight.csv"), source });
@@ -357,10 +375,12 @@ fn sim_loop(
     outbound: Vec<mpsc::Sender<MavMessage>>,
     stop: &AtomicBool,
     logs: Logs,
+    submitter: Option<Submitter>,
 ) -> SimReport {
     let mut csv = logs.csv;
     let mut vehicle = Vehicle::new(config.vehicle.clone());
     vehicle.set_geo_origin(config.home);
+    let mut tracker = config.data.as_ref().zip(submitter).map(|(d, s)| persist::writer::restore(&mut vehicle, d, s));
     let mut protocol = Protocol::new(config.system_id, outbound.len(), config.home);
     if let Some(m) = &config.mission {
         match vehicle.set_mission(m.clone()) {
@@ -368,10 +388,15 @@ fn sim_loop(
             Err(e) => tracing::error!("mission refused: {e}"),
         }
     }
-    if let Err(e) = vehicle.set_fence(config.fence.clone()) {
+    // With a data directory, a plan without a fence or rally points keeps the stored ones.
+    if (config.data.is_none() || !config.fence.is_empty())
+        && let Err(e) = vehicle.set_fence(config.fence.clone())
+    {
         tracing::error!("geofence refused: {e}");
     }
-    vehicle.set_rally(config.rally.clone());
+    if config.data.is_none() || !config.rally.is_empty() {
+        vehicle.set_rally(config.rally.clone());
+    }
     if config.auto_start {
         let started = vehicle.start_mission(None).and_then(|()| vehicle.arm(false));
         match started {
@@ -440,6 +465,9 @@ fn sim_loop(
                     protocol.handle_undecodable(&mut vehicle, m.link, &m.header, raw, wall_us, &mut out)
                 }
             }
+        }
+        if let Some(t) = tracker.as_mut() {
+            t.observe(&vehicle);
         }
         // A message may have changed parameters: PX4's logger writes a change as it happens.
         if heard

@@ -33,6 +33,9 @@
 //!   counted, the `.tlog` recording.
 //! - [`sweep`]: the campaign shell: every case validated, the flights flown on a rayon pool until done or
 //!   signalled, the results written; shards merged.
+//! - [`persist`]: `--data-dir`: the state files (parameters, mission, fence, rally, signing key) encoded and checked
+//!   purely, written atomically by a thread of their own, refused at start when corrupt, truncated, from another
+//!   version or for another airframe.
 //! - [`daemon`]: the `sitl` shell: the simulation thread paced against wall-clock deadlines × speed, channels to the
 //!   links, clean shutdown, `flight.csv` and `flight.ulg`.
 
@@ -46,6 +49,7 @@ pub mod geo;
 pub mod link;
 pub mod mission;
 pub mod model;
+pub mod persist;
 pub mod protocol;
 pub mod reference;
 pub mod report;

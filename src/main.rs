@@ -192,6 +192,11 @@ enum Command {
         /// metrics.json in --log-dir.
         #[arg(long)]
         exit_on_land: bool,
+        /// Keep the parameters set away from their defaults, the mission, the geofence, the rally points and the
+        /// signing key here across restarts (created if missing; one directory per instance). A stored file that is
+        /// corrupt, from another version or for another airframe stops start-up with status 2. Default: nothing kept.
+        #[arg(long, value_name = "DIR")]
+        data_dir: Option<PathBuf>,
         #[command(flatten)]
         world: WorldArgs,
     },
@@ -241,6 +246,7 @@ fn main() -> ExitCode {
             mission,
             auto_start,
             exit_on_land,
+            data_dir,
             world,
         } => {
             let world = match world.resolve(WorldSpec::realistic()) {
@@ -271,6 +277,15 @@ fn main() -> ExitCode {
                     return ExitCode::from(EXIT_CONFIG);
                 }
             }
+            let vehicle = VehicleConfig { airframe, controller, rates: SITL_RATES, world };
+            let data = match data_dir.as_deref().map(|d| supertwist::persist::open_for_daemon(d, &vehicle, home)) {
+                Some(Err(e)) => {
+                    eprintln!("error: {e}");
+                    return ExitCode::from(EXIT_CONFIG);
+                }
+                Some(Ok(d)) => Some(d),
+                None => None,
+            };
             let specs = if mavlink.is_empty() { LinkSpec::defaults(instance) } else { mavlink };
             let links = match BoundLink::bind_all(specs) {
                 Ok(l) => l,
@@ -281,7 +296,7 @@ fn main() -> ExitCode {
             };
             let system_id = u8::try_from(instance + 1).expect("instance <= 253");
             let config = DaemonConfig {
-                vehicle: VehicleConfig { airframe, controller, rates: SITL_RATES, world },
+                vehicle,
                 system_id,
                 speed,
                 home,
@@ -291,6 +306,7 @@ fn main() -> ExitCode {
                 mission: mission.map(|m| m.mission),
                 auto_start,
                 exit_on_land,
+                data,
             };
             sitl(config, links, &banner)
         }
