@@ -11,7 +11,8 @@
 //!   files of their own beside it: `setpoints` (OFFBOARD setpoints taken), `plan` (the stored mission), `auto`
 //!   (AUTO.MISSION flown), `fence` (geofence and rally points), `datalink` (data-link loss), `world` (the world's
 //!   events and failures injected), `failsafe` (battery, navigation loss, the failure detector's crash),
-//!   `world_params` (the world's parameters: wind, sensor noise, the battery simulator).
+//!   `world_params` (the world's parameters: wind, sensor noise, the battery simulator), `stored` (PARAM_SET and
+//!   the counters of what a ground station stored, for `--data-dir`).
 //! - `offboard`: the setpoint stream followed, with the derivatives a stream leaves out taken from it.
 //! - `shaper`: the jerk-limited reference shaper and the yaw shaper.
 //! - `params`, `param_table`: the parameter store and every parameter with its range.

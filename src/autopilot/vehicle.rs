@@ -26,6 +26,8 @@ mod landing;
 mod plan;
 #[path = "setpoints.rs"]
 mod setpoints;
+#[path = "stored.rs"]
+mod stored;
 #[path = "world.rs"]
 mod world;
 #[path = "world_params.rs"]
@@ -122,7 +124,7 @@ pub struct Vehicle {
     /// Where the return in progress goes (local frame, on the ground): home or a rally point.
     rtl_dest: Vector3<f64>,
     /// Changes to the parameters, mission, fence and rally, counted for the shell that saves them.
-    pub(super) generations: Generations,
+    generations: Generations,
 }
 
 impl Vehicle {
@@ -458,21 +460,7 @@ impl Vehicle {
         self.geo
     }
 
-    /// Sets a parameter; returns the value now in force. Out-of-range or invalid values are refused and the value
-    /// in force is kept. Gains take effect on the next control tick; CTRL_TYPE switches the flying controller.
-    pub fn set_param(&mut self, name: &str, value: f32) -> Result<f32, (Reject, f32)> {
-        let set = self.apply_param(name, value);
-        if set.is_ok() {
-            self.generations.params += 1;
-        }
-        set
-    }
-
-    /// How often the parameters, mission, fence and rally have changed ([`Generations`]).
-    pub fn generations(&self) -> Generations {
-        self.generations
-    }
-
+    /// [`Vehicle::set_param`] without counting the change.
     fn apply_param(&mut self, name: &str, value: f32) -> Result<f32, (Reject, f32)> {
         let current = self.params.find(name).map(|(_, p)| p.value);
         let Some(current) = current else {
