@@ -45,6 +45,7 @@ use crate::report::csv::CsvLogger;
 use crate::report::metrics::MetricsAccumulator;
 use crate::report::mission::{MissionAccumulator, MissionMetrics};
 use crate::report::ulog_topics::{FlightLog, LogVehicle, Status};
+use crate::signing::{self, SharedSigning, SigningCounters, SigningSetup, SigningState, SimSigning};
 use crate::sim::Record;
 
 /// Messages queued from the links to the simulation thread before new ones are dropped.
@@ -111,6 +112,8 @@ pub struct DaemonConfig {
     /// Stop once the vehicle has flown and is disarmed on the ground again (`--exit-on-land`), writing the
     /// mission's metrics.
     pub exit_on_land: bool,
+    /// MAVLink 2 signing: the key and timestamp at start, and where to save them ([`crate::signing`]).
+    pub signing: SigningSetup,
 }
 
 /// Why the daemon could not run or did not end cleanly.
@@ -159,6 +162,8 @@ pub struct Summary {
     pub outbound_dropped: Vec<u64>,
     /// What the protocol refused.
     pub protocol: protocol::Counters,
+    /// What signing accepted and rejected.
+    pub signing: SigningCounters,
     /// With `--exit-on-land`: the mission's metrics (also written to `metrics.json` in the log directory).
     pub mission: Option<MissionMetrics>,
 }
@@ -172,6 +177,7 @@ struct SimReport {
     late_ticks: u64,
     outbound_dropped: Vec<u64>,
     protocol: protocol::Counters,
+    signing: SigningCounters,
     csv: Option<io::Result<()>>,
     ulog: Option<io::Result<()>>,
     mission: Option<MissionMetrics>,
@@ -221,7 +227,10 @@ pub async fn run(
     let mut out_txs = Vec::with_capacity(links.len());
     let mut tasks = Vec::with_capacity(links.len());
     let mut names = Vec::with_capacity(links.len());
-    for (id, link) in links.into_iter().enumerate() {
+    let now = signing::timestamp_of_unix_us(link::unix_time_us());
+    let shared: SharedSigning = SigningState::shared(config.signing.key, config.signing.timestamp, now);
+    for (id, mut link) in links.into_iter().enumerate() {
+        link.set_signing(shared.clone());
         let (tx, rx) = mpsc::channel(OUTBOUND_QUEUE);
         out_txs.push(tx);
         names.push(link.spec().name.clone());
@@ -234,10 +243,11 @@ pub async fn run(
     let sim = {
         let stop = Arc::clone(&stop);
         let config = config.clone();
+        let signing = SimSigning::new(shared, config.signing.store.clone(), out_txs.len());
         std::thread::Builder::new()
             .name("sim".into())
             .spawn(move || {
-                let report = sim_loop(&config, in_rx, out_txs, &stop, logs);
+                let report = sim_loop(&config, in_rx, out_txs, &stop, logs, signing);
                 let _ = done_tx.send(report);
             })
             .map_err(DaemonError::Thread)?
@@ -303,6 +313,7 @@ pub async fn run(
         links,
         outbound_dropped: report.outbound_dropped,
         protocol: report.protocol,
+        signing: report.signing,
         mission: report.mission,
     };
     log_summary(&summary);
@@ -333,6 +344,21 @@ fn log_summary(s: &Summary) {
         p.commands_refused,
         p.setpoints_refused
     );
+    let g = s.signing;
+    tracing::info!(
+        "signing: {} signed frames accepted; rejected {}: {} unsigned, {} bad signature, {} replay, {} too old, {} \
+         future, {} with the stream table full; SETUP_SIGNING {} accepted, {} refused",
+        g.signed,
+        g.rejected(),
+        g.unsigned,
+        g.bad_signature,
+        g.replay,
+        g.too_old,
+        g.future,
+        g.streams_full,
+        g.setup_accepted,
+        g.setup_refused
+    );
 }
 
 /// Sleeps until `deadline` or until told to stop (the thread is unparked then). Returns how late it woke.
@@ -357,6 +383,7 @@ fn sim_loop(
     outbound: Vec<mpsc::Sender<MavMessage>>,
     stop: &AtomicBool,
     logs: Logs,
+    mut signing: SimSigning,
 ) -> SimReport {
     let mut csv = logs.csv;
     let mut vehicle = Vehicle::new(config.vehicle.clone());
@@ -434,6 +461,12 @@ fn sim_loop(
         while let Ok(m) = inbound.try_recv() {
             heard = true;
             match &m.message {
+                // SETUP_SIGNING needs the vehicle's arming state: it is answered here, not by the protocol.
+                Received::Message(MavMessage::SETUP_SIGNING(d)) => {
+                    let now = signing::timestamp_of_unix_us(link::unix_time_us());
+                    let armed = vehicle.telemetry().armed;
+                    signing.handle_setup(d, config.system_id, m.signed, armed, now, wall_us, &mut out);
+                }
                 Received::Message(msg) => protocol.handle(&mut vehicle, m.link, &m.header, msg, wall_us, &mut out),
                 Received::Undecodable { message_id, payload } => {
                     let raw = (*message_id, payload.as_slice());
@@ -481,6 +514,7 @@ fn sim_loop(
             }
         }
         protocol.tick(&mut vehicle, wall_us, &mut out);
+        signing.tick(wall_us, &mut out);
         if let Some(w) = ulog.as_mut()
             && let Err(e) = log_statustexts(w, tick_us, &out)
         {
@@ -529,6 +563,7 @@ fn sim_loop(
         late_ticks,
         outbound_dropped: dropped,
         protocol: protocol.counters(),
+        signing: signing.finish(start.elapsed().as_micros() as u64),
         csv,
         ulog,
         mission,

@@ -31,6 +31,8 @@
 //!   [`mission::save`], the only code that writes files).
 //! - [`link`]: the MAVLink shell: tokio UDP endpoints with a peer table, frame decoding and encoding with garbage
 //!   counted, the `.tlog` recording.
+//! - [`signing`]: MAVLink 2 message signing: keys and key files, signatures, the stream table that refuses
+//!   replays, SETUP_SIGNING's rules. Pure but for reading the key file; the clock comes in as an argument.
 //! - [`sweep`]: the campaign shell: every case validated, the flights flown on a rayon pool until done or
 //!   signalled, the results written; shards merged.
 //! - [`daemon`]: the `sitl` shell: the simulation thread paced against wall-clock deadlines × speed, channels to the
@@ -50,6 +52,7 @@ pub mod protocol;
 pub mod reference;
 pub mod report;
 pub mod run;
+pub mod signing;
 pub mod sim;
 pub mod sweep;
 pub mod world;

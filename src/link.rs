@@ -24,6 +24,7 @@ use tokio::net::UdpSocket;
 use tokio::sync::mpsc;
 
 use crate::protocol::{self, LinkId};
+use crate::signing::{self, SharedSigning};
 
 /// A peer that has not sent a valid frame for this long is no longer answered (wall time, as
 /// bluerobotics/mavlink-server's UDP server does).
@@ -310,6 +311,8 @@ pub struct BoundLink {
     socket: StdUdpSocket,
     local: SocketAddr,
     counters: Arc<LinkCounters>,
+    /// The daemon's signing state: frames are verified against it and signed with it (none: neither).
+    signing: Option<SharedSigning>,
 }
 
 impl BoundLink {
@@ -323,7 +326,7 @@ impl BoundLink {
         let socket = StdUdpSocket::bind(spec.bind).map_err(err)?;
         socket.set_nonblocking(true).map_err(err)?;
         let local = socket.local_addr().map_err(err)?;
-        Ok(BoundLink { spec, socket, local, counters: Arc::default() })
+        Ok(BoundLink { spec, socket, local, counters: Arc::default(), signing: None })
     }
 
     /// Binds every link, in order.
@@ -348,6 +351,11 @@ impl BoundLink {
     /// The link's live counters.
     pub fn counters(&self) -> Arc<LinkCounters> {
         Arc::clone(&self.counters)
+    }
+
+    /// Verifies incoming frames against `state` and signs outgoing ones with it ([`crate::signing`]).
+    pub fn set_signing(&mut self, state: SharedSigning) {
+        self.signing = Some(state);
     }
 }
 
@@ -653,6 +661,8 @@ pub struct Inbound {
     pub header: MavHeader,
     /// What arrived.
     pub message: Received,
+    /// Whether it was signed with the current key (SETUP_SIGNING's rules need to know).
+    pub signed: bool,
 }
 
 /// What arrived in one frame.
@@ -674,6 +684,8 @@ pub enum Received {
 
 /// Serves one link until `outbound` closes (the simulation stopped): decodes datagrams into `inbound`, remembers
 /// who sent them, and sends every message from `outbound` to every current peer, recording packets in `tlog`.
+/// With a signing state ([`BoundLink::set_signing`]) a frame goes on only if [`signing::admit`] lets it (a sender
+/// none of whose frames passes is not remembered), and every frame sent is signed with link id `id`.
 /// Returns the link's final counters.
 ///
 /// # Errors
@@ -687,7 +699,9 @@ pub async fn serve(
     mut outbound: mpsc::Receiver<MavMessage>,
     tlog: Option<SharedTlog>,
 ) -> io::Result<LinkStats> {
-    let BoundLink { spec, socket, counters, .. } = link;
+    let BoundLink { spec, socket, counters, signing: sign, .. } = link;
+    let link_id = u8::try_from(id).unwrap_or(u8::MAX);
+    let (mut verdicts, mut undecodable_verdicts) = (Vec::new(), Vec::new());
     let socket = UdpSocket::from_std(socket)?;
     let mut peers = Peers::new(spec.target, PEER_TIMEOUT);
     let mut buf = vec![0u8; 65_536];
@@ -724,7 +738,6 @@ pub async fn serve(
                 if decoded.is_empty() && undecodable.is_empty() {
                     continue;
                 }
-                peers.heard(from, Instant::now());
                 // Every well-formed frame goes into the .tlog, decodable or not, as it came in.
                 for d in &decoded {
                     record(&buf[d.range.clone()]);
@@ -732,21 +745,33 @@ pub async fn serve(
                 for u in &undecodable {
                     record(&buf[u.frame.clone()]);
                 }
-                for d in decoded.drain(..) {
-                    let msg = Inbound { link: id, header: d.header, message: Received::Message(d.message) };
+                let now = signing::timestamp_of_unix_us(unix_time_us());
+                let admit = |frame: &[u8], message_id| signing::admit(sign.as_ref(), frame, message_id, now);
+                verdicts.clear();
+                verdicts.extend(decoded.iter().map(|d| admit(&buf[d.range.clone()], d.message.message_id())));
+                undecodable_verdicts.clear();
+                undecodable_verdicts.extend(undecodable.iter().map(|u| admit(&buf[u.frame.clone()], u.message_id)));
+                if verdicts.iter().chain(&undecodable_verdicts).all(Option::is_none) {
+                    continue;
+                }
+                peers.heard(from, Instant::now());
+                for (d, verdict) in decoded.drain(..).zip(&verdicts) {
+                    let Some(signed) = *verdict else { continue };
+                    let msg = Inbound { link: id, header: d.header, message: Received::Message(d.message), signed };
                     if inbound.try_send(msg).is_err() {
                         LinkCounters::add(&c.inbound_dropped, 1);
                     }
                 }
                 // A command the dialect cannot decode is still owed its COMMAND_ACK (UNSUPPORTED); a mission item
                 // goes on to the protocol, whose upload answers it.
-                for u in &undecodable {
+                for (u, verdict) in undecodable.iter().zip(&undecodable_verdicts) {
+                    let Some(signed) = *verdict else { continue };
                     if matches!(u.message_id, 39 | 73) {
                         let message = Received::Undecodable {
                             message_id: u.message_id,
                             payload: buf[u.payload.clone()].to_vec(),
                         };
-                        if inbound.try_send(Inbound { link: id, header: u.header, message }).is_err() {
+                        if inbound.try_send(Inbound { link: id, header: u.header, message, signed }).is_err() {
                             LinkCounters::add(&c.inbound_dropped, 1);
                         }
                         continue;
@@ -755,14 +780,15 @@ pub async fn serve(
                     else {
                         continue;
                     };
-                    let mut raw = mavlink::MAVLinkV2MessageRaw::new();
                     let header = MavHeader { system_id: u32::from(system_id), component_id: 1, sequence };
-                    raw.serialize_message_data(header, &ack);
+                    signing::encode_for_link(sign.as_ref(), link_id, now, &mut frame, |raw| {
+                        raw.serialize_message_data(header, &ack)
+                    });
                     sequence = sequence.wrapping_add(1);
                     peers.current(Instant::now(), &mut targets);
-                    record(raw.raw_bytes());
+                    record(&frame);
                     LinkCounters::add(&c.messages_out, 1);
-                    send_all(&socket, raw.raw_bytes(), &targets, c, &spec.name).await;
+                    send_all(&socket, &frame, &targets, c, &spec.name).await;
                 }
             }
             m = outbound.recv() => {
@@ -770,12 +796,15 @@ pub async fn serve(
                 peers.current(Instant::now(), &mut targets);
                 c.peers.store(targets.len() as u64, Ordering::Relaxed);
                 let mut next = Some(first);
+                let now = signing::timestamp_of_unix_us(unix_time_us());
                 while let Some(msg) = next.take() {
                     if targets.is_empty() {
                         LinkCounters::add(&c.unsent_no_peer, 1);
-                    } else if let Err(e) = encode(system_id, sequence, &msg, &mut frame) {
-                        tracing::warn!(link = %spec.name, "cannot encode {}: {e}", msg.message_name());
                     } else {
+                        let header = MavHeader { system_id: u32::from(system_id), component_id: 1, sequence };
+                        signing::encode_for_link(sign.as_ref(), link_id, now, &mut frame, |raw| {
+                            raw.serialize_message(header, &msg)
+                        });
                         sequence = sequence.wrapping_add(1);
                         LinkCounters::add(&c.messages_out, 1);
                         record(&frame);

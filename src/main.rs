@@ -192,6 +192,11 @@ enum Command {
         /// metrics.json in --log-dir.
         #[arg(long)]
         exit_on_land: bool,
+        /// MAVLink 2 signing key: 32 raw bytes or 64 hex characters, in a file only its owner may read (mode 600).
+        /// With it every frame sent is signed and only signed frames are accepted (HEARTBEAT, RADIO_STATUS,
+        /// ADSB_VEHICLE and COLLISION also unsigned). Without it a ground station may set one with SETUP_SIGNING.
+        #[arg(long, value_name = "FILE")]
+        signing_key: Option<PathBuf>,
         #[command(flatten)]
         world: WorldArgs,
     },
@@ -241,8 +246,16 @@ fn main() -> ExitCode {
             mission,
             auto_start,
             exit_on_land,
+            signing_key,
             world,
         } => {
+            let signing_key = match signing_key.as_deref().map(supertwist::signing::keyfile::load).transpose() {
+                Ok(k) => k,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return ExitCode::from(EXIT_CONFIG);
+                }
+            };
             let world = match world.resolve(WorldSpec::realistic()) {
                 Ok(w) => w,
                 Err(e) => return config_error(&e),
@@ -291,6 +304,7 @@ fn main() -> ExitCode {
                 mission: mission.map(|m| m.mission),
                 auto_start,
                 exit_on_land,
+                signing: supertwist::signing::SigningSetup { key: signing_key, timestamp: 0, store: None },
             };
             sitl(config, links, &banner)
         }

@@ -60,6 +60,7 @@ fn config(speed: Speed, log_dir: Option<PathBuf>) -> DaemonConfig {
         rally: Rally::default(),
         auto_start: false,
         exit_on_land: false,
+        signing: Default::default(),
     }
 }
 

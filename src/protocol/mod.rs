@@ -472,7 +472,7 @@ fn reject_result(r: &Reject) -> MavResult {
 }
 
 /// STATUSTEXT carries 50 characters; a longer text is split at spaces into several (at most 4).
-fn statustext(link: LinkId, severity: MavSeverity, text: &str, out: &mut Vec<(LinkId, MavMessage)>) {
+pub(crate) fn statustext(link: LinkId, severity: MavSeverity, text: &str, out: &mut Vec<(LinkId, MavMessage)>) {
     for chunk in split_text(text, 50).into_iter().take(4) {
         out.push((
             link,
