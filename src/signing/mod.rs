@@ -264,6 +264,46 @@ mod tests {
         assert!(matches!(msg, MavMessage::HEARTBEAT(_)));
     }
 
+    /// pymavlink 2.4's `MAVLink_command_long_message(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0).pack(mav)` from system
+    /// 255, component 190, sequence 0, with `mav.signing` set to key 0x00..0x1f, link id 3, timestamp
+    /// 0x12_3456_7899 and `sign_outgoing`.
+    const PYMAVLINK_SIGNED_ARM: [u8; 57] = [
+        0xfd, 0x20, 0x01, 0x00, 0x00, 0xff, 0xbe, 0x4c, 0x00, 0x00, 0x00, 0x00, 0x80, 0x3f, 0x00, 0x00, 0x00, 0x00,
+        0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00,
+        0x00, 0x00, 0x90, 0x01, 0x01, 0x01, 0x49, 0xd0, 0x03, 0x99, 0x78, 0x56, 0x34, 0x12, 0x00, 0x8a, 0xf2, 0xed,
+        0xd4, 0xf1, 0x9d,
+    ];
+
+    #[test]
+    fn pymavlinks_signed_command_verifies_and_we_sign_it_byte_for_byte() {
+        use mavlink::dialects::common::{COMMAND_LONG_DATA, MavCmd};
+        let mut k = [0u8; 32];
+        for (i, b) in k.iter_mut().enumerate() {
+            *b = i as u8;
+        }
+        let key = SigningKey(k);
+        let f = SignedFrame::of(&PYMAVLINK_SIGNED_ARM).unwrap();
+        assert_eq!((f.system_id, f.component_id, f.link_id, f.timestamp), (255, 190, 3, 0x12_3456_7899));
+        assert_eq!(signature(&key, f.hashed), f.signature);
+        let arm = MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            param1: 1.0,
+            param2: 0.0,
+            param3: 0.0,
+            param4: 0.0,
+            param5: 0.0,
+            param6: 0.0,
+            param7: 0.0,
+            command: MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            target_system: 1,
+            target_component: 1,
+            confirmation: 0,
+        });
+        let mut ours = Vec::new();
+        let header = MavHeader { system_id: 255, component_id: 190, sequence: 0 };
+        sign_frame(header, &arm, &key, 3, 0x12_3456_7899, &mut ours);
+        assert_eq!(ours, PYMAVLINK_SIGNED_ARM);
+    }
+
     #[test]
     fn unsigned_and_short_frames_have_no_signature() {
         let mut buf = Vec::new();
