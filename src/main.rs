@@ -197,6 +197,11 @@ enum Command {
         /// corrupt, from another version or for another airframe stops start-up with status 2. Default: nothing kept.
         #[arg(long, value_name = "DIR")]
         data_dir: Option<PathBuf>,
+        /// MAVLink 2 signing key: 32 raw bytes or 64 hex characters, in a file only its owner may read (mode 600).
+        /// With it every frame sent is signed and only signed frames are accepted (HEARTBEAT, RADIO_STATUS,
+        /// ADSB_VEHICLE and COLLISION also unsigned). Without it a ground station may set one with SETUP_SIGNING.
+        #[arg(long, value_name = "FILE")]
+        signing_key: Option<PathBuf>,
         #[command(flatten)]
         world: WorldArgs,
     },
@@ -247,8 +252,16 @@ fn main() -> ExitCode {
             auto_start,
             exit_on_land,
             data_dir,
+            signing_key,
             world,
         } => {
+            let signing_key = match signing_key.as_deref().map(supertwist::signing::keyfile::load).transpose() {
+                Ok(k) => k,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return ExitCode::from(EXIT_CONFIG);
+                }
+            };
             let world = match world.resolve(WorldSpec::realistic()) {
                 Ok(w) => w,
                 Err(e) => return config_error(&e),
@@ -286,6 +299,14 @@ fn main() -> ExitCode {
                 Some(Ok(d)) => Some(d),
                 None => None,
             };
+            // `--signing-key` wins over a stored key (and is then stored); the stored timestamp is kept either way, so
+            // that our frames stay ahead of every one sent before the restart.
+            let stored_signing = data.as_ref().and_then(|d| d.signing);
+            let signing = supertwist::signing::SigningSetup {
+                key: signing_key.or(stored_signing.map(|(k, _)| supertwist::signing::SigningKey(k))),
+                timestamp: stored_signing.map_or(0, |(_, t)| t),
+                store: None,
+            };
             let specs = if mavlink.is_empty() { LinkSpec::defaults(instance) } else { mavlink };
             let links = match BoundLink::bind_all(specs) {
                 Ok(l) => l,
@@ -307,6 +328,7 @@ fn main() -> ExitCode {
                 auto_start,
                 exit_on_land,
                 data,
+                signing,
             };
             sitl(config, links, &banner)
         }

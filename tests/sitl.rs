@@ -61,6 +61,7 @@ fn config(speed: Speed, log_dir: Option<PathBuf>) -> DaemonConfig {
         auto_start: false,
         exit_on_land: false,
         data: None,
+        signing: Default::default(),
     }
 }
 

@@ -96,6 +96,15 @@ pub struct Submitter {
     shared: Shared,
 }
 
+/// The signing key and timestamp go to the data directory like every other state: queued for the writer thread,
+/// never written by the simulation thread itself.
+impl crate::signing::KeyStore for Submitter {
+    fn save(&mut self, key: Option<&crate::signing::SigningKey>, timestamp: u64) -> io::Result<()> {
+        self.submit(Snapshot::Signing(key.map(|k| *k.bytes()), timestamp));
+        Ok(())
+    }
+}
+
 impl Submitter {
     /// Puts `snapshot` in its file's slot, replacing one not yet written.
     pub fn submit(&self, snapshot: Snapshot) {
