@@ -4,7 +4,7 @@
 //! Threads and channels:
 //!
 //! ```text
-//!   link task 0 ─┐  Inbound (bounded, try_send)          ┌─ sim thread: drain inbound → protocol.handle,
+//!   link task 0 ─┐  Inbound per link (bounded, try_send) ┌─ sim thread: drain inbound → protocol.handle,
 //!   link task 1 ─┼───────────────────────────────────────▶│  vehicle.step(), protocol.tick, flight.csv row
 //!       ...      │  MavMessage per link (bounded, try_send)│
 //!                ◀────────────────────────────────────────┘
@@ -47,7 +47,8 @@ use crate::report::mission::{MissionAccumulator, MissionMetrics};
 use crate::report::ulog_topics::{FlightLog, LogVehicle, Status};
 use crate::sim::Record;
 
-/// Messages queued from the links to the simulation thread before new ones are dropped.
+/// Messages queued from each link to the simulation thread before new ones are dropped: one queue per link, so
+/// that a flood on one link cannot fill another's (the sim thread takes the queues in turn).
 const INBOUND_QUEUE: usize = 1024;
 /// Messages queued from the simulation thread to each link before new ones are dropped.
 const OUTBOUND_QUEUE: usize = 4096;
@@ -217,17 +218,18 @@ pub async fn run(
         None => (Logs { csv: None, ulog: None }, None),
     };
 
-    let (in_tx, in_rx) = mpsc::channel(INBOUND_QUEUE);
+    let mut in_rxs = Vec::with_capacity(links.len());
     let mut out_txs = Vec::with_capacity(links.len());
     let mut tasks = Vec::with_capacity(links.len());
     let mut names = Vec::with_capacity(links.len());
     for (id, link) in links.into_iter().enumerate() {
         let (tx, rx) = mpsc::channel(OUTBOUND_QUEUE);
+        let (in_tx, in_rx) = mpsc::channel(INBOUND_QUEUE);
         out_txs.push(tx);
+        in_rxs.push(in_rx);
         names.push(link.spec().name.clone());
-        tasks.push(tokio::spawn(link::serve(link, id, config.system_id, in_tx.clone(), rx, tlog.clone())));
+        tasks.push(tokio::spawn(link::serve(link, id, config.system_id, in_tx, rx, tlog.clone())));
     }
-    drop(in_tx);
 
     let stop = Arc::new(AtomicBool::new(false));
     let (done_tx, done_rx) = oneshot::channel();
@@ -237,7 +239,7 @@ pub async fn run(
         std::thread::Builder::new()
             .name("sim".into())
             .spawn(move || {
-                let report = sim_loop(&config, in_rx, out_txs, &stop, logs);
+                let report = sim_loop(&config, in_rxs, out_txs, &stop, logs);
                 let _ = done_tx.send(report);
             })
             .map_err(DaemonError::Thread)?
@@ -353,7 +355,7 @@ fn wait_until(deadline: Instant, stop: &AtomicBool) -> Duration {
 /// The simulation thread's loop: one control tick per iteration until `stop`.
 fn sim_loop(
     config: &DaemonConfig,
-    mut inbound: mpsc::Receiver<Inbound>,
+    mut inbound: Vec<mpsc::Receiver<Inbound>>,
     outbound: Vec<mpsc::Sender<MavMessage>>,
     stop: &AtomicBool,
     logs: Logs,
@@ -405,6 +407,7 @@ fn sim_loop(
     let mut max_late = Duration::ZERO;
     let mut late_ticks = 0u64;
     let mut last_warn: Option<Instant> = None;
+    let mut turn = 0;
     let start = Instant::now();
     let mut k: u64 = 0;
     while !stop.load(Ordering::Relaxed) {
@@ -431,7 +434,7 @@ fn sim_loop(
         // ground station.
         let wall_us = start.elapsed().as_micros() as u64;
         let mut heard = false;
-        while let Ok(m) = inbound.try_recv() {
+        while let Some(m) = next_inbound(&mut inbound, &mut turn) {
             heard = true;
             match &m.message {
                 Received::Message(msg) => protocol.handle(&mut vehicle, m.link, &m.header, msg, wall_us, &mut out),
@@ -533,6 +536,19 @@ fn sim_loop(
         ulog,
         mission,
     }
+}
+
+/// The next message from the links' queues, one link after the other in turn, so that a busy link cannot hold
+/// back the others' messages within a tick.
+fn next_inbound(queues: &mut [mpsc::Receiver<Inbound>], turn: &mut usize) -> Option<Inbound> {
+    for _ in 0..queues.len() {
+        let i = *turn % queues.len();
+        *turn = turn.wrapping_add(1);
+        if let Ok(m) = queues[i].try_recv() {
+            return Some(m);
+        }
+    }
+    None
 }
 
 /// Notes the error that stopped `flight.ulg`.

@@ -29,6 +29,8 @@
 //!   sharding. Pure but for reading the files it names.
 //! - [`run`]: the headless shell: load a scenario or a mission, fly, write the results (with [`daemon`] and
 //!   [`mission::save`], the only code that writes files).
+//! - [`fairness`]: load and fairness on a link, pure: the bounded peer table with its eviction rule and the
+//!   per-source token buckets checked before a datagram is decoded.
 //! - [`link`]: the MAVLink shell: tokio UDP endpoints with a peer table, frame decoding and encoding with garbage
 //!   counted, the `.tlog` recording.
 //! - [`sweep`]: the campaign shell: every case validated, the flights flown on a rayon pool until done or
@@ -42,6 +44,7 @@ pub mod config;
 pub mod control;
 pub mod daemon;
 pub mod estimate;
+pub mod fairness;
 pub mod geo;
 pub mod link;
 pub mod mission;

@@ -6,7 +6,6 @@
 //! The pure pieces ([`LinkSpec::parse`], [`decode_datagram`], [`encode`], [`Peers`], [`read_tlog`]) take their
 //! inputs as arguments; only [`BoundLink::bind`] and [`serve`] touch sockets.
 
-use std::collections::HashMap;
 use std::fmt;
 use std::fs::File;
 use std::io::{self, BufWriter, Write};
@@ -23,6 +22,8 @@ use mavlink::{MavHeader, MavlinkVersion, Message};
 use tokio::net::UdpSocket;
 use tokio::sync::mpsc;
 
+use crate::fairness::Sources;
+pub use crate::fairness::{Heard, Peers};
 use crate::protocol::{self, LinkId};
 
 /// A peer that has not sent a valid frame for this long is no longer answered (wall time, as
@@ -190,6 +191,9 @@ pub struct LinkCounters {
     bytes_dropped: AtomicU64,
     datagrams_without_message: AtomicU64,
     inbound_dropped: AtomicU64,
+    rate_limited: AtomicU64,
+    peers_evicted: AtomicU64,
+    peers_refused: AtomicU64,
     messages_out: AtomicU64,
     datagrams_out: AtomicU64,
     unsent_no_peer: AtomicU64,
@@ -220,6 +224,12 @@ pub struct LinkStats {
     pub datagrams_without_message: u64,
     /// Messages decoded but dropped because the simulation's inbound queue was full.
     pub inbound_dropped: u64,
+    /// Datagrams dropped unread: their source had used up its rate ([`crate::fairness::PEER_LIMIT`]).
+    pub rate_limited: u64,
+    /// Peers removed from the full peer table to make room for a newcomer ([`crate::fairness::Heard::Evicted`]).
+    pub peers_evicted: u64,
+    /// Valid frames from a newcomer the full peer table had no room for ([`crate::fairness::Heard::Refused`]).
+    pub peers_refused: u64,
     /// Messages encoded and sent (each to every current peer).
     pub messages_out: u64,
     /// Datagrams sent (messages × peers).
@@ -247,6 +257,9 @@ impl LinkCounters {
             bytes_dropped: g(&self.bytes_dropped),
             datagrams_without_message: g(&self.datagrams_without_message),
             inbound_dropped: g(&self.inbound_dropped),
+            rate_limited: g(&self.rate_limited),
+            peers_evicted: g(&self.peers_evicted),
+            peers_refused: g(&self.peers_refused),
             messages_out: g(&self.messages_out),
             datagrams_out: g(&self.datagrams_out),
             unsent_no_peer: g(&self.unsent_no_peer),
@@ -282,8 +295,8 @@ impl fmt::Display for LinkStats {
         write!(
             f,
             "in: {} datagrams, {} messages; dropped: {} garbage, {} truncated, {} bad CRC, {} unknown id, {} \
-             undecodable ({} bytes, {} datagrams with no message), {} inbound queue full; out: {} messages, {} \
-             datagrams, {} with no peer, {} send errors; {} peers",
+             undecodable ({} bytes, {} datagrams with no message), {} inbound queue full, {} rate-limited; peer \
+             table: {} evicted, {} refused; out: {} messages, {} datagrams, {} with no peer, {} send errors; {} peers",
             self.datagrams_in,
             self.messages_in,
             self.garbage,
@@ -294,6 +307,9 @@ impl fmt::Display for LinkStats {
             self.bytes_dropped,
             self.datagrams_without_message,
             self.inbound_dropped,
+            self.rate_limited,
+            self.peers_evicted,
+            self.peers_refused,
             self.messages_out,
             self.datagrams_out,
             self.unsent_no_peer,
@@ -348,37 +364,6 @@ impl BoundLink {
     /// The link's live counters.
     pub fn counters(&self) -> Arc<LinkCounters> {
         Arc::clone(&self.counters)
-    }
-}
-
-/// The peers a link answers: its fixed target, if any, and every address a valid frame came from within the timeout.
-#[derive(Debug, Clone)]
-pub struct Peers {
-    fixed: Option<SocketAddr>,
-    heard: HashMap<SocketAddr, Instant>,
-    timeout: Duration,
-}
-
-impl Peers {
-    /// A table with a fixed target (or none) and a timeout for heard peers.
-    pub fn new(fixed: Option<SocketAddr>, timeout: Duration) -> Self {
-        Peers { fixed, heard: HashMap::new(), timeout }
-    }
-
-    /// Notes that `addr` sent a valid frame at `now`.
-    pub fn heard(&mut self, addr: SocketAddr, now: Instant) {
-        if Some(addr) != self.fixed {
-            self.heard.insert(addr, now);
-        }
-    }
-
-    /// Forgets peers silent for longer than the timeout and fills `out` with the addresses to send to now.
-    pub fn current(&mut self, now: Instant, out: &mut Vec<SocketAddr>) {
-        let timeout = self.timeout;
-        self.heard.retain(|_, t| now.saturating_duration_since(*t) <= timeout);
-        out.clear();
-        out.extend(self.fixed);
-        out.extend(self.heard.keys().copied());
     }
 }
 
@@ -690,6 +675,7 @@ pub async fn serve(
     let BoundLink { spec, socket, counters, .. } = link;
     let socket = UdpSocket::from_std(socket)?;
     let mut peers = Peers::new(spec.target, PEER_TIMEOUT);
+    let mut sources = Sources::standard(Instant::now());
     let mut buf = vec![0u8; 65_536];
     let mut decoded = Vec::new();
     let mut undecodable = Vec::new();
@@ -713,6 +699,12 @@ pub async fn serve(
                     }
                 };
                 LinkCounters::add(&c.datagrams_in, 1);
+                // Before anything else, so that a flood costs one lookup per datagram (crate::fairness).
+                let now = Instant::now();
+                if !sources.admit(from, now) {
+                    LinkCounters::add(&c.rate_limited, 1);
+                    continue;
+                }
                 decoded.clear();
                 undecodable.clear();
                 let stats = decode_datagram(&buf[..n], &mut decoded, &mut undecodable);
@@ -724,7 +716,14 @@ pub async fn serve(
                 if decoded.is_empty() && undecodable.is_empty() {
                     continue;
                 }
-                peers.heard(from, Instant::now());
+                match peers.heard(from, now) {
+                    Heard::Known | Heard::Added => {}
+                    Heard::Evicted(old) => {
+                        LinkCounters::add(&c.peers_evicted, 1);
+                        tracing::info!(link = %spec.name, %from, %old, "peer table full: {old} (silent) replaced");
+                    }
+                    Heard::Refused => LinkCounters::add(&c.peers_refused, 1),
+                }
                 // Every well-formed frame goes into the .tlog, decodable or not, as it came in.
                 for d in &decoded {
                     record(&buf[d.range.clone()]);
@@ -943,21 +942,6 @@ mod tests {
         let s = decode_datagram(&b, &mut out, &mut Vec::new());
         assert!(out.is_empty());
         assert_eq!(s.unknown_id, 1);
-    }
-
-    #[test]
-    fn peers_time_out_but_the_target_stays() {
-        let t0 = Instant::now();
-        let fixed: SocketAddr = "127.0.0.1:14550".parse().unwrap();
-        let a: SocketAddr = "127.0.0.1:40000".parse().unwrap();
-        let mut p = Peers::new(Some(fixed), Duration::from_secs(10));
-        p.heard(a, t0);
-        p.heard(fixed, t0);
-        let mut out = Vec::new();
-        p.current(t0 + Duration::from_secs(5), &mut out);
-        assert_eq!(out, vec![fixed, a]);
-        p.current(t0 + Duration::from_secs(11), &mut out);
-        assert_eq!(out, vec![fixed]);
     }
 
     #[test]
