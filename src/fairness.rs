@@ -11,11 +11,13 @@
 //!   that still talks is never pushed out by a newcomer, who is then not answered (counted) until a place frees.
 //!   Evicting the silent-longest peer unconditionally would let a sender rotating through 33 source ports push
 //!   every ground station out of the table; refusing newcomers costs only the newcomers while such a flood lasts.
-//! - [`PEER_LIMIT`]: 2 000 datagrams/s per source address, bursts of 4 000. The fastest honest senders stay far
+//! - [`PEER_LIMIT`]: 2 000 datagrams/s per source address, bursts of 1 000. The fastest honest senders stay far
 //!   below: a 50 Hz setpoint stream is 50/s at `--speed 1` and 1 000/s at `--speed 20` (the test suite's fastest
-//!   pace); a 500-item mission upload ([`crate::mission::MAX_ITEMS`]) plus its handshake, QGroundControl's and
+//!   pace); a 500-item mission upload ([`crate::mission::MAX_ITEMS`]) with its handshake, QGroundControl's and
 //!   MAVProxy's connect bursts (a parameter list with its re-requests of missed values) and the test suite's garbage
-//!   bursts (≈ 270 datagrams from one socket) all fit in one burst. A 500 000/s flood is cut to 0.4 %.
+//!   bursts (≈ 270 datagrams from one socket) each fit in one burst. The burst is below a link's inbound queue
+//!   (1 024 messages), so that one source's burst cannot fill it while the simulation thread is descheduled. A
+//!   500 000/s flood is cut to 0.4 %.
 //! - [`MAX_SOURCES`] = 64 buckets per link. A source without a bucket (the table full of buckets that are still
 //!   refilling) draws on one shared overflow bucket with the same limit, so a sender rotating through many source
 //!   ports gets at most 65 sources' worth, and memory stays bounded whatever arrives.
@@ -36,15 +38,28 @@ pub const EVICT_SILENT: Duration = Duration::from_secs(3);
 /// Source addresses with their own token bucket per link.
 pub const MAX_SOURCES: usize = 64;
 
+/// The receive buffer asked for on each link's socket (bytes). Linux doubles it for its bookkeeping and caps it at
+/// `net.core.rmem_max`: 1 MiB asked holds about 2 500 small datagrams on loopback, against 256 in the default
+/// 208 kB (measured: a MAVLink heartbeat costs about 830 bytes of buffer). That rides out 5 ms of a 500 000/s
+/// flood while the link thread is preempted. Not more: when a flood outpaces the reader, the kernel drops at
+/// random whatever the size, and a larger queue only adds its length to every other sender's delay (10 000
+/// queued datagrams read at 50 000/s are 200 ms). The link works with whatever the system grants.
+pub const RECEIVE_BUFFER: usize = 1 << 20;
+
+/// Datagrams over their limit a link reads in a row before it yields the thread (which the links share) and looks
+/// at its outbound queue again: a quarter of a millisecond of reading or so. Reading them with `try_recv_from`
+/// skips tokio's per-operation budget, so the yield is explicit.
+pub const DRAIN_BATCH: u64 = 256;
+
 /// The inbound limit per source address (wall time: it protects the machine's time, not the simulation's).
-pub const PEER_LIMIT: RateLimit = RateLimit { rate_per_s: 2_000.0, burst: 4_000.0 };
+pub const PEER_LIMIT: RateLimit = RateLimit { rate_per_s: 2_000.0, burst: 1_000.0 };
 
 /// A token bucket's parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RateLimit {
     /// Tokens (datagrams) added per second of wall time (1/s; default [`PEER_LIMIT`]'s 2 000).
     pub rate_per_s: f64,
-    /// Tokens held at most: the largest burst admitted at once (datagrams; default 4 000).
+    /// Tokens held at most: the largest burst admitted at once (datagrams; default 1 000).
     pub burst: f64,
 }
 

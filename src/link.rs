@@ -338,6 +338,8 @@ impl BoundLink {
         let err = |source| LinkError::Bind { name: spec.name.clone(), addr: spec.bind, source };
         let socket = StdUdpSocket::bind(spec.bind).map_err(err)?;
         socket.set_nonblocking(true).map_err(err)?;
+        // Rides out the link task's pauses under a flood (crate::fairness); the system may grant less.
+        let _ = socket2::SockRef::from(&socket).set_recv_buffer_size(crate::fairness::RECEIVE_BUFFER);
         let local = socket.local_addr().map_err(err)?;
         Ok(BoundLink { spec, socket, local, counters: Arc::default() })
     }
@@ -691,20 +693,39 @@ pub async fn serve(
     loop {
         tokio::select! {
             r = socket.recv_from(&mut buf) => {
-                let (n, from) = match r {
+                let (mut n, mut from) = match r {
                     Ok(x) => x,
                     Err(e) => {
                         tracing::debug!(link = %spec.name, "receive error: {e}");
                         continue;
                     }
                 };
-                LinkCounters::add(&c.datagrams_in, 1);
-                // Before anything else, so that a flood costs one lookup per datagram (crate::fairness).
-                let now = Instant::now();
-                if !sources.admit(from, now) {
-                    LinkCounters::add(&c.rate_limited, 1);
+                // Before anything else, so that a flood costs one lookup per datagram (crate::fairness); what is
+                // over its limit is read on here, up to a batch, without a round through select!.
+                let mut limited = 0u64;
+                let admitted = loop {
+                    let now = Instant::now();
+                    if sources.admit(from, now) {
+                        break Some(now);
+                    }
+                    limited += 1;
+                    if limited >= crate::fairness::DRAIN_BATCH {
+                        break None;
+                    }
+                    match socket.try_recv_from(&mut buf) {
+                        Ok(x) => (n, from) = x,
+                        Err(_) => break None,
+                    }
+                };
+                LinkCounters::add(&c.datagrams_in, limited + u64::from(admitted.is_some()));
+                LinkCounters::add(&c.rate_limited, limited);
+                let Some(now) = admitted else {
+                    if limited >= crate::fairness::DRAIN_BATCH {
+                        // Reading on without a pause would keep the other links' tasks off the thread.
+                        tokio::task::yield_now().await;
+                    }
                     continue;
-                }
+                };
                 decoded.clear();
                 undecodable.clear();
                 let stats = decode_datagram(&buf[..n], &mut decoded, &mut undecodable);

@@ -88,6 +88,11 @@ struct LinkState {
     schedule: Schedule,
     /// Next parameter index to send in answer to PARAM_REQUEST_LIST.
     param_cursor: Option<usize>,
+    /// Parameters still owed from `param_cursor` on (wrapping past the end to index 0). A request while a list is
+    /// going out makes the list go on from where it is, once round: every requester gets every parameter, and a
+    /// peer repeating PARAM_REQUEST_LIST cannot keep restarting the list before the others have it all (PX4
+    /// restarts at index 0, which a flood of requests turns into a list that never gets past its first values).
+    param_left: usize,
     /// The last setpoint refusal said, and when (µs).
     last_refusal: Option<(String, u64)>,
 }
@@ -215,7 +220,12 @@ impl Protocol {
                 let sp = setpoints::from_global_int(d, &self.home, home_z);
                 self.setpoint(vehicle, link, sp, out);
             }
-            MavMessage::PARAM_REQUEST_LIST(_) => self.link_mut(link).param_cursor = Some(0),
+            MavMessage::PARAM_REQUEST_LIST(_) => {
+                let n = vehicle.params().len();
+                let state = self.link_mut(link);
+                state.param_cursor = Some(state.param_cursor.unwrap_or(0));
+                state.param_left = n;
+            }
             MavMessage::PARAM_REQUEST_READ(d) => {
                 let store = vehicle.params();
                 let found = if d.param_index >= 0 {
@@ -414,14 +424,17 @@ impl Protocol {
                 telemetry::build(*s, &snap, &mut self.scratch);
                 out.extend(self.scratch.drain(..).map(|m| (l, m)));
             }
-            if let Some(cursor) = state.param_cursor {
-                let end = (cursor + PARAMS_PER_TICK).min(store.len());
-                for i in cursor..end {
+            if let Some(mut i) = state.param_cursor {
+                let n = store.len();
+                for _ in 0..PARAMS_PER_TICK.min(state.param_left) {
+                    i = if i < n { i } else { 0 };
                     if let Some(p) = store.at(i) {
-                        out.push((l, params::param_value(i, store.len(), p)));
+                        out.push((l, params::param_value(i, n, p)));
                     }
+                    i += 1;
+                    state.param_left -= 1;
                 }
-                state.param_cursor = (end < store.len()).then_some(end);
+                state.param_cursor = (state.param_left > 0 && n > 0).then_some(i);
             }
         }
     }

@@ -12,7 +12,7 @@ use super::mission;
 mod plan_tests;
 #[path = "world_tests.rs"]
 mod world_tests;
-use super::{GeoHome, LinkId, Protocol};
+use super::{GeoHome, LinkId, PARAMS_PER_TICK, Protocol};
 use crate::autopilot::{Vehicle, VehicleConfig};
 use crate::config::load_airframe;
 use crate::control::ControllerKind;
@@ -447,6 +447,37 @@ fn param_list_is_paced_and_complete() {
         }),
     );
     assert!(matches!(&r[0].1, MavMessage::PARAM_VALUE(p) if p.param_value == 1.0));
+}
+
+#[test]
+fn a_repeated_param_list_request_goes_on_and_never_starves_the_list() {
+    let mut sim = Sim::new(1);
+    let list = || MavMessage::PARAM_REQUEST_LIST(PARAM_REQUEST_LIST_DATA { target_system: 1, target_component: 0 });
+    let n = sim.vehicle.params().len();
+    sim.send(0, list());
+    for _ in 0..5 {
+        sim.tick();
+    }
+    // A request every tick, as a flooding peer sends them: the list still goes round, from where it was.
+    let mut out = Vec::new();
+    for _ in 0..(n / PARAMS_PER_TICK + 2) {
+        sim.send(0, list());
+        out.extend(sim.tick());
+    }
+    let indexes: Vec<usize> = out
+        .iter()
+        .filter_map(|(_, m)| match m {
+            MavMessage::PARAM_VALUE(p) => Some(usize::from(p.param_index)),
+            _ => None,
+        })
+        .collect();
+    let mut seen = vec![false; n];
+    for &i in &indexes {
+        seen[i] = true;
+    }
+    assert!(seen.iter().all(|&s| s), "every parameter went out: {indexes:?}");
+    // Each value follows the one before it, wrapping at the end.
+    assert!(indexes.windows(2).all(|w| w[1] == (w[0] + 1) % n), "{indexes:?}");
 }
 
 #[test]
