@@ -155,13 +155,13 @@ async fn station(to: SocketAddr, id: u8, first: u16, stride: u16, count: u16, st
         assert!(now < deadline, "station {id}: {got} of {sent} replies after {PATIENCE:?}");
         if tick < ticks && now >= next {
             let mut send = Vec::new();
-            if tick % 50 == 0 {
+            if tick.is_multiple_of(50) {
                 send.push(heartbeat());
             }
             if streams {
                 send.push(position_setpoint(0.0, 0.0, -2.0, None));
             }
-            if !streams || tick % 5 == 0 {
+            if !streams || tick.is_multiple_of(5) {
                 let index = mine[sent as usize % mine.len()];
                 *owed.entry(index).or_default() += 1;
                 sent += 1;
