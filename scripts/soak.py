@@ -76,6 +76,7 @@ class Peer:
         self.params = {}  # index -> (name, value, type), learned from the answers
         self.count = None
         self.stats = dict(uploads=0, busy=0, upload_failed=0, reads=0, sets=0, answered=0, lost=0)
+        self.lost_log = []
         self.delays = []  # parameter replies (s)
         self.upload_s = []  # MISSION_COUNT to MISSION_ACK (s)
 
@@ -131,6 +132,7 @@ class Peer:
                         del job["owed"][m.param_index]
         elif job and job["kind"] == "upload" and getattr(m, "target_system", None) == self.sysid:
             if t in ("MISSION_REQUEST_INT", "MISSION_REQUEST") and m.seq < job["n"]:
+                job["last"] = (t, m.seq, round(now - job["since"], 3))
                 self.send(self.item(m.seq))
             elif t == "MISSION_ACK":
                 self.upload_s.append(now - job["since"])
@@ -160,6 +162,7 @@ class Peer:
         if job["kind"] == "upload":
             if now - job["since"] > lost_after:
                 self.stats["lost"] += 1
+                self.lost_log.append(f"peer {self.i}: upload of {job['n']} items, last request {job.get('last')}")
                 self.end_job(now)
             return
         for k in list(job["owed"]):
@@ -167,6 +170,7 @@ class Peer:
             while sent and now - sent[0] > lost_after:
                 sent.pop(0)
                 self.stats["lost"] += 1
+                self.lost_log.append(f"peer {self.i}: parameter {k}")
             if not sent:
                 del job["owed"][k]
         if not job["owed"]:
@@ -191,6 +195,8 @@ def soak(args, log=print):
     duration = args.minutes * 60.0
     log(f"soak: $ {' '.join(map(str, argv))}   ({args.minutes:g} min, {args.peers} peers, load {' '.join(loadavg())})")
     with Daemon(argv, workdir) as d:
+        # Its socket is bound once it says so: a datagram sent before would be lost on the way.
+        d.wait_for_line(r"simulation running", bench_sitl.STARTUP_TIMEOUT_S)
         peers = [Peer(i, args.peers, to, random.Random(rng.random()), args) for i in range(args.peers)]
         sel = selectors.DefaultSelector()
         for p in peers:
@@ -292,6 +298,7 @@ def soak(args, log=print):
             for m in extra
         ],
         "load_end": loadavg(),
+        "lost_log": [x for p in peers for x in p.lost_log],
     }
     return result
 
@@ -309,6 +316,8 @@ def report(r, log=print):
     log(f"  time: max |drift| {r['max_abs_drift_ms']:.3f} ms (final {r['final_drift_ms']:.3f} ms) over "
         f"{r['sim_s']:.1f} s simulated in {r['wall_s']:.1f} s wall; {r['late_ticks']} ticks > 20 ms late, worst "
         f"{r['worst_late_ms']:.2f} ms")
+    for what in r["lost_log"][:20]:
+        log(f"  lost: {what}")
     for link in r["links"]:
         log(f"  link {link['name']}: {link['inbound_dropped']} inbound dropped, {link['rate_limited']} rate-limited, "
             f"{link['evicted']} peers evicted, {link['refused']} refused, {link['outbound_dropped']} outbound dropped")
