@@ -14,6 +14,9 @@ params  a storm: 40 PARAM_REQUEST_READs at once by index, then a PARAM_SET of ea
         it already has, each answered by a PARAM_VALUE. The indexes a peer reads are its own (index mod peers =
         its number), so no other peer's answer counts for it.
 
+With `--stream HZ`, besides the jobs, even peers stream LOCAL_NED position setpoints and odd peers PARAM_REQUEST_READs
+of their own indexes at HZ (`--peers 16 --stream 50`: sixteen ground stations at 50 Hz).
+
 A request (an upload or one parameter read or set) not answered within `--lost-after` s is lost.
 
 Memory: VmRSS of the daemon every `--sample` s; start is the first sample after the first minute (or a fifth of the
@@ -77,6 +80,9 @@ class Peer:
         self.count = None
         self.stats = dict(uploads=0, busy=0, upload_failed=0, reads=0, sets=0, answered=0, lost=0)
         self.lost_log = []
+        self.stream_owed = {}  # index -> times sent, for the 50 Hz reads of --stream
+        self.next_stream = time.monotonic() + 1.0
+        self.streamed = 0
         self.delays = []  # parameter replies (s)
         self.upload_s = []  # MISSION_COUNT to MISSION_ACK (s)
 
@@ -123,13 +129,15 @@ class Peer:
                 self.count = m.param_count
             if m.param_index % self.peers == self.i:
                 self.params[m.param_index] = (m.param_id, m.param_value, m.param_type)
-            if job and job["kind"] == "params":
-                sent = job["owed"].get(m.param_index)
+            owed = [job["owed"]] if job and job["kind"] == "params" else []
+            for table in owed + [self.stream_owed]:
+                sent = table.get(m.param_index)
                 if sent:
                     self.delays.append(now - sent.pop(0))
                     self.stats["answered"] += 1
                     if not sent:
-                        del job["owed"][m.param_index]
+                        del table[m.param_index]
+                    break
         elif job and job["kind"] == "upload" and getattr(m, "target_system", None) == self.sysid:
             if t in ("MISSION_REQUEST_INT", "MISSION_REQUEST") and m.seq < job["n"]:
                 job["last"] = (t, m.seq, round(now - job["since"], 3))
@@ -153,6 +161,7 @@ class Peer:
         if now >= self.next_beat:
             self.send(self.mav.heartbeat_encode(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE))
             self.next_beat = now + 1.0
+        self.poll_stream(now)
         job = self.job
         if job is None:
             if now >= self.next_job:
@@ -183,6 +192,33 @@ class Peer:
                     self.stats["sets"] += 1
             else:
                 self.end_job(now)
+
+
+    def poll_stream(self, now):
+        """--stream: even peers send a position setpoint, odd peers a PARAM_REQUEST_READ of one of their own
+        indexes, at that rate (wall time: the daemon runs at --speed 1)."""
+        hz = self.args.stream
+        for k in list(self.stream_owed):
+            sent = self.stream_owed[k]
+            while sent and now - sent[0] > self.args.lost_after:
+                sent.pop(0)
+                self.stats["lost"] += 1
+                self.lost_log.append(f"peer {self.i}: streamed read of parameter {k}")
+            if not sent:
+                del self.stream_owed[k]
+        if hz <= 0 or now < self.next_stream or now == float("inf"):
+            return
+        self.next_stream = max(self.next_stream + 1.0 / hz, now - 0.1)
+        self.streamed += 1
+        if self.i % 2 == 0:
+            self.send(self.mav.set_position_target_local_ned_encode(
+                0, 1, 1, mavlink.MAV_FRAME_LOCAL_NED, 0b110111111000, 0.0, 0.0, -2.0, 0, 0, 0, 0, 0, 0, 0, 0))
+        elif self.mine():
+            mine = self.mine()
+            k = mine[self.streamed % len(mine)]
+            self.send(self.mav.param_request_read_encode(1, 1, b"", k))
+            self.stream_owed.setdefault(k, []).append(now)
+            self.stats["reads"] += 1
 
 
 def soak(args, log=print):
@@ -232,7 +268,9 @@ def soak(args, log=print):
                         p.on_message(m, t)
         # Let the last jobs finish (their replies still count), then stop.
         drain_end = time.monotonic() + args.lost_after
-        while any(p.job for p in peers) and time.monotonic() < drain_end:
+        for p in peers:
+            p.args = argparse.Namespace(**{**vars(args), "stream": 0.0})
+        while any(p.job or p.stream_owed for p in peers) and time.monotonic() < drain_end:
             now = time.monotonic()
             for p in peers:
                 if p.job is None:
@@ -249,7 +287,7 @@ def soak(args, log=print):
                         if m.get_type() != "BAD_DATA" and m.get_srcSystem() == 1:
                             p.on_message(m, time.monotonic())
         for p in peers:
-            if p.job:
+            if p.job or p.stream_owed:
                 p.poll(float("inf"))
         mem = memory_kb(d.pid)
         rc = d.stop()
@@ -275,6 +313,7 @@ def soak(args, log=print):
     result = {
         "minutes": args.minutes,
         "peers": args.peers,
+        "stream_hz": args.stream,
         "rss_start_kb": kept[0][1],
         "rss_end_kb": kept[-1][1],
         "vm_hwm_kb": mem.get("VmHWM"),
@@ -304,7 +343,8 @@ def soak(args, log=print):
 
 
 def report(r, log=print):
-    log(f"soak: {r['minutes']:g} min at --speed 1, {r['peers']} peers on one link (load at the end {' '.join(r['load_end'])})")
+    stream = f", each streaming at {r['stream_hz']:g} Hz" if r["stream_hz"] else ""
+    log(f"soak: {r['minutes']:g} min at --speed 1, {r['peers']} peers on one link{stream} (load at the end {' '.join(r['load_end'])})")
     log(f"  memory: VmRSS {r['rss_start_kb'] / 1024:.1f} MB at start, {r['rss_end_kb'] / 1024:.1f} MB at end, "
         f"slope {r['rss_slope_kb_per_min'] if r['rss_slope_kb_per_min'] is None else round(r['rss_slope_kb_per_min'], 1)} kB/min; "
         f"VmHWM {r['vm_hwm_kb'] / 1024:.1f} MB")
@@ -339,6 +379,8 @@ def parse_args(argv=None):
     ap.add_argument("--lost-after", type=float, default=5.0, help="a request unanswered this long is lost (s)")
     ap.add_argument("--sample", type=float, default=5.0, help="VmRSS sampling period (s)")
     ap.add_argument("--window", type=float, default=10.0, help="drift window (s)")
+    ap.add_argument("--stream", type=float, default=0.0, metavar="HZ",
+                    help="besides the jobs, even peers stream position setpoints and odd peers parameter reads at HZ")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--bin", help="the daemon (default $SUPERTWIST_BIN, else target/release/supertwist)")
     ap.add_argument("--json", type=Path, help="also write the figures here")
