@@ -6,7 +6,6 @@
 //! The pure pieces ([`LinkSpec::parse`], [`decode_datagram`], [`encode`], [`Peers`], [`read_tlog`]) take their
 //! inputs as arguments; only [`BoundLink::bind`] and [`serve`] touch sockets.
 
-use std::collections::HashMap;
 use std::fmt;
 use std::fs::File;
 use std::io::{self, BufWriter, Write};
@@ -23,6 +22,8 @@ use mavlink::{MavHeader, MavlinkVersion, Message};
 use tokio::net::UdpSocket;
 use tokio::sync::mpsc;
 
+use crate::fairness::Sources;
+pub use crate::fairness::{Heard, Peers};
 use crate::protocol::{self, LinkId};
 use crate::signing::{self, SharedSigning};
 
@@ -191,6 +192,9 @@ pub struct LinkCounters {
     bytes_dropped: AtomicU64,
     datagrams_without_message: AtomicU64,
     inbound_dropped: AtomicU64,
+    rate_limited: AtomicU64,
+    peers_evicted: AtomicU64,
+    peers_refused: AtomicU64,
     messages_out: AtomicU64,
     datagrams_out: AtomicU64,
     unsent_no_peer: AtomicU64,
@@ -221,6 +225,12 @@ pub struct LinkStats {
     pub datagrams_without_message: u64,
     /// Messages decoded but dropped because the simulation's inbound queue was full.
     pub inbound_dropped: u64,
+    /// Datagrams dropped unread: their source had used up its rate ([`crate::fairness::PEER_LIMIT`]).
+    pub rate_limited: u64,
+    /// Peers removed from the full peer table to make room for a newcomer ([`crate::fairness::Heard::Evicted`]).
+    pub peers_evicted: u64,
+    /// Valid frames from a newcomer the full peer table had no room for ([`crate::fairness::Heard::Refused`]).
+    pub peers_refused: u64,
     /// Messages encoded and sent (each to every current peer).
     pub messages_out: u64,
     /// Datagrams sent (messages × peers).
@@ -248,6 +258,9 @@ impl LinkCounters {
             bytes_dropped: g(&self.bytes_dropped),
             datagrams_without_message: g(&self.datagrams_without_message),
             inbound_dropped: g(&self.inbound_dropped),
+            rate_limited: g(&self.rate_limited),
+            peers_evicted: g(&self.peers_evicted),
+            peers_refused: g(&self.peers_refused),
             messages_out: g(&self.messages_out),
             datagrams_out: g(&self.datagrams_out),
             unsent_no_peer: g(&self.unsent_no_peer),
@@ -283,8 +296,8 @@ impl fmt::Display for LinkStats {
         write!(
             f,
             "in: {} datagrams, {} messages; dropped: {} garbage, {} truncated, {} bad CRC, {} unknown id, {} \
-             undecodable ({} bytes, {} datagrams with no message), {} inbound queue full; out: {} messages, {} \
-             datagrams, {} with no peer, {} send errors; {} peers",
+             undecodable ({} bytes, {} datagrams with no message), {} inbound queue full, {} rate-limited; peer \
+             table: {} evicted, {} refused; out: {} messages, {} datagrams, {} with no peer, {} send errors; {} peers",
             self.datagrams_in,
             self.messages_in,
             self.garbage,
@@ -295,6 +308,9 @@ impl fmt::Display for LinkStats {
             self.bytes_dropped,
             self.datagrams_without_message,
             self.inbound_dropped,
+            self.rate_limited,
+            self.peers_evicted,
+            self.peers_refused,
             self.messages_out,
             self.datagrams_out,
             self.unsent_no_peer,
@@ -325,6 +341,8 @@ impl BoundLink {
         let err = |source| LinkError::Bind { name: spec.name.clone(), addr: spec.bind, source };
         let socket = StdUdpSocket::bind(spec.bind).map_err(err)?;
         socket.set_nonblocking(true).map_err(err)?;
+        // Rides out the link task's pauses under a flood (crate::fairness); the system may grant less.
+        let _ = socket2::SockRef::from(&socket).set_recv_buffer_size(crate::fairness::RECEIVE_BUFFER);
         let local = socket.local_addr().map_err(err)?;
         Ok(BoundLink { spec, socket, local, counters: Arc::default(), signing: None })
     }
@@ -356,37 +374,6 @@ impl BoundLink {
     /// Verifies incoming frames against `state` and signs outgoing ones with it ([`crate::signing`]).
     pub fn set_signing(&mut self, state: SharedSigning) {
         self.signing = Some(state);
-    }
-}
-
-/// The peers a link answers: its fixed target, if any, and every address a valid frame came from within the timeout.
-#[derive(Debug, Clone)]
-pub struct Peers {
-    fixed: Option<SocketAddr>,
-    heard: HashMap<SocketAddr, Instant>,
-    timeout: Duration,
-}
-
-impl Peers {
-    /// A table with a fixed target (or none) and a timeout for heard peers.
-    pub fn new(fixed: Option<SocketAddr>, timeout: Duration) -> Self {
-        Peers { fixed, heard: HashMap::new(), timeout }
-    }
-
-    /// Notes that `addr` sent a valid frame at `now`.
-    pub fn heard(&mut self, addr: SocketAddr, now: Instant) {
-        if Some(addr) != self.fixed {
-            self.heard.insert(addr, now);
-        }
-    }
-
-    /// Forgets peers silent for longer than the timeout and fills `out` with the addresses to send to now.
-    pub fn current(&mut self, now: Instant, out: &mut Vec<SocketAddr>) {
-        let timeout = self.timeout;
-        self.heard.retain(|_, t| now.saturating_duration_since(*t) <= timeout);
-        out.clear();
-        out.extend(self.fixed);
-        out.extend(self.heard.keys().copied());
     }
 }
 
@@ -704,6 +691,7 @@ pub async fn serve(
     let (mut verdicts, mut undecodable_verdicts) = (Vec::new(), Vec::new());
     let socket = UdpSocket::from_std(socket)?;
     let mut peers = Peers::new(spec.target, PEER_TIMEOUT);
+    let mut sources = Sources::standard(Instant::now());
     let mut buf = vec![0u8; 65_536];
     let mut decoded = Vec::new();
     let mut undecodable = Vec::new();
@@ -719,14 +707,39 @@ pub async fn serve(
     loop {
         tokio::select! {
             r = socket.recv_from(&mut buf) => {
-                let (n, from) = match r {
+                let (mut n, mut from) = match r {
                     Ok(x) => x,
                     Err(e) => {
                         tracing::debug!(link = %spec.name, "receive error: {e}");
                         continue;
                     }
                 };
-                LinkCounters::add(&c.datagrams_in, 1);
+                // Before anything else, so that a flood costs one lookup per datagram (crate::fairness); what is
+                // over its limit is read on here, up to a batch, without a round through select!.
+                let mut limited = 0u64;
+                let admitted = loop {
+                    let now = Instant::now();
+                    if sources.admit(from, now) {
+                        break Some(now);
+                    }
+                    limited += 1;
+                    if limited >= crate::fairness::DRAIN_BATCH {
+                        break None;
+                    }
+                    match socket.try_recv_from(&mut buf) {
+                        Ok(x) => (n, from) = x,
+                        Err(_) => break None,
+                    }
+                };
+                LinkCounters::add(&c.datagrams_in, limited + u64::from(admitted.is_some()));
+                LinkCounters::add(&c.rate_limited, limited);
+                let Some(now) = admitted else {
+                    if limited >= crate::fairness::DRAIN_BATCH {
+                        // Reading on without a pause would keep the other links' tasks off the thread.
+                        tokio::task::yield_now().await;
+                    }
+                    continue;
+                };
                 decoded.clear();
                 undecodable.clear();
                 let stats = decode_datagram(&buf[..n], &mut decoded, &mut undecodable);
@@ -745,8 +758,8 @@ pub async fn serve(
                 for u in &undecodable {
                     record(&buf[u.frame.clone()]);
                 }
-                let now = signing::timestamp_of_unix_us(unix_time_us());
-                let admit = |frame: &[u8], message_id| signing::admit(sign.as_ref(), frame, message_id, now);
+                let signing_now = signing::timestamp_of_unix_us(unix_time_us());
+                let admit = |frame: &[u8], message_id| signing::admit(sign.as_ref(), frame, message_id, signing_now);
                 verdicts.clear();
                 verdicts.extend(decoded.iter().map(|d| admit(&buf[d.range.clone()], d.message.message_id())));
                 undecodable_verdicts.clear();
@@ -754,7 +767,14 @@ pub async fn serve(
                 if verdicts.iter().chain(&undecodable_verdicts).all(Option::is_none) {
                     continue;
                 }
-                peers.heard(from, Instant::now());
+                match peers.heard(from, now) {
+                    Heard::Known | Heard::Added => {}
+                    Heard::Evicted(old) => {
+                        LinkCounters::add(&c.peers_evicted, 1);
+                        tracing::info!(link = %spec.name, %from, %old, "peer table full: {old} (silent) replaced");
+                    }
+                    Heard::Refused => LinkCounters::add(&c.peers_refused, 1),
+                }
                 for (d, verdict) in decoded.drain(..).zip(&verdicts) {
                     let Some(signed) = *verdict else { continue };
                     let msg = Inbound { link: id, header: d.header, message: Received::Message(d.message), signed };
@@ -781,7 +801,7 @@ pub async fn serve(
                         continue;
                     };
                     let header = MavHeader { system_id: u32::from(system_id), component_id: 1, sequence };
-                    signing::encode_for_link(sign.as_ref(), link_id, now, &mut frame, |raw| {
+                    signing::encode_for_link(sign.as_ref(), link_id, signing_now, &mut frame, |raw| {
                         raw.serialize_message_data(header, &ack)
                     });
                     sequence = sequence.wrapping_add(1);
@@ -972,21 +992,6 @@ mod tests {
         let s = decode_datagram(&b, &mut out, &mut Vec::new());
         assert!(out.is_empty());
         assert_eq!(s.unknown_id, 1);
-    }
-
-    #[test]
-    fn peers_time_out_but_the_target_stays() {
-        let t0 = Instant::now();
-        let fixed: SocketAddr = "127.0.0.1:14550".parse().unwrap();
-        let a: SocketAddr = "127.0.0.1:40000".parse().unwrap();
-        let mut p = Peers::new(Some(fixed), Duration::from_secs(10));
-        p.heard(a, t0);
-        p.heard(fixed, t0);
-        let mut out = Vec::new();
-        p.current(t0 + Duration::from_secs(5), &mut out);
-        assert_eq!(out, vec![fixed, a]);
-        p.current(t0 + Duration::from_secs(11), &mut out);
-        assert_eq!(out, vec![fixed]);
     }
 
     #[test]

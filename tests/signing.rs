@@ -59,6 +59,7 @@ fn start(setup: SigningSetup) -> (SocketAddr, oneshot::Sender<()>, tokio::task::
         rally: Rally::default(),
         auto_start: false,
         exit_on_land: false,
+        data: None,
         signing: setup,
     };
     let link = BoundLink::bind(LinkSpec::parse("udpin:127.0.0.1:0").unwrap()).unwrap();
