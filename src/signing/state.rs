@@ -14,6 +14,12 @@
 //!
 //! Our timestamp never goes back: it is the largest of the wall clock, every timestamp accepted, and the last one
 //! sent plus one ([`SigningState::next_outgoing`]); at start it is moved past the persisted one by [`START_MARGIN`].
+//!
+//! One rule beyond the guide's: after a restart, a stream not heard yet must also start above the persisted
+//! timestamp. That timestamp was at least every one accepted before it was saved, so a frame captured before the
+//! restart cannot be replayed into it, even within the guide's minute (the stream table itself is not kept). What is
+//! left is the frames accepted after the last save (at most [`super::SAVE_PERIOD_US`] of them, and none after a
+//! clean shutdown, which saves).
 
 use std::sync::{Arc, Mutex};
 
@@ -53,7 +59,8 @@ pub enum Rejection {
     Unsigned,
     /// Signed, but not with the current key.
     BadSignature,
-    /// Its timestamp is not above the last one accepted on its stream.
+    /// Its timestamp is not above the last one accepted on its stream, or (a stream not heard since start) not above
+    /// the timestamp persisted before the restart.
     Replay,
     /// A new stream more than a minute behind our timestamp.
     TooOld,
@@ -138,6 +145,8 @@ pub struct SigningState {
     /// and only if that one's last timestamp is more than [`NEW_STREAM_WINDOW`] behind ours: its frames, replayed,
     /// would be refused as too old anyway, so forgetting it opens no replay. Otherwise the new stream is refused.
     streams: Vec<Stream>,
+    /// The persisted timestamp at start (0: none): a new stream must start above it.
+    floor: u64,
     counters: SigningCounters,
 }
 
@@ -146,7 +155,7 @@ impl SigningState {
     /// last timestamp saved, 0 for none) and at least at `now`.
     pub fn new(key: Option<SigningKey>, persisted: u64, now: u64) -> Self {
         let timestamp = if persisted > 0 { now.max(persisted.saturating_add(START_MARGIN)) } else { now };
-        SigningState { key, timestamp, streams: Vec::new(), counters: SigningCounters::default() }
+        SigningState { key, timestamp, streams: Vec::new(), floor: persisted, counters: SigningCounters::default() }
     }
 
     /// The shared form of [`SigningState::new`].
@@ -236,6 +245,10 @@ impl SigningState {
             None => {
                 if f.timestamp.saturating_add(NEW_STREAM_WINDOW) < ours {
                     return Err(Rejection::TooOld);
+                }
+                // Accepted (or at least sent) before the restart.
+                if f.timestamp <= self.floor {
+                    return Err(Rejection::Replay);
                 }
                 let stream = Stream {
                     system_id: f.system_id,
@@ -393,6 +406,21 @@ mod tests {
         let f = signed(&command(), &KEY, 255, 0, NOW - NEW_STREAM_WINDOW + 1);
         assert_eq!(s.check(&f, 76, NOW + 10 * NEW_STREAM_WINDOW), Ok(Accepted::Signed));
         assert_eq!(s.counters().too_old, 1);
+    }
+
+    #[test]
+    fn after_a_restart_a_frame_from_before_it_is_a_replay_even_within_the_minute() {
+        // Saved 5 s before the restart at NOW: frames up to the saved timestamp were accepted before it.
+        let saved = NOW - 5 * TICKS_PER_S;
+        let mut s = SigningState::new(Some(KEY), saved, NOW);
+        let captured = signed(&command(), &KEY, 255, 0, saved - TICKS_PER_S);
+        assert_eq!(s.check(&captured, 76, NOW), Err(Rejection::Replay));
+        let at_save = signed(&command(), &KEY, 255, 0, saved);
+        assert_eq!(s.check(&at_save, 76, NOW), Err(Rejection::Replay));
+        // The ground station goes on with its own clock, above the saved timestamp: accepted.
+        let fresh = signed(&command(), &KEY, 255, 0, NOW);
+        assert_eq!(s.check(&fresh, 76, NOW), Ok(Accepted::Signed));
+        assert_eq!(s.counters().replay, 2);
     }
 
     #[test]

@@ -265,7 +265,7 @@ def test_a_bad_key_file_stops_start_up_with_status_2_and_writes_nothing(tmp_path
     assert path.read_text() == contents
 
 
-def test_a_key_set_with_setup_signing_is_kept_in_the_data_directory_across_a_restart(tmp_path):
+def test_a_key_set_with_setup_signing_is_kept_in_the_data_directory_and_a_restart_cannot_be_replayed_into(tmp_path):
     from conftest import Daemon, free_udp_port
 
     data = tmp_path / "data"
@@ -278,6 +278,12 @@ def test_a_key_set_with_setup_signing_is_kept_in_the_data_directory_across_a_res
         hb = recv(m, "HEARTBEAT", wall(3), lambda h: h.get_signed(), first)
         assert hb is not None, "no signed HEARTBEAT after SETUP_SIGNING"
         last_before = m.mav.signing.timestamp
+        # A signed frame captured on the way: a GET_HOME_POSITION, answered now, replayed after the restart.
+        home = mavlink.MAVLink_command_long_message(1, 1, mavlink.MAV_CMD_GET_HOME_POSITION, 0, 0, 0, 0, 0, 0, 0, 0)
+        captured = forge(home, KEY, signing_now(), src=(249, 190))
+        m.write(captured)
+        ack = recv(m, "COMMAND_ACK", wall(2), lambda a: a.command == mavlink.MAV_CMD_GET_HOME_POSITION, first)
+        assert ack is not None, "the captured frame was not accepted the first time"
     finally:
         assert first.stop() == 0, first.describe()
     key_state = data / "signing.state"
@@ -296,5 +302,11 @@ def test_a_key_set_with_setup_signing_is_kept_in_the_data_directory_across_a_res
         observer.mav.command_long_send(1, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
         seen = until_barrier(signed, observer, second)
         assert not [x for x in seen if x.get_type() == "COMMAND_ACK"], "an unsigned COMMAND_LONG was answered"
+        # The frame captured before the restart, replayed within the minute the guide allows a new stream:
+        # refused, since it is not above the timestamp saved at shutdown.
+        observer.write(captured)
+        seen = until_barrier(signed, observer, second)
+        assert not [x for x in seen if x.get_type() == "COMMAND_ACK"], "a frame from before the restart was replayed"
     finally:
-        assert second.stop() == 0, second.describe()
+        counts = exit_summary(second)
+    assert counts["replay"] == 1, counts
