@@ -104,7 +104,8 @@ pub struct SimSigning {
     /// refusal said.
     last_save_us: u64,
     last_report_us: Option<u64>,
-    last_refusal_us: Option<u64>,
+    /// The last SETUP_SIGNING refusal said, and when (µs, wall).
+    last_refusal: Option<(String, u64)>,
     /// The counters as of the last summary.
     reported: SigningCounters,
 }
@@ -118,7 +119,7 @@ impl SimSigning {
             links,
             last_save_us: 0,
             last_report_us: None,
-            last_refusal_us: None,
+            last_refusal: None,
             reported: SigningCounters::default(),
         }
     }
@@ -152,11 +153,17 @@ impl SimSigning {
             }
             SetupOutcome::Refused(why) => {
                 s.count_setup(false);
-                if self.last_refusal_us.is_some_and(|t| wall_us.saturating_sub(t) < REPORT_GAP_US) {
+                let text = format!("Signing: SETUP_SIGNING refused: {why}");
+                // The same refusal is said at most once a second; another reason is said at once.
+                if self
+                    .last_refusal
+                    .as_ref()
+                    .is_some_and(|(said, t)| *said == text && wall_us.saturating_sub(*t) < REPORT_GAP_US)
+                {
                     return outcome;
                 }
-                self.last_refusal_us = Some(wall_us);
-                (MavSeverity::MAV_SEVERITY_WARNING, format!("Signing: SETUP_SIGNING refused: {why}"))
+                self.last_refusal = Some((text.clone(), wall_us));
+                (MavSeverity::MAV_SEVERITY_WARNING, text)
             }
         };
         let (key, ts) = (s.key().copied(), s.timestamp());
@@ -301,6 +308,11 @@ mod tests {
         sim.handle_setup(&setup([4; 32], 0, SYS), SYS, false, false, NOW, 500_000, &mut out);
         assert!(out.is_empty());
         assert_eq!(shared.lock().unwrap().counters().setup_refused, 2);
+        // Another reason within that second is said at once.
+        let r = sim.handle_setup(&setup([4; 32], 0, SYS), SYS, true, true, NOW, 550_000, &mut out);
+        assert!(matches!(r, SetupOutcome::Refused(_)));
+        assert!(texts(&out)[0].1.contains("armed"), "{:?}", texts(&out));
+        out.clear();
         // A signed removal takes the key away, and is saved.
         let r = sim.handle_setup(&setup([0; 32], 0, SYS), SYS, true, false, NOW, 600_000, &mut out);
         assert_eq!(r, SetupOutcome::KeyRemoved);

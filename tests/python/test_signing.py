@@ -66,6 +66,7 @@ def until_barrier(signed, observer, daemon, timeout=None):
     """Sends a signed REQUEST_MESSAGE (AUTOPILOT_VERSION) and returns every message the observer read before its
     COMMAND_ACK: the answers to whatever was sent before it."""
     timeout = timeout or wall(2, slack=10)
+    ping(observer)
     signed.mav.command_long_send(1, 1, mavlink.MAV_CMD_REQUEST_MESSAGE, 0, 148, 0, 0, 0, 0, 0, 0)
     seen = []
     deadline = time.monotonic() + timeout
@@ -80,8 +81,31 @@ def until_barrier(signed, observer, daemon, timeout=None):
         seen.append(msg)
 
 
+def watch(m):
+    """Keeps every STATUSTEXT `m` reads from now on, whoever reads it, so that `wait_text` finds a text that came
+    while another wait was reading (the rejection summary comes within a second of the rejections, in any order with
+    the answers around it)."""
+    m.texts = []
+    m.message_hooks.append(lambda _m, msg: m.texts.append(msg.text) if msg.get_type() == "STATUSTEXT" else None)
+    return m
+
+
+def ping(m):
+    """A GCS HEARTBEAT, so that `m` stays a peer of the link (a peer silent for 10 s is no longer sent to)."""
+    m.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+
+
 def wait_text(m, pattern, timeout, daemon):
     rx = re.compile(pattern)
+    ping(m)
+    kept = getattr(m, "texts", None)
+    if kept is not None:
+        deadline = time.monotonic() + timeout
+        while not any(rx.search(t) for t in kept):
+            assert time.monotonic() < deadline, f"no STATUSTEXT matching /{pattern}/ in {kept}"
+            daemon.check_alive()
+            m.recv_match(blocking=True, timeout=0.25)
+        return next(t for t in kept if rx.search(t))
     msg = recv(m, "STATUSTEXT", timeout, lambda t: rx.search(t.text) is not None, daemon)
     assert msg is not None, f"no STATUSTEXT matching /{pattern}/"
     return msg.text
@@ -123,7 +147,7 @@ def test_pymavlink_sets_a_key_and_flies_the_offboard_square_signed(sitl):
 def test_with_a_key_unsigned_commands_params_and_missions_are_ignored_but_a_heartbeat_is_answered(start_sitl, tmp_path):
     d = start_sitl(extra_args=["--signing-key", str(key_file(tmp_path))])
     # An unsigned peer is heard from its HEARTBEAT alone: the daemon streams to it.
-    observer = d.mavlink(source_system=251)
+    observer = watch(d.mavlink(source_system=251))
     assert recv(observer, "ATTITUDE", wall(2), None, d) is not None
     signed = signed_peer(d)
     before = read_param(signed, "MIS_TAKEOFF_ALT", daemon=d)
@@ -152,7 +176,7 @@ def test_with_a_key_unsigned_commands_params_and_missions_are_ignored_but_a_hear
 
 def test_replayed_foreign_and_future_frames_are_rejected_counted_and_the_vehicle_flies_on(start_sitl, tmp_path):
     d = start_sitl(extra_args=["--signing-key", str(key_file(tmp_path))])
-    observer = d.mavlink(source_system=251)
+    observer = watch(d.mavlink(source_system=251))
     signed = signed_peer(d)
     gcs = lambda: signed.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)  # noqa: E731
     gcs()
@@ -161,6 +185,7 @@ def test_replayed_foreign_and_future_frames_are_rejected_counted_and_the_vehicle
     assert ack is not None and ack.result == mavlink.MAV_RESULT_ACCEPTED
     nan = float("nan")
     signed.mav.command_long_send(1, 1, mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, nan, nan, nan, 491.0)
+    ping(observer)
     up = recv(observer, "LOCAL_POSITION_NED", wall(20), lambda p: p.z < -1.5, d)
     assert up is not None, "no climb"
 
@@ -200,7 +225,7 @@ def test_replayed_foreign_and_future_frames_are_rejected_counted_and_the_vehicle
 
 
 def test_mavproxy_signing_setup_and_signing_key(request, sitl, tmp_path):
-    observer = sitl.mavlink(source_system=251)
+    observer = watch(sitl.mavlink(source_system=251))
     (tmp_path / "first").mkdir()
     (tmp_path / "second").mkdir()
     first = start_mavproxy(request, sitl, tmp_path / "first")
@@ -211,6 +236,7 @@ def test_mavproxy_signing_setup_and_signing_key(request, sitl, tmp_path):
         wait_text(observer, r"key set", wall(2, slack=10), sitl)
         first.send("param fetch MIS_TAKEOFF_ALT")
         first.expect(r"MIS_TAKEOFF_ALT = ", wall(5, slack=15))
+        ping(observer)
         first.send("param set MIS_TAKEOFF_ALT 3.5")
         got = recv(observer, "PARAM_VALUE", wall(5, slack=15), lambda p: p.param_id == "MIS_TAKEOFF_ALT"
                    and p.param_value == pytest.approx(3.5), sitl)
@@ -227,6 +253,7 @@ def test_mavproxy_signing_setup_and_signing_key(request, sitl, tmp_path):
         second.expect(r"Setup signing key", wall(2, slack=10))
         second.send("param fetch MIS_TAKEOFF_ALT")
         second.expect(r"MIS_TAKEOFF_ALT = ", wall(5, slack=15))
+        ping(observer)
         second.send("param set MIS_TAKEOFF_ALT 4.5")
         got = recv(observer, "PARAM_VALUE", wall(5, slack=15), lambda p: p.param_id == "MIS_TAKEOFF_ALT"
                    and p.param_value == pytest.approx(4.5), sitl)
