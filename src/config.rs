@@ -235,7 +235,9 @@ pub fn load_airframe(path: &Path) -> Result<AirframeFile, ConfigError> {
     parse_airframe(path, &text)
 }
 
-fn parse_airframe(path: &Path, text: &str) -> Result<AirframeFile, ConfigError> {
+/// Parses and validates the text of an airframe file; `path` names it in errors. What [`load_airframe`] does once
+/// the file is read.
+pub fn parse_airframe(path: &Path, text: &str) -> Result<AirframeFile, ConfigError> {
     let file: AirframeFile = parse(path, text)?;
     file.airframe.validate().map_err(|e| invalid(path, "airframe.", e))?;
     file.gains.validate().map_err(|e| invalid(path, "gains.", e))?;
@@ -286,7 +288,31 @@ impl AirframeSource {
 pub fn load_scenario(path: &Path, airframe_override: Option<&Path>) -> Result<Scenario, ConfigError> {
     let text = read(path)?;
     let file: ScenarioFile = parse(path, &text)?;
-    build_scenario(path, file, airframe_override)
+    build_scenario(path, file, airframe_override, load_airframe)
+}
+
+/// Parses and validates the text of a scenario file (`path` names it in errors) with `airframe` as the airframe it
+/// names, which is not read: the checks of [`load_scenario`] without a file system.
+pub fn parse_scenario(path: &Path, text: &str, airframe: &AirframeFile) -> Result<Scenario, ConfigError> {
+    let file: ScenarioFile = parse(path, text)?;
+    build_scenario(path, file, None, |_| Ok(airframe.clone()))
+}
+
+/// Validates a scenario given as a TOML value, as [`scenario_from_value`] does, with `airframe` as the airframe it
+/// names (not read).
+pub fn scenario_from_value_with(
+    path: &Path,
+    value: toml::Value,
+    airframe: &AirframeFile,
+) -> Result<Scenario, ConfigError> {
+    let file: ScenarioFile = from_value(path, value)?;
+    build_scenario(path, file, None, |_| Ok(airframe.clone()))
+}
+
+/// Parses TOML text into `T` (`path` names it in errors), with errors that name the key and its line: what
+/// [`load_toml`] does once the file is read.
+pub fn parse_toml<T: DeserializeOwned>(path: &Path, text: &str) -> Result<T, ConfigError> {
+    parse(path, text)
 }
 
 /// Reads a TOML file and deserialises it into `T`, with errors that name the file, the key and its line.
@@ -311,7 +337,7 @@ pub fn scenario_from_value(
     airframe_override: Option<&Path>,
 ) -> Result<Scenario, ConfigError> {
     let file: ScenarioFile = from_value(path, value)?;
-    build_scenario(path, file, airframe_override)
+    build_scenario(path, file, airframe_override, load_airframe)
 }
 
 /// Validates a world given as the TOML value of a `[world]` table (or `"ideal"` / `"realistic"`); `file` names it
@@ -330,7 +356,14 @@ pub fn world_from_value(file: &Path, value: toml::Value) -> Result<WorldSpec, Co
     Ok(world)
 }
 
-fn build_scenario(path: &Path, file: ScenarioFile, airframe_override: Option<&Path>) -> Result<Scenario, ConfigError> {
+/// Validates a scenario file; its airframe (at `airframe_override`, else the path the file names) comes from
+/// `read_airframe`.
+fn build_scenario(
+    path: &Path,
+    file: ScenarioFile,
+    airframe_override: Option<&Path>,
+    read_airframe: impl FnOnce(&Path) -> Result<AirframeFile, ConfigError>,
+) -> Result<Scenario, ConfigError> {
     let bad =
         |key: &str, expected: String| ConfigError::Invalid { file: path.to_path_buf(), key: key.into(), expected };
     if !(file.duration_s.is_finite() && file.duration_s > 0.0) {
@@ -392,7 +425,7 @@ fn build_scenario(path: &Path, file: ScenarioFile, airframe_override: Option<&Pa
         Some(p) => p.to_path_buf(),
         None => path.parent().unwrap_or(Path::new(".")).join(&file.airframe),
     };
-    let airframe = load_airframe(&airframe_path)?;
+    let airframe = read_airframe(&airframe_path)?;
     if let crate::model::Actuators::Rotors { tau_up_s, tau_down_s, .. } = airframe.airframe.actuators {
         // RK4 resolves a first-order lag only when its time constant spans a few integration steps.
         let min_tau = 2.0 / f64::from(r.physics_hz);
@@ -429,7 +462,13 @@ fn build_scenario(path: &Path, file: ScenarioFile, airframe_override: Option<&Pa
 /// Reads and validates a world file (`--world FILE`: only the `[world]` table).
 pub fn load_world(path: &Path) -> Result<WorldSpec, ConfigError> {
     let text = read(path)?;
-    let file: WorldFile = parse(path, &text)?;
+    parse_world(path, &text)
+}
+
+/// Parses and validates the text of a world file (`path` names it in errors): what [`load_world`] does once the
+/// file is read.
+pub fn parse_world(path: &Path, text: &str) -> Result<WorldSpec, ConfigError> {
+    let file: WorldFile = parse(path, text)?;
     file.world.validate().map_err(|e| invalid(path, "world.", e))?;
     Ok(file.world)
 }

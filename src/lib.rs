@@ -33,6 +33,9 @@
 //!   counted, the `.tlog` recording.
 //! - [`sweep`]: the campaign shell: every case validated, the flights flown on a rayon pool until done or
 //!   signalled, the results written; shards merged.
+//! - [`fuzz`]: the fuzz targets — every input taken from outside (datagrams, MAVLink messages in any order, mission,
+//!   airframe, scenario, world and campaign files) as a function of raw bytes that must never panic — shared by
+//!   cargo-fuzz (`fuzz/`) and the test suite.
 //! - [`daemon`]: the `sitl` shell: the simulation thread paced against wall-clock deadlines × speed, channels to the
 //!   links, clean shutdown, `flight.csv` and `flight.ulg`.
 
@@ -42,6 +45,7 @@ pub mod config;
 pub mod control;
 pub mod daemon;
 pub mod estimate;
+pub mod fuzz;
 pub mod geo;
 pub mod link;
 pub mod mission;
