@@ -215,8 +215,18 @@ impl Campaign {
                 ));
             }
         }
+        let total = conditions
+            .iter()
+            .map(|c| c.grid_points.saturating_mul(c.draws).saturating_mul(c.flights.len() as u64))
+            .fold(0u64, u64::saturating_add);
+        if total > MAX_CASES {
+            return Err((
+                "condition".into(),
+                format!("at most {MAX_CASES} cases in all (grid points x draws x flights, summed), found {total}"),
+            ));
+        }
         let columns = columns(&conditions);
-        let mut cases = Vec::new();
+        let mut cases = Vec::with_capacity(total as usize);
         for (j, c) in conditions.iter().enumerate() {
             for grid_point in 0..c.grid_points {
                 for draw in 0..c.draws {
@@ -306,8 +316,10 @@ impl Campaign {
     }
 }
 
-/// The most cases a campaign may expand to, --yes or not: beyond it the plan itself would not fit in memory.
-const MAX_CASES: u64 = 100_000_000;
+/// The most cases a campaign may expand to, --yes or not, over all its conditions: the plan holds every case (40
+/// bytes each, 40 MB at the cap) and `sweep` builds every case's flight before flying any, so a few lines of
+/// campaign must not ask for gigabytes. A million cases is days of flights on any one machine.
+pub const MAX_CASES: u64 = 1_000_000;
 
 fn condition(j: usize, c: super::spec::ConditionFile, flights: &[String]) -> Result<Condition, (String, String)> {
     let at = |k: &str| format!("condition[{j}].{k}");

@@ -183,3 +183,24 @@ fn set_path_creates_tables_and_says_what_is_in_the_way() {
     let e = set_path(&mut t, "world.base.x", toml::Value::Float(1.0)).unwrap_err();
     assert!(e.contains("`world.base`"), "{e}");
 }
+
+#[test]
+fn a_campaign_of_more_cases_than_fit_is_refused_before_any_is_planned() {
+    // One condition under the cap, but several adding up past it: refused on the total, without allocating.
+    let over = |draws: u64, conditions: usize| {
+        let mut text = BASE.to_string();
+        for j in 0..conditions {
+            text.push_str(&format!("[[condition]]\nname = \"c{j}\"\ndraws = {draws}\n"));
+        }
+        campaign(&text)
+    };
+    let per = MAX_CASES / 2 / 2; // two flight files
+    let (key, why) = over(per + 1, 2).unwrap_err();
+    assert_eq!(key, "condition");
+    assert!(why.contains(&format!("found {}", 2 * 2 * (per + 1))), "{why}");
+    // A single condition far past the cap names itself.
+    let (key, _) = over(u64::MAX / 4, 1).unwrap_err();
+    assert_eq!(key, "condition[0].set");
+    // At the cap exactly, the plan is made.
+    assert_eq!(over(per, 2).unwrap().cases.len() as u64, MAX_CASES);
+}
