@@ -17,9 +17,12 @@ use crate::link::{self, Decoded, Undecodable};
 /// The most frames one `frames` input builds: more than any ground station packs into one datagram.
 const MAX_FRAMES: usize = 24;
 
-/// Every message id of the common dialect, ascending (MAVLink 2 ids are 24 bits).
-static MESSAGE_IDS: LazyLock<Vec<u32>> =
-    LazyLock::new(|| (0..1u32 << 24).filter(|&id| MavMessage::default_message_from_id(id).is_some()).collect());
+/// Every message id of the common dialect, ascending. MAVLink 2 ids are 24 bits, but the dialect's are all below
+/// 65 536 (the highest is 12 920): scanning 2^24 ids took seconds under coverage instrumentation, which libFuzzer
+/// took for a slow input.
+static MESSAGE_IDS: LazyLock<Vec<u32>> = LazyLock::new(|| {
+    (0..=u32::from(u16::MAX)).filter(|&id| MavMessage::default_message_from_id(id).is_some()).collect()
+});
 
 /// The message ids of the common dialect, ascending.
 pub(super) fn message_ids() -> &'static [u32] {
