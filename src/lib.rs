@@ -40,6 +40,9 @@
 //! - [`persist`]: `--data-dir`: the state files (parameters, mission, fence, rally, signing key) encoded and checked
 //!   purely, written atomically by a thread of their own, refused at start when corrupt, truncated, from another
 //!   version or for another airframe.
+//! - [`fuzz`]: the fuzz targets — every input taken from outside (datagrams, MAVLink messages in any order, mission,
+//!   airframe, scenario, world and campaign files) as a function of raw bytes that must never panic — shared by
+//!   cargo-fuzz (`fuzz/`) and the test suite.
 //! - [`daemon`]: the `sitl` shell: the simulation thread paced against wall-clock deadlines × speed, channels to the
 //!   links, clean shutdown, `flight.csv` and `flight.ulg`.
 
@@ -50,6 +53,7 @@ pub mod control;
 pub mod daemon;
 pub mod estimate;
 pub mod fairness;
+pub mod fuzz;
 pub mod geo;
 pub mod link;
 pub mod mission;
