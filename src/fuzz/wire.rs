@@ -346,7 +346,7 @@ fn check_signing(signing: &mut SigningState, d: &Decoded, buf: &[u8], now: u64, 
     let id = d.message.message_id();
     let _ = signing.check(&buf[d.range.clone()], id, now);
     let behind = u64::from(d.header.sequence) * TICKS_PER_S;
-    let ts = if d.header.sequence % 7 == 0 { now + 120 * TICKS_PER_S } else { now - behind };
+    let ts = if d.header.sequence.is_multiple_of(7) { now + 120 * TICKS_PER_S } else { now - behind };
     signing::sign_frame(d.header, &d.message, &FUZZ_KEY, d.header.component_id, ts, resigned);
     let verdict = signing.check(resigned, id, now);
     assert!(
