@@ -223,6 +223,24 @@ mod tests {
         0x03, 0xc9, 0x8b, 0x00, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0x27, 0x18, 0xb1, 0x68, 0xcc, 0xf5,
     ];
 
+    /// COMMAND_LONG ARM_DISARM(arm) to system 1, component 1: pymavlink's signed vector holds this one.
+    pub(crate) fn arm_command() -> MavMessage {
+        use mavlink::dialects::common::{COMMAND_LONG_DATA, MavCmd};
+        MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            param1: 1.0,
+            param2: 0.0,
+            param3: 0.0,
+            param4: 0.0,
+            param5: 0.0,
+            param6: 0.0,
+            param7: 0.0,
+            command: MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            target_system: 1,
+            target_component: 1,
+            confirmation: 0,
+        })
+    }
+
     pub(crate) fn heartbeat() -> MavMessage {
         MavMessage::HEARTBEAT(HEARTBEAT_DATA {
             custom_mode: 0,
@@ -276,7 +294,6 @@ mod tests {
 
     #[test]
     fn pymavlinks_signed_command_verifies_and_we_sign_it_byte_for_byte() {
-        use mavlink::dialects::common::{COMMAND_LONG_DATA, MavCmd};
         let mut k = [0u8; 32];
         for (i, b) in k.iter_mut().enumerate() {
             *b = i as u8;
@@ -285,19 +302,7 @@ mod tests {
         let f = SignedFrame::of(&PYMAVLINK_SIGNED_ARM).unwrap();
         assert_eq!((f.system_id, f.component_id, f.link_id, f.timestamp), (255, 190, 3, 0x12_3456_7899));
         assert_eq!(signature(&key, f.hashed), f.signature);
-        let arm = MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
-            param1: 1.0,
-            param2: 0.0,
-            param3: 0.0,
-            param4: 0.0,
-            param5: 0.0,
-            param6: 0.0,
-            param7: 0.0,
-            command: MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
-            target_system: 1,
-            target_component: 1,
-            confirmation: 0,
-        });
+        let arm = arm_command();
         let mut ours = Vec::new();
         let header = MavHeader { system_id: 255, component_id: 190, sequence: 0 };
         sign_frame(header, &arm, &key, 3, 0x12_3456_7899, &mut ours);

@@ -288,31 +288,15 @@ impl SigningState {
 
 #[cfg(test)]
 mod tests {
-    use super::super::tests::{RUST_MAVLINK_KEY, RUST_MAVLINK_SIGNED_HEARTBEAT, heartbeat};
+    use super::super::tests::{RUST_MAVLINK_KEY, RUST_MAVLINK_SIGNED_HEARTBEAT, arm_command as command, heartbeat};
     use super::super::{MAX_TIMESTAMP, sign_frame};
     use super::*;
     use mavlink::MavHeader;
-    use mavlink::dialects::common::{COMMAND_LONG_DATA, MavCmd, MavMessage};
+    use mavlink::dialects::common::MavMessage;
 
     const KEY: SigningKey = SigningKey([0x5a; 32]);
     /// A plausible "now": 2026, in 10 µs units since 2015.
     const NOW: u64 = 11 * 365 * 86_400 * TICKS_PER_S;
-
-    fn command() -> MavMessage {
-        MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
-            param1: 1.0,
-            param2: 0.0,
-            param3: 0.0,
-            param4: 0.0,
-            param5: 0.0,
-            param6: 0.0,
-            param7: 0.0,
-            command: MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
-            target_system: 1,
-            target_component: 1,
-            confirmation: 0,
-        })
-    }
 
     fn signed(msg: &MavMessage, key: &SigningKey, sys: u8, link: u8, ts: u64) -> Vec<u8> {
         let mut b = Vec::new();
