@@ -19,10 +19,11 @@
 //! fence's zones and the rally points; a missing home is written as PX4 SITL's default home. NaN is written `null`
 //! (so are ±∞, which JSON cannot write; they read back as NaN).
 //!
-//! Numbers: serde_json here reads floats "best effort" (its `float_roundtrip` feature is off): for some 17-digit
-//! decimals one unit in the last place off the correctly rounded value, and a few doubles it never produces at all.
-//! So every float is written as the shortest decimal that serde_json reads back to the same bits, checked against
-//! serde_json itself as it is written. Every value of a mission's magnitudes (1e-6 to 1e19) that serde_json has
+//! Numbers: serde_json reads floats with its `float_roundtrip` feature, correctly rounded. (Without it, "best
+//! effort", it read some 17-digit decimals one unit in the last place off, and fuzzing found a latitude of 7.8e127
+//! that a file read, written and read again changed: `fuzz/regressions/plan/`.) Every float is still written as the
+//! shortest decimal that serde_json reads back to the same bits, checked against serde_json itself as it is
+//! written. Every value of a mission's magnitudes (1e-6 to 1e19) that serde_json has
 //! read has such a decimal, so a file read, written and read again gives identical values; a double serde_json
 //! cannot produce (computed, never read) is written in its shortest form and reads back within one unit in the
 //! last place (1e-14 deg of latitude).
@@ -656,8 +657,9 @@ mod tests {
 
     #[test]
     fn hard_doubles_are_written_so_serde_json_reads_them_exactly() {
-        // Latitudes of 17 significant digits, as QGroundControl writes them: beyond serde_json's exact path, so
-        // for some of what it reads, ryu's shortest text reads back one unit in the last place off.
+        // Latitudes of 17 significant digits, as QGroundControl writes them: beyond serde_json's fast path. With its
+        // `float_roundtrip` feature (on since fuzzing found a 1-ulp misread, fuzz/regressions/plan/) it reads each
+        // correctly rounded, so ryu's shortest text reads back exactly too.
         let mut misread = 0;
         for i in 0..5000u64 {
             let text = format!("47.{:015}", 397_742_000_000_000 + i * 7_919_113);
@@ -666,7 +668,7 @@ mod tests {
             assert!(reads_back(&f64_text(x), x), "{x}: {}", f64_text(x));
             assert!(reads_back(&f64_text(-x), -x));
         }
-        assert!(misread > 0, "the test covers numbers serde_json misreads");
+        assert_eq!(misread, 0, "serde_json reads the shortest text of every double exactly");
         assert_eq!(f64_text(15.0), "15");
         assert_eq!(f64_text(-0.0), "-0.0");
         assert_eq!(f32_text(0.1), "0.1");
