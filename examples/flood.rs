@@ -17,8 +17,10 @@
 //! with the daemon's own counters from its exit summary and the kernel's drops on its sockets (/proc/net/udp).
 
 use std::collections::{HashMap, VecDeque};
+use std::io::IoSlice;
 use std::io::{BufRead, BufReader};
 use std::net::{SocketAddr, UdpSocket};
+use std::os::fd::AsRawFd;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::Arc;
@@ -31,6 +33,7 @@ use mavlink::dialects::common::{
     COMMAND_LONG_DATA, HEARTBEAT_DATA, MavAutopilot, MavCmd, MavMessage, MavModeFlag, MavState, MavType,
     PARAM_REQUEST_LIST_DATA, PARAM_REQUEST_READ_DATA,
 };
+use nix::sys::socket::{ControlMessage, MsgFlags, MultiHeaders, SockaddrIn, sendmmsg};
 use supertwist::link::decode_datagram;
 
 /// A request unanswered for this long is lost.
@@ -84,6 +87,10 @@ struct SendArgs {
     /// Source ports per thread, used in turn.
     #[arg(long, default_value_t = 1)]
     sources: usize,
+    /// Datagrams per system call (`sendmmsg(2)`; each still a datagram of its own on the wire, so the daemon reads
+    /// them one by one). 1: one `send_to` each.
+    #[arg(long, default_value_t = 32)]
+    batch: usize,
     /// How long (wall s).
     #[arg(long, default_value_t = 10.0)]
     seconds: f64,
@@ -122,6 +129,9 @@ struct CheckArgs {
     /// Flooding threads.
     #[arg(long, default_value_t = 1)]
     threads: usize,
+    /// Datagrams per system call of the flood (`sendmmsg(2)`; 1: one `send_to` each).
+    #[arg(long, default_value_t = 32)]
+    batch: usize,
     /// The victim's request rate (Hz).
     #[arg(long, default_value_t = 20.0)]
     hz: f64,
@@ -172,6 +182,27 @@ fn datagrams(kind: Kind) -> Vec<Vec<u8>> {
 }
 
 /// Sends at `rate` in all for `seconds`; returns the datagrams sent and the send errors.
+/// Sends `k` datagrams from `grams` (starting at the `n`-th, in turn) to `to` with one `sendmmsg(2)` (one
+/// `send_to` when `k` is 1); returns how many the system took.
+fn send_batch(sock: &UdpSocket, grams: &[Vec<u8>], n: u64, k: u64, to: SocketAddr) -> u64 {
+    if k == 1 {
+        return u64::from(sock.send_to(&grams[n as usize % grams.len()], to).is_ok());
+    }
+    let SocketAddr::V4(v4) = to else {
+        // sendmmsg is only wired for IPv4 here; IPv6 goes one by one.
+        return (0..k).filter(|i| sock.send_to(&grams[(n + i) as usize % grams.len()], to).is_ok()).count() as u64;
+    };
+    let slices: Vec<[IoSlice<'_>; 1]> =
+        (0..k).map(|i| [IoSlice::new(&grams[(n + i) as usize % grams.len()])]).collect();
+    let addrs = vec![Some(SockaddrIn::from(v4)); slices.len()];
+    let mut headers = MultiHeaders::<SockaddrIn>::preallocate(slices.len(), None);
+    let cmsgs: [ControlMessage<'_>; 0] = [];
+    match sendmmsg(sock.as_raw_fd(), &mut headers, &slices, &addrs, cmsgs, MsgFlags::empty()) {
+        Ok(r) => r.count() as u64,
+        Err(_) => 0,
+    }
+}
+
 fn send(args: &SendArgs, stop: &AtomicBool) -> (u64, u64) {
     let sent = Arc::new(AtomicU64::new(0));
     let errors = Arc::new(AtomicU64::new(0));
@@ -199,12 +230,14 @@ fn send(args: &SendArgs, stop: &AtomicBool) -> (u64, u64) {
                         continue;
                     }
                     // Catch up in batches, checking the clock every 64 datagrams.
-                    for _ in 0..(due - n).min(64) {
+                    let mut left = (due - n).min(64);
+                    while left > 0 {
                         let sock = &socks[n as usize % socks.len()];
-                        if sock.send_to(&grams[n as usize % grams.len()], args.to).is_err() {
-                            bad += 1;
-                        }
-                        n += 1;
+                        let k = left.min(args.batch.max(1) as u64);
+                        let sent = send_batch(sock, &grams, n, k, args.to);
+                        bad += k - sent;
+                        n += k;
+                        left -= k;
                     }
                 }
                 sent.fetch_add(n, Ordering::Relaxed);
@@ -487,6 +520,7 @@ fn check(args: &CheckArgs) -> std::io::Result<bool> {
                         kind: *k,
                         threads: args.threads,
                         sources: 1,
+                        batch: args.batch,
                         seconds: args.seconds,
                     },
                     &stop,

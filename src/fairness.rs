@@ -44,12 +44,14 @@ pub const MAX_SOURCES: usize = 64;
 /// flood while the link thread is preempted. Not more: when a flood outpaces the reader, the kernel drops at
 /// random whatever the size, and a larger queue only adds its length to every other sender's delay (10 000
 /// queued datagrams read at 50 000/s are 200 ms). The link works with whatever the system grants.
-pub const RECEIVE_BUFFER: usize = 1 << 20;
+pub const RECEIVE_BUFFER: usize = 4 << 20;
 
-/// Datagrams over their limit a link reads in a row before it yields the thread (which the links share) and looks
-/// at its outbound queue again: a quarter of a millisecond of reading or so. Reading them with `try_recv_from`
-/// skips tokio's per-operation budget, so the yield is explicit.
-pub const DRAIN_BATCH: u64 = 256;
+/// How long a link's reader sleeps once it has read its queue to the end while a source was over its limit (wall
+/// time). Without the pause a reader under a flood wakes for every datagram or two and spends several microseconds
+/// of system calls on each (measured on a 2-core machine at 150 000 datagrams/s: 1.2 datagrams per `recvmmsg`,
+/// 5 µs a datagram); after it, the kernel has queued a few hundred and they are read 32 to a call. It adds at most
+/// this to the delay of another sender's datagrams on the same link, and nothing without a flood.
+pub const FLOOD_PAUSE: Duration = Duration::from_millis(1);
 
 /// The inbound limit per source address (wall time: it protects the machine's time, not the simulation's).
 pub const PEER_LIMIT: RateLimit = RateLimit { rate_per_s: 2_000.0, burst: 1_000.0 };

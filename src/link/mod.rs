@@ -15,17 +15,17 @@ use std::path::Path;
 use std::str::FromStr;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use mavlink::dialects::common::MavMessage;
 use mavlink::{MavHeader, MavlinkVersion, Message};
-use tokio::net::UdpSocket;
-use tokio::sync::mpsc;
 
-use crate::fairness::Sources;
 pub use crate::fairness::{Heard, Peers};
-use crate::protocol::{self, LinkId};
-use crate::signing::{self, SharedSigning};
+use crate::protocol::LinkId;
+use crate::signing::SharedSigning;
+
+mod serve;
+pub use serve::serve;
 
 /// A peer that has not sent a valid frame for this long is no longer answered (wall time, as
 /// bluerobotics/mavlink-server's UDP server does).
@@ -667,189 +667,6 @@ pub enum Received {
         /// The payload (as sent; a MAVLink 2 payload may be truncated).
         payload: Vec<u8>,
     },
-}
-
-/// Serves one link until `outbound` closes (the simulation stopped): decodes datagrams into `inbound`, remembers
-/// who sent them, and sends every message from `outbound` to every current peer, recording packets in `tlog`.
-/// With a signing state ([`BoundLink::set_signing`]) a frame goes on only if [`signing::admit`] lets it (a sender
-/// none of whose frames passes is not remembered), and every frame sent is signed with link id `id`.
-/// Returns the link's final counters.
-///
-/// # Errors
-///
-/// The socket cannot be registered with the tokio runtime.
-pub async fn serve(
-    link: BoundLink,
-    id: LinkId,
-    system_id: u8,
-    inbound: mpsc::Sender<Inbound>,
-    mut outbound: mpsc::Receiver<MavMessage>,
-    tlog: Option<SharedTlog>,
-) -> io::Result<LinkStats> {
-    let BoundLink { spec, socket, counters, signing: sign, .. } = link;
-    let link_id = u8::try_from(id).unwrap_or(u8::MAX);
-    let (mut verdicts, mut undecodable_verdicts) = (Vec::new(), Vec::new());
-    let socket = UdpSocket::from_std(socket)?;
-    let mut peers = Peers::new(spec.target, PEER_TIMEOUT);
-    let mut sources = Sources::standard(Instant::now());
-    let mut buf = vec![0u8; 65_536];
-    let mut decoded = Vec::new();
-    let mut undecodable = Vec::new();
-    let mut frame = Vec::with_capacity(300);
-    let mut targets = Vec::new();
-    let mut sequence: u8 = 0;
-    let c = &*counters;
-    let record = |packet: &[u8]| {
-        if let Some(t) = &tlog {
-            t.lock().unwrap_or_else(|p| p.into_inner()).record(unix_time_us(), packet);
-        }
-    };
-    loop {
-        tokio::select! {
-            r = socket.recv_from(&mut buf) => {
-                let (mut n, mut from) = match r {
-                    Ok(x) => x,
-                    Err(e) => {
-                        tracing::debug!(link = %spec.name, "receive error: {e}");
-                        continue;
-                    }
-                };
-                // Before anything else, so that a flood costs one lookup per datagram (crate::fairness); what is
-                // over its limit is read on here, up to a batch, without a round through select!.
-                let mut limited = 0u64;
-                let admitted = loop {
-                    let now = Instant::now();
-                    if sources.admit(from, now) {
-                        break Some(now);
-                    }
-                    limited += 1;
-                    if limited >= crate::fairness::DRAIN_BATCH {
-                        break None;
-                    }
-                    match socket.try_recv_from(&mut buf) {
-                        Ok(x) => (n, from) = x,
-                        Err(_) => break None,
-                    }
-                };
-                LinkCounters::add(&c.datagrams_in, limited + u64::from(admitted.is_some()));
-                LinkCounters::add(&c.rate_limited, limited);
-                let Some(now) = admitted else {
-                    if limited >= crate::fairness::DRAIN_BATCH {
-                        // Reading on without a pause would keep the other links' tasks off the thread.
-                        tokio::task::yield_now().await;
-                    }
-                    continue;
-                };
-                decoded.clear();
-                undecodable.clear();
-                let stats = decode_datagram(&buf[..n], &mut decoded, &mut undecodable);
-                c.add_decode(&stats);
-                if decoded.is_empty() {
-                    LinkCounters::add(&c.datagrams_without_message, 1);
-                    tracing::debug!(link = %spec.name, %from, bytes = n, ?stats, "no message in a datagram");
-                }
-                if decoded.is_empty() && undecodable.is_empty() {
-                    continue;
-                }
-                // Every well-formed frame goes into the .tlog, decodable or not, as it came in.
-                for d in &decoded {
-                    record(&buf[d.range.clone()]);
-                }
-                for u in &undecodable {
-                    record(&buf[u.frame.clone()]);
-                }
-                let signing_now = signing::timestamp_of_unix_us(unix_time_us());
-                let admit = |frame: &[u8], message_id| signing::admit(sign.as_ref(), frame, message_id, signing_now);
-                verdicts.clear();
-                verdicts.extend(decoded.iter().map(|d| admit(&buf[d.range.clone()], d.message.message_id())));
-                undecodable_verdicts.clear();
-                undecodable_verdicts.extend(undecodable.iter().map(|u| admit(&buf[u.frame.clone()], u.message_id)));
-                if verdicts.iter().chain(&undecodable_verdicts).all(Option::is_none) {
-                    continue;
-                }
-                match peers.heard(from, now) {
-                    Heard::Known | Heard::Added => {}
-                    Heard::Evicted(old) => {
-                        LinkCounters::add(&c.peers_evicted, 1);
-                        tracing::info!(link = %spec.name, %from, %old, "peer table full: {old} (silent) replaced");
-                    }
-                    Heard::Refused => LinkCounters::add(&c.peers_refused, 1),
-                }
-                for (d, verdict) in decoded.drain(..).zip(&verdicts) {
-                    let Some(signed) = *verdict else { continue };
-                    let msg = Inbound { link: id, header: d.header, message: Received::Message(d.message), signed };
-                    if inbound.try_send(msg).is_err() {
-                        LinkCounters::add(&c.inbound_dropped, 1);
-                    }
-                }
-                // A command the dialect cannot decode is still owed its COMMAND_ACK (UNSUPPORTED); a mission item
-                // goes on to the protocol, whose upload answers it.
-                for (u, verdict) in undecodable.iter().zip(&undecodable_verdicts) {
-                    let Some(signed) = *verdict else { continue };
-                    if matches!(u.message_id, 39 | 73) {
-                        let message = Received::Undecodable {
-                            message_id: u.message_id,
-                            payload: buf[u.payload.clone()].to_vec(),
-                        };
-                        if inbound.try_send(Inbound { link: id, header: u.header, message, signed }).is_err() {
-                            LinkCounters::add(&c.inbound_dropped, 1);
-                        }
-                        continue;
-                    }
-                    let Some(ack) = protocol::ack_for_undecodable(system_id, u.message_id, &buf[u.payload.clone()])
-                    else {
-                        continue;
-                    };
-                    let header = MavHeader { system_id: u32::from(system_id), component_id: 1, sequence };
-                    signing::encode_for_link(sign.as_ref(), link_id, signing_now, &mut frame, |raw| {
-                        raw.serialize_message_data(header, &ack)
-                    });
-                    sequence = sequence.wrapping_add(1);
-                    peers.current(Instant::now(), &mut targets);
-                    record(&frame);
-                    LinkCounters::add(&c.messages_out, 1);
-                    send_all(&socket, &frame, &targets, c, &spec.name).await;
-                }
-            }
-            m = outbound.recv() => {
-                let Some(first) = m else { break };
-                peers.current(Instant::now(), &mut targets);
-                c.peers.store(targets.len() as u64, Ordering::Relaxed);
-                let mut next = Some(first);
-                let now = signing::timestamp_of_unix_us(unix_time_us());
-                while let Some(msg) = next.take() {
-                    if targets.is_empty() {
-                        LinkCounters::add(&c.unsent_no_peer, 1);
-                    } else {
-                        let header = MavHeader { system_id: u32::from(system_id), component_id: 1, sequence };
-                        signing::encode_for_link(sign.as_ref(), link_id, now, &mut frame, |raw| {
-                            raw.serialize_message(header, &msg)
-                        });
-                        sequence = sequence.wrapping_add(1);
-                        LinkCounters::add(&c.messages_out, 1);
-                        record(&frame);
-                        send_all(&socket, &frame, &targets, c, &spec.name).await;
-                    }
-                    // Whatever else is queued goes to the same peers without looking them up again.
-                    next = outbound.try_recv().ok();
-                }
-            }
-        }
-    }
-    Ok(counters.snapshot())
-}
-
-/// Sends one frame to every target, counting what the operating system refuses.
-async fn send_all(socket: &UdpSocket, frame: &[u8], targets: &[SocketAddr], c: &LinkCounters, link: &str) {
-    for addr in targets {
-        match socket.send_to(frame, addr).await {
-            Ok(_) => LinkCounters::add(&c.datagrams_out, 1),
-            Err(e) => {
-                LinkCounters::add(&c.send_errors, 1);
-                tracing::debug!(link, %addr, "send error: {e}");
-            }
-        }
-    }
 }
 
 /// How to connect to each link, with the tools PX4 users have: printed once at start-up.
