@@ -419,6 +419,45 @@ fn kernel_drops(port: u16) -> Option<u64> {
     })
 }
 
+/// Each CPU's stolen time so far (USER_HZ ticks: the time the hypervisor ran something else on it, /proc/stat).
+fn steal_ticks() -> Vec<u64> {
+    let text = std::fs::read_to_string("/proc/stat").unwrap_or_default();
+    text.lines()
+        .filter(|l| l.starts_with("cpu") && l.as_bytes().get(3).is_some_and(u8::is_ascii_digit))
+        .map(|l| l.split_whitespace().nth(8).and_then(|v| v.parse().ok()).unwrap_or(0))
+        .collect()
+}
+
+/// Until `stop`: the most time (ms) any one CPU had stolen within a 200 ms window. A stolen vCPU stops whatever
+/// runs on it (the daemon's reader or simulation thread) while the other goes on (the flood): what no code in the
+/// daemon can make up for.
+fn watch_steal(stop: &AtomicBool) -> f64 {
+    const SAMPLE: Duration = Duration::from_millis(20);
+    const WINDOW: usize = 10;
+    let ms_per_tick = 10.0; // USER_HZ is 100 on Linux
+    let mut history: VecDeque<Vec<u64>> = VecDeque::new();
+    let mut worst = 0u64;
+    while !stop.load(Ordering::Relaxed) {
+        let now = steal_ticks();
+        if let Some(old) = history.front() {
+            worst = worst.max(now.iter().zip(old).map(|(n, o)| n.saturating_sub(*o)).max().unwrap_or(0));
+        }
+        history.push_back(now);
+        if history.len() > WINDOW {
+            history.pop_front();
+        }
+        std::thread::sleep(SAMPLE);
+    }
+    worst as f64 * ms_per_tick
+}
+
+/// The daemon's exit summary: how late (ms) its worst simulation tick started.
+fn worst_tick_late(stderr: &Path) -> Option<f64> {
+    let text = std::fs::read_to_string(stderr).ok()?;
+    let at = text.find("worst start ")? + "worst start ".len();
+    text[at..].split(' ').next()?.parse().ok()
+}
+
 fn free_port() -> u16 {
     UdpSocket::bind("127.0.0.1:0").and_then(|s| s.local_addr()).map(|a| a.port()).expect("a free UDP port")
 }
@@ -491,10 +530,10 @@ fn check(args: &CheckArgs) -> std::io::Result<bool> {
     );
     println!(
         "| flood | link | sent/s | read/s | rate-limited | kernel drops | replies | p50 ms | p99 ms | max ms | lost \
-         | ATTITUDE/s min (of {:.0}) | VmHWM MB | out dropped | in dropped |",
+         | ATTITUDE/s min (of {:.0}) | VmHWM MB | out dropped | in dropped | tick late max ms | vCPU stolen ms |",
         ATTITUDE_HZ
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     let mut ok = true;
     for (i, (kind, same)) in scenarios.iter().enumerate() {
         let ports = [free_port(), free_port()];
@@ -511,7 +550,8 @@ fn check(args: &CheckArgs) -> std::io::Result<bool> {
         }
         let stop = AtomicBool::new(false);
         let vargs = VictimArgs { to: victim_to, hz: args.hz, seconds: args.seconds, speed: 1.0, pid: Some(child.id()) };
-        let (v, (sent, _errors)) = std::thread::scope(|s| {
+        let (v, (sent, _errors), stolen) = std::thread::scope(|s| {
+            let steal = s.spawn(|| watch_steal(&stop));
             let flood = s.spawn(|| match kind {
                 Some(k) => send(
                     &SendArgs {
@@ -529,7 +569,7 @@ fn check(args: &CheckArgs) -> std::io::Result<bool> {
             });
             let v = victim(&vargs);
             stop.store(true, Ordering::Relaxed);
-            (v, flood.join().unwrap_or((0, 0)))
+            (v, flood.join().unwrap_or((0, 0)), steal.join().unwrap_or(f64::NAN))
         });
         let v = v?;
         let drops = kernel_drops(flood_to.port());
@@ -542,8 +582,9 @@ fn check(args: &CheckArgs) -> std::io::Result<bool> {
         let min_att = v.attitude_per_s.iter().skip(1).copied().min().unwrap_or(0);
         let hwm_mb = v.vm_hwm_kb.map_or(f64::NAN, |k| k as f64 / 1024.0);
         let in_dropped = victim_link.map_or(u64::MAX, |l| l.1);
+        let late = worst_tick_late(&stderr).unwrap_or(f64::NAN);
         println!(
-            "| {} | {} | {:.0} | {:.0} | {} | {} | {} | {:.2} | {:.2} | {:.2} | {} | {} | {:.1} | {} | {} |",
+            "| {} | {} | {:.0} | {:.0} | {} | {} | {} | {:.2} | {:.2} | {:.2} | {} | {} | {:.1} | {} | {} | {:.1} | {:.0} |",
             kind.map_or("none".to_string(), |k| format!("{k:?}").to_lowercase()),
             if kind.is_none() {
                 "-"
@@ -564,7 +605,9 @@ fn check(args: &CheckArgs) -> std::io::Result<bool> {
             min_att,
             hwm_mb,
             out_dropped,
-            in_dropped
+            in_dropped,
+            late,
+            stolen
         );
         ok &= p99 <= 50.0
             && v.lost == 0
@@ -573,7 +616,11 @@ fn check(args: &CheckArgs) -> std::io::Result<bool> {
             && in_dropped == 0
             && (min_att as f64) >= v.attitude_expected * 0.9;
     }
-    println!("(read/s: datagrams the daemon read from the flooded socket over the scenario and its 1 s warm-up)");
+    println!(
+        "(read/s: datagrams the daemon read from the flooded socket over the scenario and its 1 s warm-up; tick late: \
+         the daemon's worst simulation tick start after its deadline; vCPU stolen: the most time one CPU was taken \
+         by the hypervisor within 200 ms, /proc/stat)"
+    );
     println!(
         "targets: p99 <= 50 ms, no reply lost, VmHWM <= 30 MB, no telemetry dropped: {}",
         if ok { "met" } else { "NOT met" }

@@ -23,10 +23,12 @@ use crate::world::WorldSpec;
 /// Links of the vehicle under test (the daemon's default: a ground station and an offboard API link).
 const LINKS: usize = 2;
 
-/// The most vehicle ticks one input may ask for (1 ms each at the SITL rates): enough for the stream schedules,
-/// arming and the first moments of a take-off; long flights are the closed-loop tests' job, and at some µs a tick
-/// this keeps an input well under a millisecond.
-pub(super) const MAX_TICKS: u32 = 400;
+/// The most vehicle ticks one input may ask for (1 ms each at the SITL rates): 100 ms of flight, enough for five
+/// periods of the 50 Hz streams, arming and the first moments of a take-off; long flights are the closed-loop tests'
+/// job, and [`Step::Wait`] moves the wall clock for the transfers' timeouts without ticking. Measured on the corpus
+/// grown by fuzzing: 186 µs an input with 100 ticks against 327 µs with 400, the ticks (plant, controller and
+/// telemetry streams) being most of the time; at 400, 10 million executions took about 4 hours.
+pub(super) const MAX_TICKS: u32 = 100;
 
 /// The most steps one `protocol` input takes.
 const MAX_STEPS: usize = 256;
