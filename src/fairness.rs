@@ -39,11 +39,12 @@ pub const EVICT_SILENT: Duration = Duration::from_secs(3);
 pub const MAX_SOURCES: usize = 64;
 
 /// The receive buffer asked for on each link's socket (bytes). Linux doubles it for its bookkeeping and caps it at
-/// `net.core.rmem_max`: 1 MiB asked holds about 2 500 small datagrams on loopback, against 256 in the default
-/// 208 kB (measured: a MAVLink heartbeat costs about 830 bytes of buffer). That rides out 5 ms of a 500 000/s
-/// flood while the link thread is preempted. Not more: when a flood outpaces the reader, the kernel drops at
-/// random whatever the size, and a larger queue only adds its length to every other sender's delay (10 000
-/// queued datagrams read at 50 000/s are 200 ms). The link works with whatever the system grants.
+/// `net.core.rmem_max` (4 MiB on the project's VM; 208 kB by default on many systems): 4 MiB asked holds about
+/// 10 000 small datagrams on loopback, against 256 in the default 208 kB (measured: a MAVLink heartbeat costs about
+/// 830 bytes of buffer). That rides out 50 ms of a 200 000/s flood while the link's reader is preempted or its CPU
+/// is taken by the hypervisor. A long queue costs other senders little delay, because the reader drains a full
+/// queue 32 datagrams a system call (src/link/serve.rs); when a flood outpaces the reader for longer, the kernel
+/// drops at random whatever the size. The link works with whatever the system grants.
 pub const RECEIVE_BUFFER: usize = 4 << 20;
 
 /// How long a link's reader sleeps once it has read its queue to the end while a source was over its limit (wall
