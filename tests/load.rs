@@ -21,40 +21,15 @@ use tokio::time::{Instant, timeout};
 mod common;
 
 use common::{SYSTEM_ID, command_long, position_setpoint};
-use supertwist::autopilot::VehicleConfig;
-use supertwist::config::load_airframe;
-use supertwist::control::ControllerKind;
 use supertwist::daemon::{self, DaemonConfig, DaemonError, Speed, Summary};
 use supertwist::fairness::PEER_LIMIT;
 use supertwist::link::{BoundLink, LinkSpec, decode_datagram};
-use supertwist::mission::{Fence, Rally};
-use supertwist::protocol::GeoHome;
-use supertwist::sim::Rates;
 
 /// Longest wait for every reply (wall time); generous for a loaded machine.
 const PATIENCE: Duration = Duration::from_secs(30);
 
 fn config() -> DaemonConfig {
-    let dir = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"));
-    DaemonConfig {
-        vehicle: VehicleConfig {
-            airframe: load_airframe(&dir.join("sitl/x500.toml")).expect("sitl/x500.toml loads"),
-            controller: ControllerKind::StSmc,
-            rates: Rates { physics_hz: 1000, control_hz: 1000 },
-            world: supertwist::world::WorldSpec::ideal(),
-        },
-        system_id: SYSTEM_ID,
-        speed: Speed::Factor(1.0),
-        home: GeoHome::default(),
-        log_dir: None,
-        mission: None,
-        fence: Fence::default(),
-        rally: Rally::default(),
-        auto_start: false,
-        exit_on_land: false,
-        data: None,
-        signing: Default::default(),
-    }
+    common::daemon_config(Speed::Factor(1.0))
 }
 
 /// A daemon in this process with `links` `udpin:127.0.0.1:0` links.

@@ -3,7 +3,6 @@
 //! persisted timestamp ahead of the clock signs past it.
 
 use std::net::SocketAddr;
-use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -11,15 +10,13 @@ use mavlink::MavHeader;
 use mavlink::dialects::common::{
     HEARTBEAT_DATA, MavAutopilot, MavMessage, MavModeFlag, MavState, MavType, SETUP_SIGNING_DATA,
 };
-use supertwist::autopilot::VehicleConfig;
-use supertwist::config::load_airframe;
-use supertwist::control::ControllerKind;
+// Only the daemon's configuration is used here.
+#[allow(dead_code)]
+mod common;
+
 use supertwist::daemon::{self, DaemonConfig, Speed, Summary};
 use supertwist::link::{BoundLink, LinkSpec, unix_time_us};
-use supertwist::mission::{Fence, Rally};
-use supertwist::protocol::GeoHome;
 use supertwist::signing::{self, KeyStore, SignedFrame, SigningKey, SigningSetup, TICKS_PER_S};
-use supertwist::sim::Rates;
 use tokio::net::UdpSocket;
 use tokio::sync::oneshot;
 use tokio::time::timeout;
@@ -42,26 +39,7 @@ impl KeyStore for Memory {
 }
 
 fn start(setup: SigningSetup) -> (SocketAddr, oneshot::Sender<()>, tokio::task::JoinHandle<Summary>) {
-    let airframe = load_airframe(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("sitl/x500.toml")).unwrap();
-    let config = DaemonConfig {
-        vehicle: VehicleConfig {
-            airframe,
-            controller: ControllerKind::StSmc,
-            rates: Rates { physics_hz: 1000, control_hz: 1000 },
-            world: supertwist::world::WorldSpec::ideal(),
-        },
-        system_id: 1,
-        speed: Speed::Factor(5.0),
-        home: GeoHome::default(),
-        log_dir: None,
-        mission: None,
-        fence: Fence::default(),
-        rally: Rally::default(),
-        auto_start: false,
-        exit_on_land: false,
-        data: None,
-        signing: setup,
-    };
+    let config = DaemonConfig { signing: setup, ..common::daemon_config(Speed::Factor(5.0)) };
     let link = BoundLink::bind(LinkSpec::parse("udpin:127.0.0.1:0").unwrap()).unwrap();
     let addr = link.local_addr();
     let (stop, stopped) = oneshot::channel::<()>();

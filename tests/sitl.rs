@@ -25,14 +25,8 @@ use tokio::time::{Instant, timeout};
 mod common;
 
 use common::{SYSTEM_ID, command_long, position_setpoint};
-use supertwist::autopilot::VehicleConfig;
-use supertwist::config::load_airframe;
-use supertwist::control::ControllerKind;
 use supertwist::daemon::{self, DaemonConfig, DaemonError, Speed, Summary};
 use supertwist::link::{self, BoundLink, LinkCounters, LinkError, LinkSpec, LinkStats};
-use supertwist::mission::{Fence, Rally};
-use supertwist::protocol::GeoHome;
-use supertwist::sim::Rates;
 
 const BIN: &str = env!("CARGO_BIN_EXE_supertwist");
 /// Longest wait for anything the daemon should do (wall time); generous for loaded CI machines.
@@ -43,26 +37,7 @@ fn manifest_dir() -> PathBuf {
 }
 
 fn config(speed: Speed, log_dir: Option<PathBuf>) -> DaemonConfig {
-    let airframe = load_airframe(&manifest_dir().join("sitl/x500.toml")).expect("sitl/x500.toml loads");
-    DaemonConfig {
-        vehicle: VehicleConfig {
-            airframe,
-            controller: ControllerKind::StSmc,
-            rates: Rates { physics_hz: 1000, control_hz: 1000 },
-            world: supertwist::world::WorldSpec::ideal(),
-        },
-        system_id: SYSTEM_ID,
-        speed,
-        home: GeoHome::default(),
-        log_dir,
-        mission: None,
-        fence: Fence::default(),
-        rally: Rally::default(),
-        auto_start: false,
-        exit_on_land: false,
-        data: None,
-        signing: Default::default(),
-    }
+    DaemonConfig { log_dir, ..common::daemon_config(speed) }
 }
 
 /// A daemon running in this process on one `udpin:127.0.0.1:0` link.

@@ -58,3 +58,30 @@ pub fn position_setpoint(north: f32, east: f32, down: f32, yaw: Option<f32>) -> 
         coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
     })
 }
+
+/// The daemon as the in-process integration tests run it: the built-in x500 (`sitl/x500.toml`), ST-SMC at 1 kHz,
+/// the ideal world, system [`SYSTEM_ID`], at `speed`; no logs, no mission, no data directory, no signing key.
+// Not every test crate that shares these helpers starts a daemon.
+#[allow(dead_code)]
+pub fn daemon_config(speed: supertwist::daemon::Speed) -> supertwist::daemon::DaemonConfig {
+    let airframe = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("sitl/x500.toml");
+    supertwist::daemon::DaemonConfig {
+        vehicle: supertwist::autopilot::VehicleConfig {
+            airframe: supertwist::config::load_airframe(&airframe).expect("sitl/x500.toml loads"),
+            controller: supertwist::control::ControllerKind::StSmc,
+            rates: supertwist::sim::Rates { physics_hz: 1000, control_hz: 1000 },
+            world: supertwist::world::WorldSpec::ideal(),
+        },
+        system_id: SYSTEM_ID,
+        speed,
+        home: supertwist::protocol::GeoHome::default(),
+        log_dir: None,
+        mission: None,
+        fence: supertwist::mission::Fence::default(),
+        rally: supertwist::mission::Rally::default(),
+        auto_start: false,
+        exit_on_land: false,
+        data: None,
+        signing: Default::default(),
+    }
+}
