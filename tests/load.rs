@@ -267,3 +267,37 @@ async fn a_flooding_peer_does_not_stop_another_peers_replies() {
     }
     assert_eq!(s.outbound_dropped, vec![0, 0]);
 }
+
+/// Datagrams a sender coalesced with UDP GSO (one system call, one buffer of equal-sized datagrams) may arrive as
+/// one buffer, since the link's socket has UDP GRO on (quinn-udp sets it): each is still read, counted and limited as
+/// a datagram of its own, and each frame handed on.
+#[tokio::test]
+async fn datagrams_coalesced_by_the_sender_are_each_read() {
+    const N: u8 = 20;
+    let d = Daemon::start(1);
+    let to = d.addrs[0];
+    let control = UdpSocket::bind("127.0.0.1:0").await.unwrap();
+    param_count(&control, to).await;
+
+    let sock = StdUdpSocket::bind("127.0.0.1:0").unwrap();
+    let state = quinn_udp::UdpSocketState::new((&sock).into()).unwrap();
+    let one = frame(&heartbeat(), 240, 0);
+    let burst: Vec<u8> = (0..N).flat_map(|seq| frame(&heartbeat(), 240, seq)).collect();
+    // Where the system has no GSO, the datagrams go one by one, and the counts below must hold the same.
+    let segment_size = (state.max_gso_segments() >= usize::from(N)).then_some(one.len());
+    let chunks: Vec<&[u8]> = if segment_size.is_some() { vec![&burst[..]] } else { burst.chunks(one.len()).collect() };
+    for contents in chunks {
+        let transmit = quinn_udp::Transmit { destination: to, ecn: None, contents, segment_size, src_ip: None };
+        state.try_send((&sock).into(), &transmit).unwrap();
+    }
+    // The socket's queue is read in order: once this is answered, the burst has been read.
+    param_count(&control, to).await;
+
+    let s = d.stop().await;
+    let link = &s.links[0].1;
+    assert!(link.messages_in >= u64::from(N) + 4, "{link}");
+    // One frame a datagram, the burst's included: had a coalesced buffer been taken for one datagram, it would
+    // count N - 1 more messages than datagrams.
+    assert_eq!(link.datagrams_in, link.messages_in, "{link}");
+    assert_eq!(link.rate_limited, 0, "{link}");
+}
