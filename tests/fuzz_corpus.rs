@@ -133,7 +133,9 @@ macro_rules! fuzz_proptests {
                 $(
                     #[test]
                     fn $name(pick in any::<usize>(), ops in proptest::collection::vec((any::<u8>(), any::<usize>(), any::<u8>()), 1..8)) {
-                        let c = corpus(stringify!($name));
+                        // Read once, not once a case: 128 reads of a corpus of thousands of files took seconds.
+                        static CORPUS: std::sync::OnceLock<Vec<Vec<u8>>> = std::sync::OnceLock::new();
+                        let c = CORPUS.get_or_init(|| corpus(stringify!($name)));
                         prop_assume!(!c.is_empty());
                         supertwist::fuzz::$name(&mutate(&c[pick % c.len()], &ops));
                     }
