@@ -154,10 +154,7 @@ def test_mavproxy_reads_mode_and_sets_a_parameter(sitl, mavproxy):
 # -- the README's recipe --------------------------------------------------------------------------------------------
 
 RECIPE_MARK = "<!-- MAVProxy recipe: tests/python/test_mavproxy.py runs the block below line by line -->"
-# The tests' speed, no faster: MAVProxy reads every message in Python, and at --speed 5 the 50 Hz streams reach it at
-# 250 Hz each; on a busy 2-core machine its socket's receive buffer overflowed (the kernel's Udp RcvbufErrors) and
-# lost the NAV_TAKEOFF COMMAND_ACK the daemon had sent, with the STATUSTEXT behind it.
-RECIPE_SPEED = SPEED
+RECIPE_SPEED = max(SPEED, 5.0)
 
 PX4_AUTO_LOITER = (4 << 16) | (3 << 24)  # HEARTBEAT custom_mode: main mode AUTO, sub mode LOITER
 DEFAULT_HOME_AMSL_M = 488.0
