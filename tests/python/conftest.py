@@ -36,9 +36,10 @@ STARTUP_TIMEOUT_S = 20.0  # wall: process start to first HEARTBEAT
 STOP_TIMEOUT_S = 10.0  # wall: SIGINT to exit
 
 
-def wall(sim_seconds, slack=5.0):
-    """A wall-clock timeout for something that takes `sim_seconds` of simulated time: 3× margin plus `slack`."""
-    return 3.0 * sim_seconds / SPEED + slack
+def wall(sim_seconds, slack=5.0, speed=None):
+    """A wall-clock timeout for something that takes `sim_seconds` of simulated time at `speed` (the tests' SPEED
+    unless given): 3× margin plus `slack`."""
+    return 3.0 * sim_seconds / (speed or SPEED) + slack
 
 
 def free_udp_port():
@@ -231,8 +232,21 @@ def start_sitl(request, tmp_path):
 
 @pytest.fixture
 def sitl(start_sitl):
-    """A daemon with one udpin link for pymavlink and MAVProxy."""
+    """A daemon with one udpin link for pymavlink."""
     return start_sitl()
+
+
+# MAVProxy reads its link on one Python thread. Against the 400 messages per simulated second of this vehicle's
+# streams it keeps up at --speed 1 and 2 (0 datagrams dropped in 20 s) but not at 3 or 5 (257-1 023 and 65-3 821
+# dropped by its 208 KiB receive buffer in 20 s, `ss -uampn` d column), and a dropped COMMAND_ACK fails a test.
+# So the MAVProxy tests fly at --speed 1, as the README's recipe does.
+MAVPROXY_SPEED = 1.0
+
+
+@pytest.fixture
+def mavproxy_sitl(start_sitl):
+    """A daemon with one udpin link, at the speed MAVProxy keeps up with."""
+    return start_sitl(speed=MAVPROXY_SPEED)
 
 
 # -- helpers shared by the tests ---------------------------------------------------------------------

@@ -18,10 +18,16 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import REPO, SPEED, attach_log, drain, read_param, recv, wall
+from conftest import MAVPROXY_SPEED, REPO, attach_log, drain, read_param, recv
+from conftest import wall as wall_at
 from pymavlink import mavutil
 
 mavlink = mavutil.mavlink
+
+
+def wall(sim_seconds, slack=5.0):
+    """`conftest.wall` at MAVPROXY_SPEED: every daemon in this file flies at the speed MAVProxy keeps up with."""
+    return wall_at(sim_seconds, slack, MAVPROXY_SPEED)
 
 
 def mavproxy_argv():
@@ -105,13 +111,14 @@ def start_mavproxy(request, daemon, tmp_path):
 
 
 @pytest.fixture
-def mavproxy(request, sitl, tmp_path):
-    console = start_mavproxy(request, sitl, tmp_path)
+def mavproxy(request, mavproxy_sitl, tmp_path):
+    console = start_mavproxy(request, mavproxy_sitl, tmp_path)
     yield console
     console.close()
 
 
-def test_mavproxy_reads_mode_and_sets_a_parameter(sitl, mavproxy):
+def test_mavproxy_reads_mode_and_sets_a_parameter(mavproxy_sitl, mavproxy):
+    sitl = mavproxy_sitl
     m = sitl.mavlink()
     modes = m.mode_mapping()
 
@@ -154,7 +161,6 @@ def test_mavproxy_reads_mode_and_sets_a_parameter(sitl, mavproxy):
 # -- the README's recipe --------------------------------------------------------------------------------------------
 
 RECIPE_MARK = "<!-- MAVProxy recipe: tests/python/test_mavproxy.py runs the block below line by line -->"
-RECIPE_SPEED = max(SPEED, 5.0)
 
 PX4_AUTO_LOITER = (4 << 16) | (3 << 24)  # HEARTBEAT custom_mode: main mode AUTO, sub mode LOITER
 DEFAULT_HOME_AMSL_M = 488.0
@@ -233,13 +239,13 @@ RECIPE_EFFECTS = {
 }
 
 
-def test_readme_mavproxy_recipe_flies_line_by_line(request, start_sitl, tmp_path):
+def test_readme_mavproxy_recipe_flies_line_by_line(request, mavproxy_sitl, tmp_path):
     recipe = readme_recipe()
     unknown = [line for line in recipe if line not in RECIPE_EFFECTS]
     assert not unknown, f"README recipe lines without an expectation in this test: {unknown}"
     assert len(recipe) >= 4, recipe
 
-    daemon = start_sitl(speed=RECIPE_SPEED)
+    daemon = mavproxy_sitl
     watcher = Watcher(daemon)
     console = start_mavproxy(request, daemon, tmp_path)
     try:
@@ -257,7 +263,8 @@ def test_readme_mavproxy_recipe_flies_line_by_line(request, start_sitl, tmp_path
     daemon.check_alive()
 
 
-def test_mavproxy_mode_by_name_fails_before_sending_as_the_readme_says(request, sitl, tmp_path):
+def test_mavproxy_mode_by_name_fails_before_sending_as_the_readme_says(request, mavproxy_sitl, tmp_path):
+    sitl = mavproxy_sitl
     console = start_mavproxy(request, sitl, tmp_path)
     try:
         console.expect(r"Detected vehicle 1:1", wall(10, slack=20))

@@ -13,11 +13,12 @@ import sys
 import time
 
 import pytest
-from conftest import REPO, SCRIPTS, SPEED, attach_log, download_plan, drain, recv, wall
+from conftest import MAVPROXY_SPEED, REPO, SCRIPTS, SPEED, download_plan, drain, recv, wall
+from conftest import wall as wall_at
 from pymavlink import mavutil
 
 import fly_mission
-from test_mavproxy import Console, mavproxy_argv
+from test_mavproxy import start_mavproxy
 
 mavlink = mavutil.mavlink
 
@@ -363,19 +364,18 @@ def test_fly_mission_script_flies_a_shipped_mission(start_sitl, name):
 
 
 @pytest.fixture
-def mavproxy_console(request, sitl, tmp_path):
-    home = tmp_path / "mavproxy-home"  # no ~/.mavproxy startup scripts of the user's
-    home.mkdir()
-    env = dict(os.environ, HOME=str(home), PYTHONUNBUFFERED="1", TERM="dumb")
-    argv = mavproxy_argv() + ["--master", f"udpout:127.0.0.1:{sitl.port}", "--no-state"]
-    console = Console(argv, cwd=tmp_path, env=env)
-    attach_log(request.node, "MAVProxy output", lambda: console.text)
+def mavproxy_console(request, mavproxy_sitl, tmp_path):
+    console = start_mavproxy(request, mavproxy_sitl, tmp_path)
     yield console
     console.close()
 
 
-def test_mavproxy_wp_load_then_mission_mode_flies_it(sitl, mavproxy_console, tmp_path):
-    mp = mavproxy_console
+def test_mavproxy_wp_load_then_mission_mode_flies_it(mavproxy_sitl, mavproxy_console, tmp_path):
+    sitl, mp = mavproxy_sitl, mavproxy_console
+
+    def wall(sim_seconds, slack=5.0):
+        return wall_at(sim_seconds, slack, MAVPROXY_SPEED)
+
     a, b = offset(5.0, 0.0), offset(5.0, 5.0)
     rows = [
         (1, 3, 22, 0, 0, 0, 0, HOME_LAT, HOME_LON, 3, 1),

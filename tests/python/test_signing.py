@@ -16,7 +16,8 @@ import subprocess
 import time
 
 import pytest
-from conftest import STARTUP_TIMEOUT_S, daemon_binary, drain, read_param, recv, wall
+from conftest import MAVPROXY_SPEED, STARTUP_TIMEOUT_S, daemon_binary, drain, read_param, recv, wall
+from conftest import wall as wall_at
 from pymavlink import mavutil
 from test_mavproxy import start_mavproxy
 
@@ -65,7 +66,7 @@ def signed_peer(daemon, key=KEY, source_system=255):
 def until_barrier(signed, observer, daemon, timeout=None):
     """Sends a signed REQUEST_MESSAGE (AUTOPILOT_VERSION) and returns every message the observer read before its
     COMMAND_ACK: the answers to whatever was sent before it."""
-    timeout = timeout or wall(2, slack=10)
+    timeout = timeout or wall(2, slack=10, speed=daemon.speed)
     ping(observer)
     signed.mav.command_long_send(1, 1, mavlink.MAV_CMD_REQUEST_MESSAGE, 0, 148, 0, 0, 0, 0, 0, 0)
     seen = []
@@ -224,7 +225,12 @@ def test_replayed_foreign_and_future_frames_are_rejected_counted_and_the_vehicle
     assert counts["refused"] >= 2, counts
 
 
-def test_mavproxy_signing_setup_and_signing_key(request, sitl, tmp_path):
+def test_mavproxy_signing_setup_and_signing_key(request, mavproxy_sitl, tmp_path):
+    sitl = mavproxy_sitl
+
+    def wall(sim_seconds, slack=5.0):
+        return wall_at(sim_seconds, slack, MAVPROXY_SPEED)
+
     observer = watch(sitl.mavlink(source_system=251))
     (tmp_path / "first").mkdir()
     (tmp_path / "second").mkdir()
