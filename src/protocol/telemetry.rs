@@ -125,19 +125,28 @@ impl Stream {
     }
 }
 
-/// The shortest wall-clock gap between two messages of one stream on one link (µs): at most 250 Hz of wall time
-/// per stream, whatever the speed. Rates are exact in simulated time up to that (a 50 Hz stream up to `--speed 5`);
+/// The wall-clock cost of one message of a stream on one link (µs): on average at most 250 Hz of wall time per
+/// stream, whatever the speed. Rates are exact in simulated time up to that (a 50 Hz stream up to `--speed 5`);
 /// faster, a due message is skipped rather than sent, so that `--speed 20` or `max` does not flood a ground station
 /// (or the outbound queue, where it would crowd out the replies to its requests).
 pub const MIN_WALL_GAP_US: u64 = 4_000;
+
+/// How many messages of one stream may go out closer together than [`MIN_WALL_GAP_US`] (a token bucket of this
+/// size, refilled one message per gap). Ticks that catch up after a late wake run back to back, several due
+/// messages of a stream falling within one gap: at `--speed 4` a 50 Hz stream is due every 5 ms of wall time, and
+/// with a bare minimum gap a tick 2 ms late lost the next message. With the bucket a stall of up to 8 gaps
+/// (32 ms of wall time) loses nothing, and the long-run rate is still capped.
+pub const WALL_BURST: u64 = 8;
 
 /// One stream's schedule on one link.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 struct Slot {
     interval_us: Option<u64>,
     next_due_us: u64,
-    /// Wall time (µs) this stream was last sent.
+    /// Wall time (µs) the bucket was last filled; `None`: full.
     last_wall_us: Option<u64>,
+    /// The bucket: wall time (µs) earned and not spent, at most [`WALL_BURST`] × [`MIN_WALL_GAP_US`].
+    credit_us: u64,
 }
 
 /// The streams of one link, each due at `next_due += interval` in simulated time so that rates are exact at any
@@ -149,7 +158,8 @@ pub struct Schedule {
 
 impl Default for Schedule {
     fn default() -> Self {
-        let mut slots = [Slot { interval_us: None, next_due_us: 0, last_wall_us: None }; Stream::ALL.len()];
+        let mut slots =
+            [Slot { interval_us: None, next_due_us: 0, last_wall_us: None, credit_us: 0 }; Stream::ALL.len()];
         for (slot, s) in slots.iter_mut().zip(Stream::ALL) {
             slot.interval_us = s.default_interval_us();
         }
@@ -164,6 +174,7 @@ impl Schedule {
         slot.interval_us = interval_us.map(|i| i.max(1));
         slot.next_due_us = now_us;
         slot.last_wall_us = None;
+        slot.credit_us = 0;
     }
 
     /// A stream's interval (µs), `None` when off.
@@ -172,14 +183,20 @@ impl Schedule {
     }
 
     /// The streams due at simulated time `now_us`, advancing their due times (a late call sends each once and
-    /// catches up), except those sent less than [`MIN_WALL_GAP_US`] ago by the wall clock `wall_us`.
+    /// catches up), except those whose wall-time bucket ([`WALL_BURST`]) is empty at the wall clock `wall_us`.
     pub fn due(&mut self, now_us: u64, wall_us: u64, out: &mut Vec<Stream>) {
+        const FULL_US: u64 = WALL_BURST * MIN_WALL_GAP_US;
         for (slot, s) in self.slots.iter_mut().zip(Stream::ALL) {
             let Some(interval) = slot.interval_us else { continue };
             if now_us >= slot.next_due_us {
-                if slot.last_wall_us.is_none_or(|w| wall_us.saturating_sub(w) >= MIN_WALL_GAP_US) {
+                let earned = slot.last_wall_us.map_or(FULL_US, |w| wall_us.saturating_sub(w));
+                let credit = slot.credit_us.saturating_add(earned).min(FULL_US);
+                slot.last_wall_us = Some(wall_us);
+                if credit >= MIN_WALL_GAP_US {
                     out.push(s);
-                    slot.last_wall_us = Some(wall_us);
+                    slot.credit_us = credit - MIN_WALL_GAP_US;
+                } else {
+                    slot.credit_us = credit;
                 }
                 slot.next_due_us += interval;
                 if slot.next_due_us <= now_us {
@@ -602,8 +619,30 @@ mod tests {
             s.due(tick * 1000, tick * 50, &mut out);
             attitude += out.iter().filter(|m| **m == Stream::Attitude).count();
         }
-        // 1 s of wall time: at most 250 per second, and every one 4 ms apart (20 ms simulated is 1 ms wall).
-        assert_eq!(attitude, 250);
+        // 1 s of wall time: 250 a second, and the bucket's burst once (it starts full).
+        assert!((250..=250 + WALL_BURST as usize).contains(&attitude), "{attitude} ATTITUDE in 1 s of wall time");
+    }
+
+    #[test]
+    fn ticks_catching_up_after_a_stall_lose_nothing() {
+        // As the daemon paces --speed 4 (4 ms simulated a tick, due every 1 ms of wall time), with the machine
+        // stalling the thread 24 ms every 2 s of simulated time and the late ticks then run back to back. ATTITUDE
+        // (50 Hz simulated) is due every 5 ms of wall time: close enough to MIN_WALL_GAP_US that a bare minimum
+        // gap skipped messages after each stall.
+        let mut s = Schedule::default();
+        let mut out = Vec::new();
+        let (mut attitude, mut wall) = (0, 0u64);
+        for tick in 0..=10_000u64 {
+            wall = (wall + 10).max(tick * 1000);
+            if tick % 500 == 250 {
+                wall += 24_000;
+            }
+            out.clear();
+            s.due(tick * 4000, wall, &mut out);
+            attitude += out.iter().filter(|m| **m == Stream::Attitude).count();
+        }
+        // 40 s simulated, both ends included.
+        assert_eq!(attitude, 2001);
     }
 
     #[test]
