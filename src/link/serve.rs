@@ -71,8 +71,28 @@ impl Shared {
         }
     }
 
-    fn next_sequence(&self) -> u8 {
-        self.sequence.fetch_add(1, Ordering::Relaxed)
+    /// The header of the next frame this link sends: the vehicle's system id, component 1, the link's next
+    /// sequence number (one count for every frame, from either side).
+    fn next_header(&self) -> MavHeader {
+        let sequence = self.sequence.fetch_add(1, Ordering::Relaxed);
+        MavHeader { system_id: u32::from(self.system_id), component_id: 1, sequence }
+    }
+
+    /// Records `frame` in the tlog and sends it from `socket` to each of `targets`, counting what went and what
+    /// the kernel refused.
+    fn send(&self, socket: &StdUdpSocket, frame: &[u8], targets: &[SocketAddr]) {
+        let c = &*self.counters;
+        self.record(frame);
+        LinkCounters::add(&c.messages_out, 1);
+        for addr in targets {
+            match socket.send_to(frame, addr) {
+                Ok(_) => LinkCounters::add(&c.datagrams_out, 1),
+                Err(e) => {
+                    LinkCounters::add(&c.send_errors, 1);
+                    tracing::debug!(link = %self.spec.name, %addr, "send error: {e}");
+                }
+            }
+        }
     }
 }
 
@@ -128,22 +148,11 @@ pub async fn serve(
             if targets.is_empty() {
                 LinkCounters::add(&c.unsent_no_peer, 1);
             } else {
-                let header =
-                    MavHeader { system_id: u32::from(system_id), component_id: 1, sequence: shared.next_sequence() };
+                let header = shared.next_header();
                 signing::encode_for_link(shared.signing.as_ref(), shared.link_id, now, &mut frame, |raw| {
                     raw.serialize_message(header, &msg)
                 });
-                LinkCounters::add(&c.messages_out, 1);
-                shared.record(&frame);
-                for addr in &targets {
-                    match sender.send_to(&frame, addr) {
-                        Ok(_) => LinkCounters::add(&c.datagrams_out, 1),
-                        Err(e) => {
-                            LinkCounters::add(&c.send_errors, 1);
-                            tracing::debug!(link = %shared.spec.name, %addr, "send error: {e}");
-                        }
-                    }
-                }
+                shared.send(&sender, &frame, &targets);
             }
             // Whatever else is queued goes to the same peers without looking them up again.
             next = outbound.try_recv().ok();
@@ -327,23 +336,12 @@ impl Reader {
             else {
                 continue;
             };
-            let header =
-                MavHeader { system_id: u32::from(shared.system_id), component_id: 1, sequence: shared.next_sequence() };
+            let header = shared.next_header();
             signing::encode_for_link(shared.signing.as_ref(), shared.link_id, signing_now, &mut self.frame, |raw| {
                 raw.serialize_message_data(header, &ack)
             });
             shared.peers().current(Instant::now(), &mut self.targets);
-            shared.record(&self.frame);
-            LinkCounters::add(&c.messages_out, 1);
-            for addr in &self.targets {
-                match self.socket.send_to(&self.frame, addr) {
-                    Ok(_) => LinkCounters::add(&c.datagrams_out, 1),
-                    Err(e) => {
-                        LinkCounters::add(&c.send_errors, 1);
-                        tracing::debug!(link = %shared.spec.name, %addr, "send error: {e}");
-                    }
-                }
-            }
+            shared.send(&self.socket, &self.frame, &self.targets);
         }
     }
 }
