@@ -1,7 +1,7 @@
 """OFFBOARD setpoint streams over UDP, as pymavlink, MAVSDK's offboard plugin and MAVROS send them: a figure-eight
 streamed 10 times per simulated second as position, position + velocity and position + velocity + acceleration is
 followed without the lag of a reference that brakes against the stream, and a single far setpoint is still shaped.
-The flight is scripts/offboard_stream.py's, against the daemon at the suite's --speed."""
+The flight is scripts/offboard_stream.py's, against the daemon at FLIGHT_SPEED."""
 
 import pytest
 from conftest import SPEED
@@ -14,10 +14,14 @@ import offboard_stream
 # (scripts/offboard_stream.py --bench; README).
 BOUNDS_M = {"posvel": 0.15, "posvelacc": 0.10, "pos": 0.5}
 
+# The flights are 150 s of simulated time each; the errors above are the same at --speed 2 and 20 (the flight turns
+# off the streams it does not read, so Python keeps up), so they fly at 10 rather than the suite's 4.
+FLIGHT_SPEED = max(SPEED, 10.0)
+
 
 @pytest.mark.parametrize("controller", ["st-smc", "pid"])
 def test_figure_eight_streams_are_tracked_and_a_far_setpoint_is_shaped(start_sitl, controller):
-    d = start_sitl(extra_args=("--controller", controller))
+    d = start_sitl(extra_args=("--controller", controller), speed=FLIGHT_SPEED)
     m = d.mavlink()
     logs = []
     result = offboard_stream.fly(m, laps=2, step_m=10.0, log=logs.append)
@@ -33,4 +37,4 @@ def test_figure_eight_streams_are_tracked_and_a_far_setpoint_is_shaped(start_sit
     # acceleration limit allows over that distance (√(a·d) for a triangle profile).
     assert step["time_s"] > 4.0
     assert step["max_reference_speed_m_s"] <= (step["mpc_acc_hor"] * 10.0) ** 0.5 * 1.01
-    assert SPEED >= 2
+    assert result["speed_factor"] > 2.0, f"flown at {result['speed_factor']}x, not faster than real time"
