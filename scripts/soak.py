@@ -32,7 +32,6 @@ Exit status: 0 when nothing was lost and the drift is within 2 ms, 1 otherwise, 
 
 import argparse
 import json
-import os
 import random
 import selectors
 import socket
