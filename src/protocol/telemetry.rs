@@ -619,8 +619,9 @@ mod tests {
             s.due(tick * 1000, tick * 50, &mut out);
             attitude += out.iter().filter(|m| **m == Stream::Attitude).count();
         }
-        // 1 s of wall time: 250 a second, and the bucket's burst once (it starts full).
-        assert!((250..=250 + WALL_BURST as usize).contains(&attitude), "{attitude} ATTITUDE in 1 s of wall time");
+        // Due every 1 ms of wall time from 0 to 999 ms: the bucket starts full (WALL_BURST gaps, 32 ms) and earns the
+        // 999 ms that pass, so it pays for (32 + 999) / 4 = 257 messages: 250 a second and the burst once.
+        assert_eq!(attitude, 257);
     }
 
     #[test]
