@@ -1,9 +1,25 @@
-//! Landing: the descent of AUTO.LAND and the return's last phase, and PX4's land detector and auto-disarm
-//! (COM_DISARM_LAND, COM_DISARM_PRFLT), on the state the vehicle knows.
+//! Ground and air: the descent of AUTO.LAND and the return's last phase, the take-off trigger with its spool-up, the
+//! idle of a vehicle armed on the ground, PX4's land detector and auto-disarm (COM_DISARM_LAND, COM_DISARM_PRFLT),
+//! on the state the vehicle knows.
+//!
+//! Nothing leaves the ground that was not told to. As PX4's multicopter position controller does
+//! (`src/modules/mc_pos_control/Takeoff/Takeoff.cpp`, `TakeoffHandling::updateTakeoffState`), a vehicle armed on the
+//! ground spools up for COM_SPOOLUP_TIME and then waits, ready for take-off, with its motors at idle and its
+//! controller's integrators held, until the flight mode asks to climb. The request to climb is PX4's
+//! `FlightTask::_checkTakeoff` (`src/modules/flight_mode_manager/tasks/FlightTask/FlightTask.cpp`): a position
+//! setpoint more than 0.2 m above the vehicle or a velocity setpoint upwards faster than 0.3 m/s. Until then the
+//! reference follows the vehicle, so an estimate that wanders while the vehicle sits still cannot become a climb.
 
 use nalgebra::Vector3;
 
 use super::{Event, FlightMode, GROUND_PRESS_M, LandedState, RtlPhase, Vehicle};
+use crate::control::ControlOutput;
+
+/// How far above the vehicle a position setpoint must be to start a take-off (m; PX4 `_checkTakeoff`).
+const TAKEOFF_POSITION_M: f64 = 0.2;
+
+/// How fast upwards a velocity setpoint must be to start a take-off (m/s; PX4 `_checkTakeoff`).
+const TAKEOFF_VELOCITY_M_S: f64 = 0.3;
 
 impl Vehicle {
     /// Lowers the target at MPC_LAND_SPEED down to a little below the ground, so the vehicle settles on it.
@@ -13,20 +29,66 @@ impl Vehicle {
             if self.target.z > GROUND_PRESS_M { Vector3::new(0.0, 0.0, -speed) } else { Vector3::zeros() };
     }
 
+    /// True when the flight mode's target asks to leave the ground (PX4 `FlightTask::_checkTakeoff`).
+    fn takeoff_wanted(&self) -> bool {
+        self.target.z > self.nav.position.z + TAKEOFF_POSITION_M || self.target_vel.z > TAKEOFF_VELOCITY_M_S
+    }
+
+    /// True once the motors have spooled up after arming (COM_SPOOLUP_TIME).
+    fn spooled_up(&self, t: f64) -> bool {
+        t - self.armed_at >= f64::from(self.params.get("COM_SPOOLUP_TIME"))
+    }
+
+    /// True while the vehicle is armed on the ground and not taking off: its motors idle and its controller waits.
+    pub(super) fn idle_on_ground(&self) -> bool {
+        self.armed && self.landed == LandedState::OnGround
+    }
+
+    /// Before the controller acts: starts a take-off when the mode asks to climb and the motors have spooled up;
+    /// otherwise, while armed on the ground, holds the reference (and a hold's target) at the vehicle.
+    pub(super) fn ground_logic(&mut self, t: f64) {
+        if !self.idle_on_ground() {
+            return;
+        }
+        if self.spooled_up(t) && self.takeoff_wanted() {
+            self.landed = LandedState::TakingOff;
+            self.landed_since = None;
+            self.taken_off = true;
+            return;
+        }
+        self.controller.reset();
+        let target = (self.target, self.target_vel, self.target_yaw, self.target_yaw_rate);
+        self.reset_reference();
+        if !matches!(self.mode, FlightMode::Position | FlightMode::Loiter) {
+            // The mode's own target (a take-off altitude, a setpoint) stays; only the reference starts from here.
+            (self.target, self.target_vel, self.target_yaw, self.target_yaw_rate) = target;
+        }
+    }
+
+    /// The motors' command while armed on the ground: idle at MOT_SPIN_ARM of the maximum rotor speed, reached
+    /// linearly over COM_SPOOLUP_TIME after arming, with no torque.
+    pub(super) fn idle_output(&self, t: f64) -> ControlOutput {
+        let af = &self.airframe.airframe;
+        let omega_max = af.omega_max().unwrap_or_else(|| 2.0 * af.hover_rotor_speed());
+        let spool = f64::from(self.params.get("COM_SPOOLUP_TIME"));
+        let ramp = if spool > 0.0 { ((t - self.armed_at) / spool).clamp(0.0, 1.0) } else { 1.0 };
+        let omega = ramp * f64::from(self.params.get("MOT_SPIN_ARM")) * omega_max;
+        ControlOutput {
+            u: [4.0 * af.k_f * omega * omega, 0.0, 0.0, 0.0],
+            sliding: [0.0; 6],
+            integrals: [0.0; 6],
+            attitude_target: Vector3::new(0.0, 0.0, self.nav.euler.z),
+        }
+    }
+
+    /// After the plant moved: the land detector, and the auto-disarm on the ground.
     pub(super) fn landing_logic(&mut self, t: f64) {
         let on_ground = self.nav.position.z <= 0.02 && self.nav.velocity.norm() < 0.2;
         let descending = matches!(self.mode, FlightMode::Land)
             || (self.mode == FlightMode::Rtl && self.rtl == RtlPhase::Descend)
             || self.mission_descending();
         match self.landed {
-            LandedState::OnGround => {
-                if self.armed && self.nav.position.z > 0.1 {
-                    self.landed = LandedState::InAir;
-                    self.landed_since = None;
-                } else if self.armed && self.mode == FlightMode::Takeoff {
-                    self.landed = LandedState::TakingOff;
-                }
-            }
+            LandedState::OnGround => {}
             LandedState::TakingOff => {
                 if self.nav.position.z > 0.5 || self.mode != FlightMode::Takeoff {
                     self.landed = LandedState::InAir;
@@ -44,23 +106,19 @@ impl Vehicle {
                 }
             }
         }
-        if !self.armed {
+        if !self.idle_on_ground() {
             return;
         }
-        if let Some(since) = self.landed_since {
-            let delay = f64::from(self.params.get("COM_DISARM_LAND"));
-            let preflight = f64::from(self.params.get("COM_DISARM_PRFLT"));
-            let landed_long = delay > 0.0 && since > self.armed_at && t - since >= delay;
-            let idle_long = preflight > 0.0
-                && since <= self.armed_at
-                && t - self.armed_at >= preflight
-                && self.landed == LandedState::OnGround
-                && self.target.z <= 0.05;
-            if landed_long {
-                self.do_disarm("landed");
-            } else if idle_long {
-                self.do_disarm("no take-off after arming");
-            }
+        // PX4 commander: COM_DISARM_LAND after a landing, COM_DISARM_PRFLT when no take-off followed the arming.
+        let since = self.landed_since.unwrap_or(t).max(self.armed_at);
+        let (delay, why) = if self.taken_off {
+            (self.params.get("COM_DISARM_LAND"), "landed")
+        } else {
+            (self.params.get("COM_DISARM_PRFLT"), "no take-off after arming")
+        };
+        let delay = f64::from(delay);
+        if delay > 0.0 && t - since >= delay {
+            self.do_disarm(why);
         }
     }
 }

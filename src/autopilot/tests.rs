@@ -281,3 +281,99 @@ fn data_link_loss_is_only_reported_by_default_and_needs_a_link_first() {
     assert!(v.set_param("NAV_DLL_ACT", 5.0).is_err());
     assert!(v.set_param("COM_DL_LOSS_T", 1.0).is_err());
 }
+
+/// An x500 flying ST-SMC in the realistic world (wind, sensors through the estimator, model error), seed 0.
+fn realistic_vehicle() -> Vehicle {
+    let airframe = load_airframe(&Path::new(env!("CARGO_MANIFEST_DIR")).join("sitl/x500.toml")).unwrap();
+    Vehicle::new(VehicleConfig {
+        airframe,
+        controller: ControllerKind::StSmc,
+        rates: Rates { physics_hz: 1000, control_hz: 1000 },
+        world: crate::world::WorldSpec::realistic(),
+    })
+}
+
+/// Armed and left alone on the ground, in each mode that arms there, the vehicle stays on the ground at idle for
+/// 60 s (COM_DISARM_PRFLT off), then, with COM_DISARM_PRFLT back at its default, disarms after it.
+#[test]
+fn armed_on_the_ground_the_vehicle_idles_and_never_leaves_it() {
+    for world in ["ideal", "realistic"] {
+        for mode in [FlightMode::Position, FlightMode::Loiter, FlightMode::Land, FlightMode::Rtl] {
+            let mut v = if world == "ideal" { vehicle() } else { realistic_vehicle() };
+            v.set_param("COM_DISARM_PRFLT", 0.0).unwrap();
+            v.set_mode(FlightMode::Loiter).unwrap();
+            v.arm(false).unwrap();
+            if mode != FlightMode::Loiter {
+                v.set_mode(mode).unwrap();
+            }
+            let omega_max = v.telemetry().omega_max;
+            let mut highest: f64 = 0.0;
+            let mut fastest: f64 = 0.0;
+            fly_until(&mut v, 60.0, |v| {
+                let t = v.telemetry();
+                highest = highest.max(t.truth.position.z);
+                if t.t > 1.5 {
+                    fastest = fastest.max(t.truth.rotor_speeds.iter().copied().fold(0.0, f64::max));
+                }
+                false
+            });
+            let t = v.telemetry();
+            assert!(t.armed, "{world} {mode:?}: disarmed with COM_DISARM_PRFLT off");
+            assert_eq!(t.landed, LandedState::OnGround, "{world} {mode:?}");
+            assert!(highest < 0.05, "{world} {mode:?}: left the ground, up to {highest:.3} m");
+            assert!(
+                (fastest / omega_max - 0.1).abs() < 0.01,
+                "{world} {mode:?}: rotors at {:.3} of the maximum, idle is MOT_SPIN_ARM 0.1",
+                fastest / omega_max
+            );
+            v.set_param("COM_DISARM_PRFLT", 10.0).unwrap();
+            let start = v.time_s();
+            assert!(fly_until(&mut v, 12.0, |v| !v.telemetry().armed), "{world} {mode:?}: never auto-disarmed");
+            assert!(v.time_s() - start < 0.05, "{world} {mode:?}: armed for 60 s, so disarmed at once");
+        }
+    }
+}
+
+/// The motors spool up for COM_SPOOLUP_TIME before a take-off begins, then the take-off climbs.
+#[test]
+fn a_takeoff_waits_for_the_spool_up_then_climbs() {
+    let mut v = vehicle();
+    v.arm(false).unwrap();
+    v.takeoff(Some(2.0)).unwrap();
+    let mut left_at = None;
+    fly_until(&mut v, 3.0, |v| {
+        if left_at.is_none() && v.telemetry().truth.position.z > 0.01 {
+            left_at = Some(v.time_s());
+        }
+        false
+    });
+    let left_at = left_at.expect("never took off");
+    assert!((1.0..1.5).contains(&left_at), "left the ground at {left_at:.3} s; COM_SPOOLUP_TIME is 1 s");
+}
+
+/// An OFFBOARD setpoint at ground level keeps the vehicle on the ground; one above it takes off.
+#[test]
+fn offboard_takes_off_only_for_a_setpoint_above_the_ground() {
+    let mut v = vehicle();
+    v.set_param("COM_DISARM_PRFLT", 0.0).unwrap();
+    let ground = Vector3::new(0.0, 0.0, 0.0);
+    offboard_to(&mut v, ground, None);
+    v.set_mode(FlightMode::Offboard).unwrap();
+    v.arm(false).unwrap();
+    fly_until(&mut v, 5.0, |v| {
+        if v.ticks() % 50 == 0 {
+            offboard_to(v, ground, None);
+        }
+        false
+    });
+    assert_eq!(v.telemetry().landed, LandedState::OnGround);
+    assert!(v.telemetry().truth.position.z < 0.01);
+    let up = Vector3::new(0.0, 0.0, 2.0);
+    let climbed = fly_until(&mut v, 10.0, |v| {
+        if v.ticks() % 50 == 0 {
+            offboard_to(v, up, None);
+        }
+        v.telemetry().truth.position.z > 1.9
+    });
+    assert!(climbed, "the setpoint 2 m up never took off");
+}

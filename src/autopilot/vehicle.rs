@@ -98,6 +98,9 @@ pub struct Vehicle {
     rtl: RtlPhase,
     landed_since: Option<f64>,
     armed_at: f64,
+    /// The vehicle has left the ground since it was armed (PX4's `have_taken_off_since_arming`): which auto-disarm
+    /// delay applies on the ground.
+    taken_off: bool,
     reference: Sample,
     output: ControlOutput,
     events: Vec<Event>,
@@ -177,6 +180,7 @@ impl Vehicle {
             rtl: RtlPhase::Climb,
             landed_since: Some(0.0),
             armed_at: 0.0,
+            taken_off: false,
             reference,
             output: ControlOutput {
                 u: [0.0; 4],
@@ -335,6 +339,7 @@ impl Vehicle {
         self.arming_fence_check()?;
         self.armed = true;
         self.armed_at = self.time_s();
+        self.taken_off = self.landed != LandedState::OnGround;
         self.home = Vector3::new(self.nav.position.x, self.nav.position.y, 0.0);
         self.legs = None;
         self.controller.reset();
@@ -408,10 +413,6 @@ impl Vehicle {
         self.hold_here();
         self.target.z = self.home.z + alt;
         self.set_mode_internal(FlightMode::Takeoff);
-        if self.landed == LandedState::OnGround {
-            self.landed = LandedState::TakingOff;
-            self.landed_since = None;
-        }
         Ok(())
     }
 
@@ -431,7 +432,8 @@ impl Vehicle {
             return Err(Reject::TemporarilyRejected("return refused: disarmed".into()));
         }
         self.hold_here();
-        self.rtl = RtlPhase::Climb;
+        // PX4's RTL does not take off: on the ground it is already landed.
+        self.rtl = if self.landed == LandedState::OnGround { RtlPhase::Descend } else { RtlPhase::Climb };
         self.rtl_dest = self.rtl_destination(&self.nav.position);
         self.set_mode_internal(FlightMode::Rtl);
         Ok(())
@@ -518,6 +520,7 @@ impl Vehicle {
         self.datalink_logic(t);
         self.failsafe_logic(t);
         self.mode_logic(t);
+        self.ground_logic(t);
         let lim = self.limits();
         let jerk = if self.mode == FlightMode::Offboard { self.target_jerk } else { Vector3::zeros() };
         let target = Target { p: self.target, v: self.target_vel, a: self.target_acc, j: jerk };
@@ -538,7 +541,9 @@ impl Vehicle {
             yaw_rate: self.yaw.rate,
             yaw_acceleration: self.yaw.acc,
         };
-        self.output = if self.armed {
+        self.output = if self.idle_on_ground() {
+            self.idle_output(t)
+        } else if self.armed {
             self.controller.update(&self.nav, &self.reference, dt)
         } else {
             ControlOutput {
