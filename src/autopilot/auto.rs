@@ -281,6 +281,10 @@ impl Vehicle {
         if self.mode != FlightMode::Mission || self.auto.finished {
             return;
         }
+        // The carrot waits on the ground until the motors have spooled up: it would climb away without the vehicle.
+        if self.idle_on_ground() && !self.spooled_up(t) {
+            return;
+        }
         self.move_carrot(dt);
     }
 

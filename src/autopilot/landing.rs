@@ -21,6 +21,13 @@ const TAKEOFF_POSITION_M: f64 = 0.2;
 /// How fast upwards a velocity setpoint must be to start a take-off (m/s; PX4 `_checkTakeoff`).
 const TAKEOFF_VELOCITY_M_S: f64 = 0.3;
 
+/// A take-off is over, and the land detector watches again, once the vehicle has climbed this far above where it
+/// left the ground (m)…
+const TAKEOFF_CLIMB_M: f64 = 0.5;
+
+/// …or this long after it began (s; PX4's take-off ramp, MPC_TKO_RAMP_T, defaults to 3 s).
+const TAKEOFF_TIME_S: f64 = 3.0;
+
 impl Vehicle {
     /// Lowers the target at MPC_LAND_SPEED down to a little below the ground, so the vehicle settles on it.
     pub(super) fn descend(&mut self) {
@@ -29,14 +36,24 @@ impl Vehicle {
             if self.target.z > GROUND_PRESS_M { Vector3::new(0.0, 0.0, -speed) } else { Vector3::zeros() };
     }
 
-    /// True when the flight mode's target asks to leave the ground (PX4 `FlightTask::_checkTakeoff`).
+    /// True when the flight mode's target asks to leave the ground (PX4 `FlightTask::_checkTakeoff`). The height
+    /// is measured from the ground as the vehicle came to it (the higher of the estimate and the target then: see
+    /// [`Vehicle::grounded`]) or the highest the estimate has been since, not from the estimate now: a barometer's
+    /// drift on the ground (tenths of a metre in the realistic world) is no climb.
     fn takeoff_wanted(&self) -> bool {
-        self.target.z > self.nav.position.z + TAKEOFF_POSITION_M || self.target_vel.z > TAKEOFF_VELOCITY_M_S
+        let ground = self.ground_z.max(self.nav.position.z);
+        self.target.z > ground + TAKEOFF_POSITION_M || self.target_vel.z > TAKEOFF_VELOCITY_M_S
     }
 
     /// True once the motors have spooled up after arming (COM_SPOOLUP_TIME).
-    fn spooled_up(&self, t: f64) -> bool {
+    pub(super) fn spooled_up(&self, t: f64) -> bool {
         t - self.armed_at >= f64::from(self.params.get("COM_SPOOLUP_TIME"))
+    }
+
+    /// Notes where the ground is as the vehicle comes to rest on it armed (at arming, at touchdown): a later target
+    /// must climb above both the estimate and the target of that moment to take off.
+    pub(super) fn grounded(&mut self) {
+        self.ground_z = self.nav.position.z.max(self.target.z);
     }
 
     /// True while the vehicle is armed on the ground and not taking off: its motors idle and its controller waits.
@@ -48,12 +65,15 @@ impl Vehicle {
     /// otherwise, while armed on the ground, holds the reference (and a hold's target) at the vehicle.
     pub(super) fn ground_logic(&mut self, t: f64) {
         if !self.idle_on_ground() {
+            self.ground_z = f64::NEG_INFINITY;
             return;
         }
+        self.ground_z = self.ground_z.max(self.nav.position.z);
         if self.spooled_up(t) && self.takeoff_wanted() {
             self.landed = LandedState::TakingOff;
             self.landed_since = None;
             self.taken_off = true;
+            self.takeoff_from = (t, self.ground_z.max(self.nav.position.z));
             return;
         }
         self.controller.reset();
@@ -90,7 +110,8 @@ impl Vehicle {
         match self.landed {
             LandedState::OnGround => {}
             LandedState::TakingOff => {
-                if self.nav.position.z > 0.5 || self.mode != FlightMode::Takeoff {
+                let (at, z) = self.takeoff_from;
+                if self.nav.position.z > z + TAKEOFF_CLIMB_M || t - at >= TAKEOFF_TIME_S {
                     self.landed = LandedState::InAir;
                 }
             }
@@ -103,6 +124,7 @@ impl Vehicle {
                     if descending {
                         self.hold_here();
                     }
+                    self.grounded();
                 }
             }
         }

@@ -28,7 +28,7 @@ pub use params::{ParamError, ParamKind, ParamStore, ParamValue};
 pub use types::{
     BatteryWarning, Event, FlightMode, Generations, LandedState, Reject, Setpoint, Telemetry, VehicleConfig,
 };
-pub use vehicle::{Vehicle, path_distance};
+pub use vehicle::{ManualInput, Vehicle, path_distance};
 
 #[cfg(test)]
 mod tests;

@@ -377,3 +377,57 @@ fn offboard_takes_off_only_for_a_setpoint_above_the_ground() {
     });
     assert!(climbed, "the setpoint 2 m up never took off");
 }
+
+/// POSCTL with sticks: throttle up takes off and climbs, pitch forward flies along the heading, centred sticks
+/// hold where the vehicle stops, the yaw stick turns clockwise.
+#[test]
+fn posctl_sticks_climb_fly_forward_hold_and_turn() {
+    let mut v = vehicle();
+    v.arm(false).unwrap();
+    let sticks = |pitch: f64, roll: f64, throttle: f64, yaw: f64| ManualInput { pitch, roll, yaw, throttle };
+    // Centred sticks: the vehicle stays on the ground.
+    fly_until(&mut v, 2.0, |v| {
+        v.set_manual_control(sticks(0.0, 0.0, 0.0, 0.0));
+        false
+    });
+    assert_eq!(v.telemetry().landed, LandedState::OnGround);
+    // Full throttle for 2 s: a climb at up to MPC_Z_VEL_MAX_UP (3 m/s).
+    fly_until(&mut v, 2.0, |v| {
+        v.set_manual_control(sticks(0.0, 0.0, 1.0, 0.0));
+        false
+    });
+    let z = v.telemetry().truth.position.z;
+    assert!(z > 2.0 && z < 6.5, "climbed to {z:.2} m");
+    // Half pitch forward (heading north, yaw 0) for 3 s, then release.
+    fly_until(&mut v, 3.0, |v| {
+        v.set_manual_control(sticks(0.5, 0.0, 0.0, 0.0));
+        false
+    });
+    let t = v.telemetry().truth;
+    assert!(t.velocity.x > 2.0, "forward speed {:.2} m/s", t.velocity.x);
+    assert!(t.position.y.abs() < 0.5, "drifted sideways {:.2} m", t.position.y);
+    fly_until(&mut v, 6.0, |v| {
+        v.set_manual_control(sticks(0.0, 0.0, 0.0, 0.0));
+        false
+    });
+    let stop = v.telemetry().truth.position;
+    fly_until(&mut v, 3.0, |v| {
+        v.set_manual_control(sticks(0.0, 0.0, 0.0, 0.0));
+        false
+    });
+    let t = v.telemetry().truth;
+    assert!((t.position - stop).norm() < 0.2, "did not hold: moved {:.2} m", (t.position - stop).norm());
+    assert!(t.velocity.norm() < 0.1);
+    // Yaw stick right: the heading turns clockwise (NWU yaw decreases).
+    let yaw0 = t.euler.z;
+    fly_until(&mut v, 1.0, |v| {
+        v.set_manual_control(sticks(0.0, 0.0, 0.0, 0.5));
+        false
+    });
+    let dyaw = v.telemetry().truth.euler.z - yaw0;
+    assert!(dyaw < -0.3, "yaw changed by {dyaw:.2} rad");
+    // Sticks lost: after COM_RC_LOSS_T they count as centred and the vehicle holds.
+    fly_until(&mut v, 3.0, |_| false);
+    assert!(v.telemetry().truth.velocity.norm() < 0.1);
+    assert_eq!(v.mode(), FlightMode::Position);
+}

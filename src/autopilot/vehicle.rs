@@ -22,6 +22,8 @@ mod failsafe;
 mod fence;
 #[path = "landing.rs"]
 mod landing;
+#[path = "manual.rs"]
+mod manual;
 #[path = "plan.rs"]
 mod plan;
 #[path = "setpoints.rs"]
@@ -36,6 +38,7 @@ mod world_params;
 use auto::Auto;
 pub use auto::path_distance;
 use datalink::DataLink;
+pub use manual::ManualInput;
 
 use super::offboard::Stream;
 use super::param_table::{base_params, controller_code, gain_params};
@@ -89,6 +92,8 @@ pub struct Vehicle {
     target_yaw_rate: f64,
     /// The OFFBOARD setpoints received, as followed.
     stream: Stream,
+    /// A pilot's sticks (MANUAL_CONTROL).
+    sticks: manual::Sticks,
     /// Ground-station heartbeats and the data-link-loss failsafe.
     datalink: DataLink,
     /// The battery, navigation and failure-detector failsafes.
@@ -101,6 +106,10 @@ pub struct Vehicle {
     /// The vehicle has left the ground since it was armed (PX4's `have_taken_off_since_arming`): which auto-disarm
     /// delay applies on the ground.
     taken_off: bool,
+    /// The highest the estimate has put the vehicle while it sat armed on the ground (m; −∞ in the air).
+    ground_z: f64,
+    /// When the last take-off began and the height it began from (s, m).
+    takeoff_from: (f64, f64),
     reference: Sample,
     output: ControlOutput,
     events: Vec<Event>,
@@ -174,6 +183,7 @@ impl Vehicle {
             target_yaw: 0.0,
             target_yaw_rate: 0.0,
             stream: Stream::default(),
+            sticks: manual::Sticks::default(),
             datalink: DataLink::default(),
             failsafes: failsafe::Failsafes::default(),
             shape_limits: ShapeLimits::default(),
@@ -181,6 +191,8 @@ impl Vehicle {
             landed_since: Some(0.0),
             armed_at: 0.0,
             taken_off: false,
+            ground_z: f64::NEG_INFINITY,
+            takeoff_from: (0.0, 0.0),
             reference,
             output: ControlOutput {
                 u: [0.0; 4],
@@ -344,6 +356,7 @@ impl Vehicle {
         self.legs = None;
         self.controller.reset();
         self.reset_reference();
+        self.grounded();
         if self.mode == FlightMode::Offboard {
             self.apply_setpoint_target();
         }
@@ -621,7 +634,8 @@ impl Vehicle {
                     self.mission_logic(t, self.control_dt());
                 }
             }
-            FlightMode::Position | FlightMode::Loiter => {}
+            FlightMode::Position => self.manual_logic(self.control_dt()),
+            FlightMode::Loiter => {}
         }
         let _ = t;
     }

@@ -46,7 +46,7 @@ mod tests;
 use mavlink::dialects::common::*;
 use mavlink::{MavHeader, Message};
 
-use crate::autopilot::{Event, Reject, Vehicle};
+use crate::autopilot::{Event, ManualInput, Reject, Vehicle};
 use mission::{Arrived, MissionState, Partner, Request, plan_type, set_plan_type};
 use telemetry::{Schedule, Snapshot, Stream};
 
@@ -209,6 +209,14 @@ impl Protocol {
                 // DO_SET_MODE, which pymavlink and QGroundControl accept.
                 let cmd = commands::Cmd::set_mode(d.base_mode, d.custom_mode);
                 self.command(vehicle, link, &cmd, out);
+            }
+            MavMessage::MANUAL_CONTROL(d) => {
+                // PX4 takes sticks addressed to it or to every system (mavlink_receiver.cpp).
+                if d.target == 0 || d.target == self.system_id {
+                    vehicle.set_manual_control(ManualInput::from_mavlink(d.x, d.y, d.z, d.r));
+                } else {
+                    self.counters.not_for_us += 1;
+                }
             }
             MavMessage::SET_POSITION_TARGET_LOCAL_NED(d) => {
                 let state = vehicle.telemetry().state;
