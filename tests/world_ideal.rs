@@ -106,7 +106,9 @@ fn mission_digest(kind: ControllerKind) -> u64 {
 const SCENARIOS: [(&str, Option<&str>); 5] =
     [("paper", None), ("ramp", None), ("horizontal", None), ("sinusoid", None), ("helix", None)];
 
-/// (scenario or mission, controller, digest) taken before the world layer existed.
+/// (scenario or mission, controller, digest) taken before the world layer existed. The survey mission's were taken
+/// again when a vehicle armed on the ground began to spool up and idle until its take-off (as PX4's), which moves
+/// the mission's start by the spool-up; the scenarios, which start in hover, are the digests of before.
 const GOLDEN: [(&str, &str, u64); 24] = [
     ("paper", "st-smc", 0xc27a17e2b3e6b786),
     ("paper", "smc", 0x1e701e7d399d03b8),
@@ -128,10 +130,10 @@ const GOLDEN: [(&str, &str, u64); 24] = [
     ("helix", "smc", 0x1f77719df898bcab),
     ("helix", "it2-fuzzy", 0xa209f18e4e284f93),
     ("helix", "pid", 0xc86491ea603086e2),
-    ("survey.plan", "st-smc", 0x6078c2f88bc55b0e),
-    ("survey.plan", "smc", 0xa509ca130e25c5fc),
-    ("survey.plan", "it2-fuzzy", 0xcc4a3dbf1185f2aa),
-    ("survey.plan", "pid", 0x3a212fa51388d3c9),
+    ("survey.plan", "st-smc", 0x6c32171a59e231e9),
+    ("survey.plan", "smc", 0xc968988a0ec75c72),
+    ("survey.plan", "it2-fuzzy", 0xedc62b36c3d18766),
+    ("survey.plan", "pid", 0xc902e554b11eb1d4),
 ];
 
 #[test]
