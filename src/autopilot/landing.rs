@@ -13,7 +13,7 @@
 use nalgebra::Vector3;
 
 use super::{Event, FlightMode, GROUND_PRESS_M, LandedState, RtlPhase, Vehicle};
-use crate::control::ControlOutput;
+use crate::control::{ControlOutput, ControllerKind};
 
 /// How far above the vehicle a position setpoint must be to start a take-off (m; PX4 `_checkTakeoff`).
 const TAKEOFF_POSITION_M: f64 = 0.2;
@@ -93,10 +93,12 @@ impl Vehicle {
         let spool = f64::from(self.params.get("COM_SPOOLUP_TIME"));
         let ramp = if spool > 0.0 { ((t - self.armed_at) / spool).clamp(0.0, 1.0) } else { 1.0 };
         let omega = ramp * f64::from(self.params.get("MOT_SPIN_ARM")) * omega_max;
+        // Each law as it reports itself at rest: the PID has no sliding variables nor integrals of W.
+        let rest = if self.kind == ControllerKind::Pid { f64::NAN } else { 0.0 };
         ControlOutput {
             u: [4.0 * af.k_f * omega * omega, 0.0, 0.0, 0.0],
-            sliding: [0.0; 6],
-            integrals: [0.0; 6],
+            sliding: [rest; 6],
+            integrals: [rest; 6],
             attitude_target: Vector3::new(0.0, 0.0, self.nav.euler.z),
         }
     }

@@ -209,11 +209,15 @@ def after_takeoff(watcher, console):
     target = 491.0 - DEFAULT_HOME_AMSL_M
     watcher.wait("GLOBAL_POSITION_INT", lambda p: p.relative_alt / 1000.0 > target - 0.1, 20, "climb to 3 m")
     assert "not above home" not in console.text, "the take-off altitude was not taken as AMSL"
+    console.takeoff_pos = console.pos
 
 
 def after_loiter(watcher, console):
     hb = watcher.wait("HEARTBEAT", lambda h: h.custom_mode == PX4_AUTO_LOITER, 3, "HEARTBEAT in AUTO.LOITER")
     assert armed(hb)
+    # A take-off that has settled goes on in AUTO.LOITER by itself (as PX4's), which MAVProxy may have printed
+    # before this command's ACK: look from the climb on.
+    console.pos = min(console.pos, console.takeoff_pos)
     console.expect(r"Mode LOITER", wall(3))
     drain(watcher.m)
     t0 = watcher.wait("GLOBAL_POSITION_INT", None, 1, "position").time_boot_ms
