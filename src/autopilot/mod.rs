@@ -14,9 +14,11 @@
 //!   `world_params` (the world's parameters: wind, sensor noise, the battery simulator), `stored` (PARAM_SET and
 //!   the counters of what a ground station stored, for `--data-dir`).
 //! - `offboard`: the setpoint stream followed, with the derivatives a stream leaves out taken from it.
+//! - `attitude`: OFFBOARD attitude and body-rate setpoints, shaped or integrated into the attitude target flown.
 //! - `shaper`: the jerk-limited reference shaper and the yaw shaper.
 //! - `params`, `param_table`: the parameter store and every parameter with its range.
 
+mod attitude;
 mod offboard;
 mod param_table;
 mod params;
@@ -26,7 +28,8 @@ mod vehicle;
 
 pub use params::{ParamError, ParamKind, ParamStore, ParamValue};
 pub use types::{
-    BatteryWarning, Event, FlightMode, Generations, LandedState, Reject, Setpoint, Telemetry, VehicleConfig,
+    AttitudeSetpoint, BatteryWarning, Event, FlightMode, Generations, LandedState, Reject, Setpoint, Telemetry,
+    VehicleConfig,
 };
 pub use vehicle::{Vehicle, path_distance};
 
@@ -38,6 +41,9 @@ mod mission_tests;
 
 #[cfg(test)]
 mod stream_tests;
+
+#[cfg(test)]
+mod offboard_mode_tests;
 
 #[cfg(test)]
 mod fence_tests;

@@ -44,6 +44,10 @@ use super::shaper::Target;
 /// jumps, each shaped.
 pub(super) const STREAM_GAP_S: f64 = 0.5;
 
+/// How far the reference of a velocity or acceleration setpoint (one without a position) may lead the vehicle (m):
+/// a vehicle that cannot keep up (a controller's own speed limit, wind) does not leave it running away ahead.
+pub(super) const LEASH_M: f64 = 3.0;
+
 /// How far each setpoint's arrival may be shifted from when it was meant for (s, simulated): a datagram waits for the
 /// next tick, and at 10× real time a millisecond of scheduling on the sender is 10 ms here.
 const ARRIVAL_JITTER_S: f64 = 0.03;
@@ -88,13 +92,27 @@ impl Stream {
         self.last.as_ref()
     }
 
-    /// Takes a setpoint (already checked: it has a position and finite values) that arrived at `t`. `acc_max` and
-    /// `jerk_max` are MPC_ACC_HOR (m/s²) and MPC_JERK_AUTO (m/s³): the consistency tolerance, and the bounds of what
-    /// is taken from the stream's differences.
+    /// Takes a setpoint (already checked: finite values) that arrived at `t`. `acc_max` and `jerk_max` are
+    /// MPC_ACC_HOR (m/s²) and MPC_JERK_AUTO (m/s³): the consistency tolerance, and the bounds of what is taken from
+    /// the stream's differences. A setpoint without a position (velocity or acceleration alone) is kept as it is,
+    /// with nothing taken from the stream: the vehicle follows it from its own reference.
     pub(super) fn receive(&mut self, t: f64, setpoint: Setpoint, acc_max: f64, jerk_max: f64) -> Received {
-        let p = setpoint.position.unwrap_or_else(Vector3::zeros);
         let zero = Vector3::zeros();
-        let prev = self.last.filter(|r| t - r.t > 0.0 && t - r.t <= STREAM_GAP_S);
+        let Some(p) = setpoint.position else {
+            let target = Target {
+                p: zero,
+                v: setpoint.velocity.unwrap_or(zero),
+                a: setpoint.acceleration.unwrap_or(zero),
+                j: zero,
+            };
+            self.run.clear();
+            let a_known = setpoint.acceleration.is_some();
+            let received = Received { t, setpoint, target, raw_v: None, consistent: false, a_known };
+            self.last = Some(received);
+            return received;
+        };
+        // A setpoint after one without a position starts a new stream.
+        let prev = self.last.filter(|r| r.setpoint.position.is_some() && t - r.t > 0.0 && t - r.t <= STREAM_GAP_S);
         let Some(prev) = prev else {
             let target =
                 Target { p, v: setpoint.velocity.unwrap_or(zero), a: setpoint.acceleration.unwrap_or(zero), j: zero };

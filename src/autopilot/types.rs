@@ -117,6 +117,21 @@ pub struct Setpoint {
     pub yaw_rate: Option<f64>,
 }
 
+/// An OFFBOARD attitude or body-rate setpoint (SET_ATTITUDE_TARGET) in the local frame (NWU, body FLU), already
+/// converted from MAVLink. Fields left `None` were masked out.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct AttitudeSetpoint {
+    /// Z-Y-X Euler angles (φ, θ, ψ) (rad): PX4's OFFBOARD attitude mode.
+    pub attitude: Option<Vector3<f64>>,
+    /// Body rates (p, q, r) (rad/s), r = 0 when the yaw rate was masked: PX4's OFFBOARD body-rate mode, used when
+    /// no attitude is given.
+    pub body_rates: Option<Vector3<f64>>,
+    /// With an attitude: the body yaw rate (rad/s) as the yaw target's feed-forward.
+    pub yaw_rate: Option<f64>,
+    /// Normalised collective thrust in [0, 1]; `None`: the last one given.
+    pub thrust: Option<f64>,
+}
+
 /// Something worth telling a ground station (as STATUSTEXT).
 #[derive(Debug, Clone, PartialEq)]
 pub enum Event {

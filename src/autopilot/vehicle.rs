@@ -37,12 +37,15 @@ use auto::Auto;
 pub use auto::path_distance;
 use datalink::DataLink;
 
+use super::attitude::AttitudeStream;
 use super::offboard::Stream;
 use super::param_table::{base_params, controller_code, gain_params};
 use super::params::{ParamError, ParamKind, ParamStore, ParamValue};
 pub(super) use super::shaper::ShapeLimits;
 use super::shaper::{Shaper, Target, YawShaper};
-use super::types::{Event, FlightMode, Generations, LandedState, Reject, Setpoint, Telemetry, VehicleConfig};
+use super::types::{
+    AttitudeSetpoint, Event, FlightMode, Generations, LandedState, Reject, Setpoint, Telemetry, VehicleConfig,
+};
 
 /// How far below the ground a landing target goes, so that the vehicle settles on the ground (m).
 const GROUND_PRESS_M: f64 = -0.3;
@@ -89,6 +92,8 @@ pub struct Vehicle {
     target_yaw_rate: f64,
     /// The OFFBOARD setpoints received, as followed.
     stream: Stream,
+    /// The OFFBOARD attitude and body-rate setpoints received, and the attitude target flown from them.
+    att_stream: AttitudeStream,
     /// Ground-station heartbeats and the data-link-loss failsafe.
     datalink: DataLink,
     /// The battery, navigation and failure-detector failsafes.
@@ -171,6 +176,7 @@ impl Vehicle {
             target_yaw: 0.0,
             target_yaw_rate: 0.0,
             stream: Stream::default(),
+            att_stream: AttitudeStream::default(),
             datalink: DataLink::default(),
             failsafes: failsafe::Failsafes::default(),
             shape_limits: ShapeLimits::default(),
@@ -538,8 +544,12 @@ impl Vehicle {
             yaw_rate: self.yaw.rate,
             yaw_acceleration: self.yaw.acc,
         };
+        let attitude = self.offboard_attitude(dt);
         self.output = if self.armed {
-            self.controller.update(&self.nav, &self.reference, dt)
+            match attitude {
+                Some(a) => self.controller.update_attitude(&self.nav, &a, dt),
+                None => self.controller.update(&self.nav, &self.reference, dt),
+            }
         } else {
             ControlOutput {
                 u: [0.0; 4],

@@ -38,7 +38,7 @@ use crate::reference::Sample;
 use super::common::{Limits, correction_block, saturate_inputs, wrap_angle};
 use super::differentiator::Differentiator;
 use super::gains::{FuzzyAxis, FuzzyGains};
-use super::{ControlOutput, Controller, ControllerKind};
+use super::{AttitudeTarget, ControlOutput, Controller, ControllerKind};
 
 /// The rules (index of E's set, index of D's set; 0 = N, 1 = Z, 2 = P), ordered by ascending consequent.
 const RULES: [(usize, usize); 9] = [(0, 0), (0, 1), (1, 0), (0, 2), (1, 1), (2, 0), (1, 2), (2, 1), (2, 2)];
@@ -213,6 +213,25 @@ impl Controller for It2Fuzzy {
             integrals: [f64::NAN; 6],
             attitude_target: Vector3::new(phi_d, theta_d, r.yaw),
         }
+    }
+
+    fn update_attitude(&mut self, x: &State, t: &AttitudeTarget, dt: f64) -> ControlOutput {
+        let af = &self.airframe;
+        let [ix, iy, iz] = af.inertia_kg_m2;
+        let eta = x.euler;
+        let eta_dot = x.euler_rates();
+        let uz = t.thrust_n.clamp(0.0, af.thrust_max());
+        // The differentiators keep following the attitude flown, for a smooth return to position control.
+        self.diff_phi.update(t.attitude.x, dt);
+        self.diff_theta.update(t.attitude.y, dt);
+        // The same three attitude axes as in position control, with the target's rates in the error rates and its
+        // accelerations as feed-forward.
+        let a = &t.attitude;
+        let u_phi = ix * (t.acceleration.x + self.axis(3, a.x - eta.x, t.rate.x - eta_dot.x));
+        let u_theta = iy * (t.acceleration.y + self.axis(4, a.y - eta.y, t.rate.y - eta_dot.y));
+        let u_psi = iz * (t.acceleration.z + self.axis(5, wrap_angle(a.z - eta.z), t.rate.z - eta_dot.z));
+        let u = saturate_inputs(&self.airframe, &[uz, u_phi, u_theta, u_psi]);
+        ControlOutput { u, sliding: [f64::NAN; 6], integrals: [f64::NAN; 6], attitude_target: t.attitude }
     }
 }
 

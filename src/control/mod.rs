@@ -5,7 +5,9 @@
 //! - [`It2Fuzzy`]: an interval type-2 fuzzy PD controller per axis in the same two-loop structure.
 //! - [`Pid`]: the cascade PX4 flies (position P → velocity PID → attitude P → rate PID).
 //!
-//! All of them see the same [`State`] and reference [`Sample`], and return the same [`ControlOutput`].
+//! All of them see the same [`State`] and reference [`Sample`], and return the same [`ControlOutput`]. Each also
+//! flies an [`AttitudeTarget`] (attitude and collective thrust) with its own inner loops alone
+//! ([`Controller::update_attitude`]): OFFBOARD attitude and body-rate setpoints, and a pilot's stabilised sticks.
 
 pub mod chattering;
 mod common;
@@ -14,6 +16,9 @@ mod fuzzy;
 pub(crate) mod gains;
 mod pid;
 mod smc;
+
+#[cfg(test)]
+mod attitude_tests;
 
 pub use common::{Limits, correction_block, saturate_inputs, wrap_angle};
 pub use differentiator::{Differentiator, DifferentiatorKind, ImplicitRed, Levant};
@@ -44,6 +49,32 @@ pub struct ControlOutput {
     pub attitude_target: Vector3<f64>,
 }
 
+/// An attitude and a collective thrust for a controller's inner loops to fly directly, bypassing the position loop
+/// (x, y) and the altitude loop (z): what PX4's OFFBOARD attitude and body-rate modes and its STABILIZED mode hand
+/// to the attitude controller (`vehicle_attitude_setpoint`).
+///
+/// Angles are the plant's Z-Y-X Euler angles in the local NWU frame, body FLU (see [`crate::model`]); the rates and
+/// accelerations are of the Euler angles themselves (not body rates) and are feed-forward: zero is a valid choice
+/// for a target that does not move, and a target that moves without them is tracked with a lag.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AttitudeTarget {
+    /// (φ_d, θ_d, ψ_d) (rad); ψ_d is not wrapped (the yaw error is).
+    pub attitude: Vector3<f64>,
+    /// (φ̇_d, θ̇_d, ψ̇_d) (rad/s).
+    pub rate: Vector3<f64>,
+    /// (φ̈_d, θ̈_d, ψ̈_d) (rad/s²).
+    pub acceleration: Vector3<f64>,
+    /// The collective thrust U_z (N), along the body's z axis; the controller clamps it to [0, thrust_max].
+    pub thrust_n: f64,
+}
+
+impl AttitudeTarget {
+    /// Holding the attitude `attitude` (rad) at the collective thrust `thrust_n` (N), with no motion of the target.
+    pub fn hold(attitude: Vector3<f64>, thrust_n: f64) -> Self {
+        AttitudeTarget { attitude, rate: Vector3::zeros(), acceleration: Vector3::zeros(), thrust_n }
+    }
+}
+
 /// One flight controller. `update` is called once per control period with the measured state and the reference;
 /// it must be deterministic and must not allocate.
 pub trait Controller: Send {
@@ -51,8 +82,13 @@ pub trait Controller: Send {
     fn kind(&self) -> ControllerKind;
     /// Forgets all internal state (integrators, differentiators), as at power-up.
     fn reset(&mut self);
-    /// One control tick of `dt` seconds.
+    /// One control tick of `dt` seconds tracking a position reference: every loop flies.
     fn update(&mut self, state: &State, reference: &Sample, dt: f64) -> ControlOutput;
+    /// One control tick of `dt` seconds flying `target` directly with the controller's own attitude law: the
+    /// x/y and z loops are bypassed and keep their internal state (integral terms) frozen until `update` is
+    /// called again, so that a return to position control starts from what they had learned. The output's
+    /// `attitude_target` is `target.attitude`; the x, y, z sliding variables are NaN.
+    fn update_attitude(&mut self, state: &State, target: &AttitudeTarget, dt: f64) -> ControlOutput;
 }
 
 /// The controllers this crate flies, by name.

@@ -51,7 +51,7 @@ use crate::reference::Sample;
 
 use super::common::{Limits, correction_block, saturate_inputs, sign, wrap_angle};
 use super::gains::{PidAxis, PidGains};
-use super::{ControlOutput, Controller, ControllerKind};
+use super::{AttitudeTarget, ControlOutput, Controller, ControllerKind};
 
 /// Cut-off of the low-pass on the measured acceleration for the velocity D term (Hz), PX4 MPC_VELD_LP.
 const VEL_D_CUTOFF_HZ: f64 = 5.0;
@@ -141,22 +141,12 @@ impl Controller for Pid {
     }
 
     fn update(&mut self, x: &State, r: &Sample, dt: f64) -> ControlOutput {
+        self.measure(x, dt);
         let g = self.g;
         let af = &self.airframe;
         let m = af.mass_kg;
         let gravity = af.gravity_m_s2;
         let thrust_max = af.thrust_max();
-
-        // Measured accelerations: finite differences over the control period, low-passed.
-        if let Some((v_prev, w_prev)) = self.previous
-            && dt > 0.0
-        {
-            let a_v = low_pass_alpha(VEL_D_CUTOFF_HZ, dt);
-            let a_w = low_pass_alpha(RATE_D_CUTOFF_HZ, dt);
-            self.acc_meas += a_v * ((x.velocity - v_prev) / dt - self.acc_meas);
-            self.rate_dot_meas += a_w * ((x.body_rates - w_prev) / dt - self.rate_dot_meas);
-        }
-        self.previous = Some((x.velocity, x.body_rates));
 
         // 1. Position P with reference velocity feed-forward; horizontal magnitude and vertical speed clamped.
         let e_p = r.position - x.position;
@@ -201,40 +191,22 @@ impl Controller for Pid {
         let psi_d = r.yaw;
         let (phi_d, theta_d, _) = correction_block(fx / f_norm, fy / f_norm, psi_d, self.sin_tilt_max);
 
-        // 4. Attitude P on Euler-angle errors, then Euler rates → body rates, Ω = R_r η̇.
+        // 4. Attitude P on Euler-angle errors.
         let (phi, theta, psi) = (x.euler.x, x.euler.y, x.euler.z);
         let dphi_sp = (g.attitude_p * (phi_d - phi)).clamp(-g.rate_max, g.rate_max);
         let dtheta_sp = (g.attitude_p * (theta_d - theta)).clamp(-g.rate_max, g.rate_max);
         let dpsi_sp = r.yaw_rate + g.yaw_p * wrap_angle(psi_d - psi);
-        let (sf, cf) = phi.sin_cos();
-        let (st, ct) = theta.sin_cos();
-        let omega_sp = Vector3::new(
-            dphi_sp - st * dpsi_sp,
-            cf * dtheta_sp + ct * sf * dpsi_sp,
-            -sf * dtheta_sp + cf * ct * dpsi_sp,
-        );
 
-        // 5. Rate PID, D on the measured angular acceleration; torque = inertia × angular acceleration.
-        let e_w = omega_sp - x.body_rates;
-        let rd = &self.rate_dot_meas;
-        let alpha_sp = Vector3::new(
-            g.rate.p * e_w.x + self.rate_int.x - g.rate.d * rd.x,
-            g.rate.p * e_w.y + self.rate_int.y - g.rate.d * rd.y,
-            g.yaw_rate.p * e_w.z + self.rate_int.z - g.yaw_rate.d * rd.z,
-        );
-        let tau = self.inertia.component_mul(&alpha_sp);
+        // 5. Rate PID.
+        let (tau, e_w) = self.rate_loop(x, Vector3::new(dphi_sp, dtheta_sp, dpsi_sp));
 
         // 6. What the actuators can do.
         let u = [uz, tau.x, tau.y, tau.z];
-        let u_sat = saturate_inputs(af, &u);
+        let u_sat = saturate_inputs(&self.airframe, &u);
 
         // Anti-windup: integrate only where the actuators are not saturated in the direction the error pushes.
-        let blocked = |i: usize| {
-            let d = u[i] - u_sat[i];
-            if d.abs() > 1e-9 * (1.0 + u[i].abs()) { sign(d) } else { 0.0 }
-        };
         if dt > 0.0 {
-            let z_block = if z_blocked != 0.0 { z_blocked } else { blocked(0) };
+            let z_block = if z_blocked != 0.0 { z_blocked } else { blocked(&u, &u_sat, 0) };
             // Horizontally the integral is a vector: frozen while the tilt or thrust limit cut the request and the
             // error points outwards, then clamped in magnitude.
             let outward = e_v.x * f_req.x + e_v.y * f_req.y > 0.0;
@@ -249,16 +221,87 @@ impl Controller for Pid {
                 self.vel_int.y *= k;
             }
             self.vel_int.z = integrate(self.vel_int.z, &g.z_vel, e_v.z, dt, z_block);
-            self.rate_int.x = integrate(self.rate_int.x, &g.rate, e_w.x, dt, blocked(1));
-            self.rate_int.y = integrate(self.rate_int.y, &g.rate, e_w.y, dt, blocked(2));
-            self.rate_int.z = integrate(self.rate_int.z, &g.yaw_rate, e_w.z, dt, blocked(3));
         }
+        self.integrate_rates(&u, &u_sat, &e_w, dt);
 
         ControlOutput {
             u: u_sat,
             sliding: [f64::NAN; 6],
             integrals: [f64::NAN; 6],
             attitude_target: Vector3::new(phi_d, theta_d, psi_d),
+        }
+    }
+
+    fn update_attitude(&mut self, x: &State, t: &AttitudeTarget, dt: f64) -> ControlOutput {
+        let g = self.g;
+        self.measure(x, dt);
+        // 4. Attitude P on the Euler-angle errors, with the target's own rates as feed-forward (PX4's attitude
+        // controller adds the setpoint's yaw rate the same way).
+        let e = t.attitude - x.euler;
+        let dphi_sp = (t.rate.x + g.attitude_p * e.x).clamp(-g.rate_max, g.rate_max);
+        let dtheta_sp = (t.rate.y + g.attitude_p * e.y).clamp(-g.rate_max, g.rate_max);
+        let dpsi_sp = t.rate.z + g.yaw_p * wrap_angle(t.attitude.z - x.euler.z);
+        // 5. and 6.: the rate PID and the actuators, as in position control.
+        let (tau, e_w) = self.rate_loop(x, Vector3::new(dphi_sp, dtheta_sp, dpsi_sp));
+        let u = [t.thrust_n.clamp(0.0, self.airframe.thrust_max()), tau.x, tau.y, tau.z];
+        let u_sat = saturate_inputs(&self.airframe, &u);
+        self.integrate_rates(&u, &u_sat, &e_w, dt);
+        ControlOutput { u: u_sat, sliding: [f64::NAN; 6], integrals: [f64::NAN; 6], attitude_target: t.attitude }
+    }
+}
+
+/// +1 (−1) when the actuators cut input `i` of `u` down (up), 0 when they produced it.
+fn blocked(u: &[f64; 4], u_sat: &[f64; 4], i: usize) -> f64 {
+    let d = u[i] - u_sat[i];
+    if d.abs() > 1e-9 * (1.0 + u[i].abs()) { sign(d) } else { 0.0 }
+}
+
+impl Pid {
+    /// Measured accelerations for the D terms: finite differences over the control period, low-passed.
+    fn measure(&mut self, x: &State, dt: f64) {
+        if let Some((v_prev, w_prev)) = self.previous
+            && dt > 0.0
+        {
+            let a_v = low_pass_alpha(VEL_D_CUTOFF_HZ, dt);
+            let a_w = low_pass_alpha(RATE_D_CUTOFF_HZ, dt);
+            self.acc_meas += a_v * ((x.velocity - v_prev) / dt - self.acc_meas);
+            self.rate_dot_meas += a_w * ((x.body_rates - w_prev) / dt - self.rate_dot_meas);
+        }
+        self.previous = Some((x.velocity, x.body_rates));
+    }
+
+    /// Steps 4 (its last part) and 5: the Euler-rate setpoint `eta_dot_sp` (rad/s) becomes a body-rate setpoint
+    /// through the kinematics of eq. (2), `Ω_sp = R_r η̇_sp`, and the rate PID turns it into torques (N m). Returns
+    /// the torques and the body-rate error (rad/s) for the integrators.
+    fn rate_loop(&self, x: &State, eta_dot_sp: Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+        let g = &self.g;
+        let (dphi_sp, dtheta_sp, dpsi_sp) = (eta_dot_sp.x, eta_dot_sp.y, eta_dot_sp.z);
+        let (sf, cf) = x.euler.x.sin_cos();
+        let (st, ct) = x.euler.y.sin_cos();
+        let omega_sp = Vector3::new(
+            dphi_sp - st * dpsi_sp,
+            cf * dtheta_sp + ct * sf * dpsi_sp,
+            -sf * dtheta_sp + cf * ct * dpsi_sp,
+        );
+
+        // Rate PID, D on the measured angular acceleration; torque = inertia × angular acceleration.
+        let e_w = omega_sp - x.body_rates;
+        let rd = &self.rate_dot_meas;
+        let alpha_sp = Vector3::new(
+            g.rate.p * e_w.x + self.rate_int.x - g.rate.d * rd.x,
+            g.rate.p * e_w.y + self.rate_int.y - g.rate.d * rd.y,
+            g.yaw_rate.p * e_w.z + self.rate_int.z - g.yaw_rate.d * rd.z,
+        );
+        (self.inertia.component_mul(&alpha_sp), e_w)
+    }
+
+    /// The rate integrators' step (conditional integration against the actuators' saturation, see [`integrate`]).
+    fn integrate_rates(&mut self, u: &[f64; 4], u_sat: &[f64; 4], e_w: &Vector3<f64>, dt: f64) {
+        if dt > 0.0 {
+            let g = self.g;
+            self.rate_int.x = integrate(self.rate_int.x, &g.rate, e_w.x, dt, blocked(u, u_sat, 1));
+            self.rate_int.y = integrate(self.rate_int.y, &g.rate, e_w.y, dt, blocked(u, u_sat, 2));
+            self.rate_int.z = integrate(self.rate_int.z, &g.yaw_rate, e_w.z, dt, blocked(u, u_sat, 3));
         }
     }
 }

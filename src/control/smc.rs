@@ -26,7 +26,7 @@ use crate::reference::Sample;
 use super::common::{Limits, correction_block, saturate_inputs, sign, wrap_angle};
 use super::differentiator::Differentiator;
 use super::gains::{AxisSt, SmcGains, StSmcGains};
-use super::{ControlOutput, Controller, ControllerKind};
+use super::{AttitudeTarget, ControlOutput, Controller, ControllerKind};
 
 /// A switching law in normalised form: it returns `v` with `U_sw = v/g`.
 pub trait Switching: Send + Copy {
@@ -268,15 +268,9 @@ impl<S: Switching> Controller for SlidingMode<S> {
     fn update(&mut self, x: &State, r: &Sample, dt: f64) -> ControlOutput {
         let af = &self.airframe;
         let m = af.mass_kg;
-        let [ix, iy, iz] = af.inertia_kg_m2;
         let kd = af.drag_kg_s;
-        let ka = af.angular_drag;
         let lam = self.lambda;
-        let eta = x.euler;
-        let eta_dot = x.euler_rates();
-        let (phi, theta) = (eta.x, eta.y);
-        let (dphi, dtheta, dpsi) = (eta_dot.x, eta_dot.y, eta_dot.z);
-        let omega_bar = x.omega_bar();
+        let (phi, theta) = (x.euler.x, x.euler.y);
 
         // Altitude, from ż = cφcθ U_z/m − g − k_dz ż/m: f₃ = −g − k_dz ż/m, g₃ = cφcθ/m.
         let e_z = r.position.z - x.position.z;
@@ -309,6 +303,89 @@ impl<S: Switching> Controller for SlidingMode<S> {
         let [_, dphi_d, ddphi_d] = self.diff_phi.update(phi_d, dt);
         let [_, dtheta_d, ddtheta_d] = self.diff_theta.update(theta_d, dt);
 
+        let inner = Inner {
+            phi: [phi_d, dphi_d, ddphi_d],
+            theta: [theta_d, dtheta_d, ddtheta_d],
+            psi: [r.yaw, r.yaw_rate, r.yaw_acceleration],
+        };
+        let (u_att, s_att, v_att) = self.attitude_loop(x, &inner, dt);
+
+        let u = [uz, u_att[0], u_att[1], u_att[2]];
+        let u_sat = saturate_inputs(&self.airframe, &u);
+        let s = [s_x, s_y, s_z, s_att[0], s_att[1], s_att[2]];
+        let xy_block = |v: f64| if tilt_limited { sign(v) } else { 0.0 };
+        // What the actuators could produce, in each law's units of ṡ (v − g·(U − U_saturated), g the axis's input
+        // gain), for the conditioned implicit law; the tilt limit scales the outer loop's (a_x, a_y) by k.
+        let applied = [v_x - (1.0 - k_tilt) * a_x, v_y - (1.0 - k_tilt) * a_y, v_z - (u[0] - u_sat[0]) * cc / m];
+        let block = [xy_block(ux), xy_block(uy), blocked(&u, &u_sat, 0)];
+        for ((law, b), a) in self.law[..3].iter_mut().zip(block).zip(applied) {
+            law.commit(dt, b, a);
+        }
+        self.commit_attitude(&u, &u_sat, v_att, dt);
+
+        ControlOutput {
+            u: u_sat,
+            sliding: s,
+            integrals: self.law.map(|l| l.integral()),
+            attitude_target: nalgebra::Vector3::new(phi_d, theta_d, r.yaw),
+        }
+    }
+
+    fn update_attitude(&mut self, x: &State, t: &AttitudeTarget, dt: f64) -> ControlOutput {
+        let af = &self.airframe;
+        let uz = t.thrust_n.clamp(0.0, af.thrust_max());
+        // The differentiators keep following the attitude flown, so that a return to position control does not
+        // start them from a stale angle.
+        self.diff_phi.update(t.attitude.x, dt);
+        self.diff_theta.update(t.attitude.y, dt);
+        let inner = Inner {
+            phi: [t.attitude.x, t.rate.x, t.acceleration.x],
+            theta: [t.attitude.y, t.rate.y, t.acceleration.y],
+            psi: [t.attitude.z, t.rate.z, t.acceleration.z],
+        };
+        let (u_att, s_att, v_att) = self.attitude_loop(x, &inner, dt);
+        let u = [uz, u_att[0], u_att[1], u_att[2]];
+        let u_sat = saturate_inputs(&self.airframe, &u);
+        self.commit_attitude(&u, &u_sat, v_att, dt);
+        ControlOutput {
+            u: u_sat,
+            sliding: [f64::NAN, f64::NAN, f64::NAN, s_att[0], s_att[1], s_att[2]],
+            integrals: self.law.map(|l| l.integral()),
+            attitude_target: t.attitude,
+        }
+    }
+}
+
+/// The inner loops' references: (angle (rad), its rate (rad/s), its acceleration (rad/s²)) for φ, θ and ψ.
+struct Inner {
+    phi: [f64; 3],
+    theta: [f64; 3],
+    psi: [f64; 3],
+}
+
+/// +1 (−1) when the actuators cut input `i` of `u` down (up), 0 when they produced it.
+fn blocked(u: &[f64; 4], u_sat: &[f64; 4], i: usize) -> f64 {
+    let d = u[i] - u_sat[i];
+    if d.abs() > 1e-9 * (1.0 + u[i].abs()) { sign(d) } else { 0.0 }
+}
+
+impl<S: Switching> SlidingMode<S> {
+    /// The roll, pitch and yaw loops (eqs. (4), (20)–(24)) for the references `r`: the torques (U_φ, U_θ, U_ψ)
+    /// (N m), the sliding variables (s_φ, s_θ, s_ψ) and the switching terms v of the three laws.
+    fn attitude_loop(&mut self, x: &State, r: &Inner, dt: f64) -> ([f64; 3], [f64; 3], [f64; 3]) {
+        let af = &self.airframe;
+        let [ix, iy, iz] = af.inertia_kg_m2;
+        let ka = af.angular_drag;
+        let lam = self.lambda;
+        let eta = x.euler;
+        let eta_dot = x.euler_rates();
+        let (phi, theta) = (eta.x, eta.y);
+        let (dphi, dtheta, dpsi) = (eta_dot.x, eta_dot.y, eta_dot.z);
+        let omega_bar = x.omega_bar();
+        let [phi_d, dphi_d, ddphi_d] = r.phi;
+        let [theta_d, dtheta_d, ddtheta_d] = r.theta;
+        let [psi_d, dpsi_d, ddpsi_d] = r.psi;
+
         // Roll, from eq. (4) with τ_a = −k_a φ̇|φ̇| (errata 2) and the gyroscopic sign of the model docs (errata 5):
         // f₄ = ((I_y − I_z) θ̇ψ̇ + I_r ω̄ θ̇ − k_aφ φ̇|φ̇|)/I_x, g₄ = 1/I_x.
         let ir = af.rotor_inertia_kg_m2;
@@ -328,41 +405,23 @@ impl<S: Switching> Controller for SlidingMode<S> {
         let u_theta = iy * (ddtheta_d - f5 + lam[4] * de_theta + v_theta);
 
         // Yaw, eqs. (20)–(24): f₆ = ((I_x − I_y) φ̇θ̇ − k_aψ ψ̇|ψ̇|)/I_z, g₆ = 1/I_z. The error is wrapped.
-        let e_psi = wrap_angle(r.yaw - eta.z);
-        let de_psi = r.yaw_rate - dpsi;
+        let e_psi = wrap_angle(psi_d - eta.z);
+        let de_psi = dpsi_d - dpsi;
         let s_psi = de_psi + lam[5] * e_psi;
         let v_psi = self.law[5].control(s_psi, dt);
         let f6 = ((ix - iy) * dphi * dtheta - ka[2] * dpsi * dpsi.abs()) / iz;
-        let u_psi = iz * (r.yaw_acceleration - f6 + lam[5] * de_psi + v_psi);
+        let u_psi = iz * (ddpsi_d - f6 + lam[5] * de_psi + v_psi);
 
-        let u = [uz, u_phi, u_theta, u_psi];
-        let u_sat = saturate_inputs(af, &u);
-        let blocked = |i: usize| {
-            let d = u[i] - u_sat[i];
-            if d.abs() > 1e-9 * (1.0 + u[i].abs()) { sign(d) } else { 0.0 }
-        };
-        let s = [s_x, s_y, s_z, s_phi, s_theta, s_psi];
-        let xy_block = |v: f64| if tilt_limited { sign(v) } else { 0.0 };
-        // What the actuators could produce, in each law's units of ṡ (v − g·(U − U_saturated), g the axis's input
-        // gain), for the conditioned implicit law; the tilt limit scales the outer loop's (a_x, a_y) by k.
-        let applied = [
-            v_x - (1.0 - k_tilt) * a_x,
-            v_y - (1.0 - k_tilt) * a_y,
-            v_z - (u[0] - u_sat[0]) * cc / m,
-            v_phi - (u[1] - u_sat[1]) / ix,
-            v_theta - (u[2] - u_sat[2]) / iy,
-            v_psi - (u[3] - u_sat[3]) / iz,
-        ];
-        let block = [xy_block(ux), xy_block(uy), blocked(0), blocked(1), blocked(2), blocked(3)];
-        for ((law, b), a) in self.law.iter_mut().zip(block).zip(applied) {
-            law.commit(dt, b, a);
-        }
+        ([u_phi, u_theta, u_psi], [s_phi, s_theta, s_psi], [v_phi, v_theta, v_psi])
+    }
 
-        ControlOutput {
-            u: u_sat,
-            sliding: s,
-            integrals: self.law.map(|l| l.integral()),
-            attitude_target: nalgebra::Vector3::new(phi_d, theta_d, r.yaw),
+    /// Advances the roll, pitch and yaw laws after their switching terms `v` gave the command `u`, which the
+    /// actuators turned into `u_sat`.
+    fn commit_attitude(&mut self, u: &[f64; 4], u_sat: &[f64; 4], v: [f64; 3], dt: f64) {
+        let [ix, iy, iz] = self.airframe.inertia_kg_m2;
+        let applied = [v[0] - (u[1] - u_sat[1]) / ix, v[1] - (u[2] - u_sat[2]) / iy, v[2] - (u[3] - u_sat[3]) / iz];
+        for (i, a) in applied.into_iter().enumerate() {
+            self.law[3 + i].commit(dt, blocked(u, u_sat, 1 + i), a);
         }
     }
 }

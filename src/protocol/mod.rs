@@ -220,6 +220,10 @@ impl Protocol {
                 let sp = setpoints::from_global_int(d, &self.home, home_z);
                 self.setpoint(vehicle, link, sp, out);
             }
+            MavMessage::SET_ATTITUDE_TARGET(d) => {
+                let taken = setpoints::from_attitude_target(d).map(|sp| vehicle.set_offboard_attitude(sp));
+                self.setpoint_taken(vehicle, link, taken, out);
+            }
             MavMessage::PARAM_REQUEST_LIST(_) => {
                 let n = vehicle.params().len();
                 let state = self.link_mut(link);
@@ -307,11 +311,22 @@ impl Protocol {
         sp: Result<crate::autopilot::Setpoint, String>,
         out: &mut Vec<(LinkId, MavMessage)>,
     ) {
-        let why = match sp {
-            Ok(sp) => match vehicle.set_offboard_setpoint(sp) {
-                Ok(()) => return,
-                Err(r) => reject_text(&r).to_string(),
-            },
+        let taken = sp.map(|sp| vehicle.set_offboard_setpoint(sp));
+        self.setpoint_taken(vehicle, link, taken, out);
+    }
+
+    /// The outcome of a setpoint: converted (or not) and taken by the vehicle (or refused); a refusal is counted
+    /// and said in a STATUSTEXT, at most once a second per link and reason.
+    fn setpoint_taken(
+        &mut self,
+        vehicle: &mut Vehicle,
+        link: LinkId,
+        taken: Result<Result<(), crate::autopilot::Reject>, String>,
+        out: &mut Vec<(LinkId, MavMessage)>,
+    ) {
+        let why = match taken {
+            Ok(Ok(())) => return,
+            Ok(Err(r)) => reject_text(&r).to_string(),
             Err(e) => format!("setpoint refused: {e}"),
         };
         self.counters.setpoints_refused += 1;

@@ -383,8 +383,11 @@ fn nan_setpoint_is_refused_with_a_statustext() {
     assert_eq!(ack(&sim.send(0, set_mode_offboard())).unwrap().1, MavResult::MAV_RESULT_TEMPORARILY_REJECTED);
     assert_eq!(sim.vehicle.telemetry().reference, before);
     // A mask the controller cannot fly is refused too.
-    let r = sim.send(0, setpoint(MavFrame::MAV_FRAME_LOCAL_NED, 0b1101_1100_0111, [0.0, 0.0, 0.0], 0.0));
-    assert!(texts(&r).join(" ").contains("a position is required"), "{:?}", texts(&r));
+    let r = sim.send(0, setpoint(MavFrame::MAV_FRAME_LOCAL_NED, 0b1100_0011_1000, [0.0, 0.0, -2.0], 0.0));
+    assert!(texts(&r).join(" ").contains("acceleration needs velocity"), "{:?}", texts(&r));
+    // So is one that gives nothing at all.
+    let r = sim.send(0, setpoint(MavFrame::MAV_FRAME_LOCAL_NED, 0b1101_1111_1111, [0.0, 0.0, 0.0], 0.0));
+    assert!(texts(&r).join(" ").contains("nothing to fly"), "{:?}", texts(&r));
 }
 
 #[test]
