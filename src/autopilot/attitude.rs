@@ -18,7 +18,8 @@
 //!   `yaw_sp_move_rate`).
 //! - **Body rates** are integrated into an attitude target from the attitude the vehicle had when the rate mode
 //!   began: η̇_d = W(η_d)⁻¹ Ω_sp (the Euler kinematics of eq. (2)), η_d += η̇_d dt, with η̇_d as feed-forward. A
-//!   masked yaw rate holds the heading. So every controller flies rates through its own attitude law.
+//!   masked yaw rate holds the heading. So every controller flies rates through its own attitude law. The rates are
+//!   clamped to the same PX4 rate limits.
 //! - **Roll and pitch** targets are clamped to ±[`TILT_MAX_DEG`] each (the Euler-angle laws are singular at 90° of
 //!   pitch); nothing else limits them, as in PX4's OFFBOARD attitude mode.
 
@@ -115,6 +116,11 @@ impl AttitudeStream {
                 angle[i] += rate[i] * dt;
             }
         } else if let Some(omega) = sp.body_rates {
+            let omega = Vector3::new(
+                omega.x.clamp(-ROLL_PITCH_RATE_MAX, ROLL_PITCH_RATE_MAX),
+                omega.y.clamp(-ROLL_PITCH_RATE_MAX, ROLL_PITCH_RATE_MAX),
+                omega.z.clamp(-YAW_RATE_MAX, YAW_RATE_MAX),
+            );
             rate = euler_rates(&angle, &omega);
             acc = Vector3::zeros();
             angle += rate * dt;

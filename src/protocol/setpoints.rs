@@ -3,9 +3,9 @@
 //! LOCAL_OFFSET_NED is an offset from the current position in NED axes; BODY_NED and BODY_OFFSET_NED are offsets
 //! from the current position with x forward and y right along the current heading (velocity and acceleration
 //! rotated the same way), and BODY_OFFSET_NED's yaw is relative to the current heading. The type_mask combinations
-//! accepted are PX4's (`mavlink_receiver.cpp`, `handle_message_set_position_target_local_ned`): position; position
-//! + velocity; position + velocity + acceleration; velocity alone; velocity + acceleration; acceleration alone;
-//! each with yaw, yaw rate, both or neither. A frame's position offset only matters with a position: a velocity in
+//! accepted are PX4's (`mavlink_receiver.cpp`, `handle_message_set_position_target_local_ned`): position, with
+//! velocity, with velocity and acceleration; velocity alone, with acceleration; acceleration alone; each with yaw,
+//! yaw rate, both or neither. A frame's position offset only matters with a position: a velocity in
 //! LOCAL_NED or LOCAL_OFFSET_NED is NED, in BODY_NED or BODY_OFFSET_NED forward/right/down along the current heading
 //! (MAVSDK's `set_velocity_body`). SET_POSITION_TARGET_GLOBAL_INT's velocity and acceleration are NED in every
 //! frame, and its latitude, longitude and altitude are ignored when the position is masked.
