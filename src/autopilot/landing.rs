@@ -40,9 +40,23 @@ impl Vehicle {
     /// is measured from the ground as the vehicle came to it (the higher of the estimate and the target then: see
     /// [`Vehicle::grounded`]) or the highest the estimate has been since, not from the estimate now: a barometer's
     /// drift on the ground (tenths of a metre in the realistic world) is no climb.
+    ///
+    /// Attitude setpoints (OFFBOARD attitude or body rates) bypass the position loop in PX4 too: there the thrust
+    /// given is the request, and any thrust above the idle's starts the flight.
     fn takeoff_wanted(&self) -> bool {
         let ground = self.ground_z.max(self.nav.position.z);
-        self.target.z > ground + TAKEOFF_POSITION_M || self.target_vel.z > TAKEOFF_VELOCITY_M_S
+        let climb = self.target.z > ground + TAKEOFF_POSITION_M || self.target_vel.z > TAKEOFF_VELOCITY_M_S;
+        climb || self.thrust_wanted().is_some_and(|t| t > self.idle_thrust_fraction())
+    }
+
+    /// The normalised collective thrust a mode that flies attitude and thrust asks for now, if it does.
+    fn thrust_wanted(&self) -> Option<f64> {
+        if self.mode == FlightMode::Offboard { self.att_stream.thrust() } else { None }
+    }
+
+    /// The idle's collective thrust as a fraction of the largest (MOT_SPIN_ARM², thrust growing with ω²).
+    fn idle_thrust_fraction(&self) -> f64 {
+        f64::from(self.params.get("MOT_SPIN_ARM")).powi(2)
     }
 
     /// True once the motors have spooled up after arming (COM_SPOOLUP_TIME).

@@ -40,12 +40,15 @@ pub use auto::path_distance;
 use datalink::DataLink;
 pub use manual::ManualInput;
 
+use super::attitude::AttitudeStream;
 use super::offboard::Stream;
 use super::param_table::{base_params, controller_code, gain_params};
 use super::params::{ParamError, ParamKind, ParamStore, ParamValue};
 pub(super) use super::shaper::ShapeLimits;
 use super::shaper::{Shaper, Target, YawShaper};
-use super::types::{Event, FlightMode, Generations, LandedState, Reject, Setpoint, Telemetry, VehicleConfig};
+use super::types::{
+    AttitudeSetpoint, Event, FlightMode, Generations, LandedState, Reject, Setpoint, Telemetry, VehicleConfig,
+};
 
 /// How far below the ground a landing target goes, so that the vehicle settles on the ground (m).
 const GROUND_PRESS_M: f64 = -0.3;
@@ -94,6 +97,8 @@ pub struct Vehicle {
     stream: Stream,
     /// A pilot's sticks (MANUAL_CONTROL).
     sticks: manual::Sticks,
+    /// The OFFBOARD attitude and body-rate setpoints received, and the attitude target flown from them.
+    att_stream: AttitudeStream,
     /// Ground-station heartbeats and the data-link-loss failsafe.
     datalink: DataLink,
     /// The battery, navigation and failure-detector failsafes.
@@ -184,6 +189,7 @@ impl Vehicle {
             target_yaw_rate: 0.0,
             stream: Stream::default(),
             sticks: manual::Sticks::default(),
+            att_stream: AttitudeStream::default(),
             datalink: DataLink::default(),
             failsafes: failsafe::Failsafes::default(),
             shape_limits: ShapeLimits::default(),
@@ -554,10 +560,14 @@ impl Vehicle {
             yaw_rate: self.yaw.rate,
             yaw_acceleration: self.yaw.acc,
         };
+        let attitude = self.offboard_attitude(dt);
         self.output = if self.idle_on_ground() {
             self.idle_output(t)
         } else if self.armed {
-            self.controller.update(&self.nav, &self.reference, dt)
+            match attitude {
+                Some(a) => self.controller.update_attitude(&self.nav, &a, dt),
+                None => self.controller.update(&self.nav, &self.reference, dt),
+            }
         } else {
             ControlOutput {
                 u: [0.0; 4],
