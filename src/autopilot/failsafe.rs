@@ -225,7 +225,7 @@ impl Vehicle {
     }
 
     /// Switches to AUTO.RTL or AUTO.LAND for a failsafe and says so.
-    fn failsafe_mode(&mut self, mode: FlightMode, why: &str) {
+    pub(super) fn failsafe_mode(&mut self, mode: FlightMode, why: &str) {
         let (r, what) = match mode {
             FlightMode::Rtl => (self.rtl(), "return"),
             _ => (self.land(), "land"),

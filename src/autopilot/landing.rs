@@ -51,7 +51,11 @@ impl Vehicle {
 
     /// The normalised collective thrust a mode that flies attitude and thrust asks for now, if it does.
     fn thrust_wanted(&self) -> Option<f64> {
-        if self.mode == FlightMode::Offboard { self.att_stream.thrust() } else { None }
+        match self.mode {
+            FlightMode::Offboard => self.att_stream.thrust(),
+            FlightMode::Stabilized => self.stabilized_thrust_wanted(),
+            _ => None,
+        }
     }
 
     /// The idle's collective thrust as a fraction of the largest (MOT_SPIN_ARM², thrust growing with ω²).

@@ -1,4 +1,4 @@
-//! A pilot's sticks (MANUAL_CONTROL): POSCTL flown as PX4's position mode flies them.
+//! A pilot's sticks (MANUAL_CONTROL): POSCTL, ALTCTL and STABILIZED flown as PX4's manual modes fly them.
 //!
 //! The sticks are PX4's `manual_control_setpoint` (`src/modules/mavlink/mavlink_receiver.cpp`,
 //! `handle_message_manual_control`): pitch = x/1000 (forward +), roll = y/1000 (right +), yaw = r/1000 (clockwise +),
@@ -8,10 +8,29 @@
 //! MPC_MAN_Y_MAX, each outside the dead zone MPC_HOLD_DZ; centred sticks lock the position where the vehicle comes to
 //! rest. Sticks older than COM_RC_LOSS_T count as centred: POSCTL is also this vehicle's boot mode, a hold for a
 //! vehicle flown without a pilot.
+//!
+//! ALTCTL and STABILIZED tilt the vehicle as the roll and pitch sticks say, up to MPC_MAN_TILT_MAX each, and turn it
+//! at the yaw stick's rate; the attitude is shaped as an OFFBOARD attitude setpoint is and flown by the controller's
+//! own inner loops ([`crate::control::Controller::update_attitude`]). STABILIZED's collective thrust is the
+//! throttle stick through PX4's throttle curve (MPC_THR_CURVE 0, `mc_pos_control` `ManualThrust`): MPC_MANTHR_MIN at
+//! the bottom, the airframe's hover thrust at the centre, full thrust at the top. ALTCTL's throttle asks for a climb
+//! rate, and the thrust holds the altitude with PX4's vertical loop (`PositionControl::_velocityControl`, MPC_Z_P,
+//! MPC_Z_VEL_P_ACC, MPC_Z_VEL_I_ACC at PX4's defaults). Both need sticks to start, as PX4's manual modes do; sticks
+//! lost for COM_RC_LOSS_T in the air act per NAV_RCL_ACT (PX4's RC-loss failsafe: hold, return or land).
 
 use nalgebra::Vector3;
 
-use super::{FlightMode, Vehicle};
+use super::{AttitudeSetpoint, Event, FlightMode, LandedState, Reject, Vehicle};
+use crate::control::AttitudeTarget;
+
+/// PX4's MPC_Z_P: climb rate per metre of altitude error (1/s).
+const Z_P: f64 = 1.0;
+/// PX4's MPC_Z_VEL_P_ACC: vertical acceleration per m/s of climb-rate error (1/s).
+const Z_VEL_P_ACC: f64 = 4.0;
+/// PX4's MPC_Z_VEL_I_ACC: its integral gain (1/s²).
+const Z_VEL_I_ACC: f64 = 2.0;
+/// The largest vertical acceleration the altitude loop asks for either way (m/s²).
+const Z_ACC_MAX: f64 = 6.0;
 
 /// One MANUAL_CONTROL, normalised as PX4 normalises it: every axis in −1…1.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -56,6 +75,12 @@ pub(super) struct Sticks {
     last: Option<(ManualInput, f64)>,
     /// The sticks were out of the dead zone on the last tick (a release locks the position once).
     moving: bool,
+    /// ALTCTL and STABILIZED: the heading asked for (rad, NWU, not wrapped).
+    yaw_d: f64,
+    /// ALTCTL: the altitude held (m) and the integral of the climb-rate error (m/s); `None` until it flies.
+    altitude: Option<(f64, f64)>,
+    /// The loss of the sticks has been acted on (until they come back).
+    lost: bool,
 }
 
 impl Vehicle {
@@ -111,10 +136,145 @@ impl Vehicle {
         self.target_yaw_rate = yaw_rate;
     }
 
-    /// The manual modes' logic for one tick.
-    pub(super) fn manual_logic(&mut self, dt: f64) {
-        if self.mode == FlightMode::Position && self.armed {
-            self.position_sticks(dt);
+    /// Switches to ALTCTL or STABILIZED: refused without fresh sticks, as PX4 refuses a manual mode without manual
+    /// control.
+    pub(super) fn start_manual(&mut self, mode: FlightMode) -> Result<(), Reject> {
+        if self.fresh_sticks().is_none() {
+            return Err(Reject::TemporarilyRejected(format!(
+                "{} refused: no manual control (send MANUAL_CONTROL first)",
+                mode.name()
+            )));
         }
+        self.sticks.yaw_d = self.nav.euler.z;
+        self.sticks.altitude = None;
+        self.sticks.lost = false;
+        self.stick_att.idle();
+        self.set_mode_internal(mode);
+        Ok(())
+    }
+
+    /// The manual modes' logic for one tick.
+    pub(super) fn manual_logic(&mut self, t: f64) {
+        let dt = self.control_dt();
+        match self.mode {
+            FlightMode::Position if self.armed => self.position_sticks(dt),
+            FlightMode::Altitude | FlightMode::Stabilized => self.attitude_sticks(t, dt),
+            _ => {}
+        }
+    }
+
+    /// ALTCTL and STABILIZED: the heading and, in ALTCTL, the climb the sticks ask for; the RC-loss failsafe.
+    fn attitude_sticks(&mut self, t: f64, dt: f64) {
+        let _ = t;
+        let Some(s) = self.fresh_sticks() else {
+            if self.armed && self.landed != LandedState::OnGround && !self.sticks.lost {
+                self.sticks.lost = true;
+                let why = "manual control lost";
+                match self.params.get("NAV_RCL_ACT") as i32 {
+                    1 => {
+                        self.events.push(Event::Failsafe(format!("{why}: hold")));
+                        let _ = self.hold();
+                    }
+                    2 => self.failsafe_mode(FlightMode::Rtl, why),
+                    3 => self.failsafe_mode(FlightMode::Land, why),
+                    _ => {}
+                }
+            }
+            return;
+        };
+        self.sticks.lost = false;
+        let dz = f64::from(self.params.get("MPC_HOLD_DZ"));
+        let yaw_rate = -past_dead_zone(s.yaw, dz) * f64::from(self.params.get("MPC_MAN_Y_MAX")).to_radians();
+        if self.idle_on_ground() {
+            self.sticks.yaw_d = self.nav.euler.z;
+        } else {
+            self.sticks.yaw_d += yaw_rate * dt;
+        }
+        // The reference follows the vehicle: these modes hold no position.
+        self.target = self.nav.position;
+        self.target_acc = Vector3::zeros();
+        self.target_yaw = self.nav.euler.z;
+        self.target_yaw_rate = 0.0;
+        self.target_vel = Vector3::zeros();
+        if self.mode == FlightMode::Altitude {
+            let lim = self.limits();
+            let climb = past_dead_zone(s.throttle, dz);
+            // A climb asked for on the ground is the take-off trigger (PX4 `_checkTakeoff`).
+            self.target_vel.z = if climb >= 0.0 { climb * lim.z_up } else { climb * lim.z_down };
+        }
+    }
+
+    /// The attitude target of ALTCTL and STABILIZED for this tick, while flying; `None` in other modes.
+    pub(super) fn manual_attitude(&mut self, dt: f64) -> Option<AttitudeTarget> {
+        let flying = self.armed && !self.idle_on_ground();
+        if !(flying && matches!(self.mode, FlightMode::Altitude | FlightMode::Stabilized)) {
+            self.stick_att.idle();
+            self.sticks.altitude = None;
+            return None;
+        }
+        let s = self.fresh_sticks().unwrap_or_default();
+        let dz = f64::from(self.params.get("MPC_HOLD_DZ"));
+        let tilt = f64::from(self.params.get("MPC_MAN_TILT_MAX")).to_radians();
+        // FLU body axes in the paper's frame: a positive roll lowers the right side, a positive pitch the nose.
+        let attitude =
+            Vector3::new(past_dead_zone(s.roll, dz) * tilt, past_dead_zone(s.pitch, dz) * tilt, self.sticks.yaw_d);
+        let thrust =
+            if self.mode == FlightMode::Stabilized { self.stabilized_thrust(&s) } else { self.altitude_thrust(&s, dt) };
+        let sp = AttitudeSetpoint { attitude: Some(attitude), body_rates: None, yaw_rate: None, thrust: Some(thrust) };
+        let now = self.time_s();
+        self.stick_att.receive(now, sp).ok()?;
+        let thrust_max = self.airframe.airframe.thrust_max();
+        let target = self.stick_att.target(&self.nav, thrust_max, dt)?;
+        self.reset_reference_to_vehicle();
+        Some(target)
+    }
+
+    /// The airframe's hover thrust as a fraction of its largest (the model's: m g / T_max).
+    fn hover_thrust(&self) -> f64 {
+        let af = &self.airframe.airframe;
+        (af.mass_kg * af.gravity_m_s2 / af.thrust_max()).clamp(0.0, 1.0)
+    }
+
+    /// STABILIZED's collective thrust (0…1) from the throttle stick: PX4's MPC_THR_CURVE 0, rescaled so that the
+    /// centre is the hover thrust.
+    fn stabilized_thrust(&self, s: &ManualInput) -> f64 {
+        let t01 = ((s.throttle + 1.0) / 2.0).clamp(0.0, 1.0);
+        let min = f64::from(self.params.get("MPC_MANTHR_MIN"));
+        let hover = self.hover_thrust().max(min);
+        if t01 < 0.5 { min + (hover - min) * 2.0 * t01 } else { hover + (1.0 - hover) * (2.0 * t01 - 1.0) }
+    }
+
+    /// STABILIZED on the ground: the thrust the stick asks for once it is raised past the dead zone from the
+    /// bottom (PX4 spins the motors up with the throttle; below that, they idle).
+    pub(super) fn stabilized_thrust_wanted(&self) -> Option<f64> {
+        let s = self.fresh_sticks()?;
+        let dz = f64::from(self.params.get("MPC_HOLD_DZ"));
+        ((s.throttle + 1.0) / 2.0 > dz).then(|| self.stabilized_thrust(&s))
+    }
+
+    /// ALTCTL's collective thrust (0…1): PX4's vertical position and velocity loops around the hover thrust,
+    /// tilted, holding the altitude where the climb stick was released.
+    fn altitude_thrust(&mut self, s: &ManualInput, dt: f64) -> f64 {
+        let lim = self.limits();
+        let dz = f64::from(self.params.get("MPC_HOLD_DZ"));
+        let climb = past_dead_zone(s.throttle, dz);
+        let stick_vz = if climb >= 0.0 { climb * lim.z_up } else { climb * lim.z_down };
+        let z = self.nav.position.z;
+        let (mut z_d, mut integral) = self.sticks.altitude.unwrap_or((z, 0.0));
+        if stick_vz != 0.0 {
+            z_d = z;
+        }
+        let vz_d = (Z_P * (z_d - z) + stick_vz).clamp(-lim.z_down, lim.z_up);
+        let e = vz_d - self.nav.velocity.z;
+        let acc = (Z_VEL_P_ACC * e + Z_VEL_I_ACC * integral).clamp(-Z_ACC_MAX, Z_ACC_MAX);
+        let g = self.airframe.airframe.gravity_m_s2;
+        let tilt = (self.nav.euler.x.cos() * self.nav.euler.y.cos()).max(0.5);
+        let thrust = (self.hover_thrust() * (g + acc) / g / tilt).clamp(0.0, 1.0);
+        // Anti-windup: the integral grows only while the thrust is not saturated.
+        if thrust > 0.0 && thrust < 1.0 {
+            integral = (integral + e * dt).clamp(-Z_ACC_MAX / Z_VEL_I_ACC, Z_ACC_MAX / Z_VEL_I_ACC);
+        }
+        self.sticks.altitude = Some((z_d, integral));
+        thrust
     }
 }

@@ -34,6 +34,15 @@ pub(super) fn base_params() -> Vec<ParamValue> {
         p("MPC_MAN_Y_MAX", 150.0, 0.0, 400.0, "manual modes: yaw rate at full yaw stick (deg/s)"),
         p("COM_RC_LOSS_T", 0.5, 0.0, 35.0, "manual control (MANUAL_CONTROL) counts as lost after this long (s)"),
         i(
+            "NAV_RCL_ACT",
+            2.0,
+            0.0,
+            3.0,
+            "manual control lost in ALTCTL or STABILIZED: 0 none, 1 hold, 2 return, 3 land",
+        ),
+        p("MPC_MAN_TILT_MAX", 35.0, 5.0, 60.0, "ALTCTL and STABILIZED: tilt at full roll or pitch stick (deg)"),
+        p("MPC_MANTHR_MIN", 0.08, 0.0, 1.0, "STABILIZED: collective thrust at the bottom of the throttle stick"),
+        i(
             "GF_ACTION",
             2.0,
             0.0,

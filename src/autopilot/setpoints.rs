@@ -150,6 +150,13 @@ impl Vehicle {
         }
         let thrust_max = self.airframe.airframe.thrust_max();
         let target = self.att_stream.target(&self.nav, thrust_max, dt)?;
+        self.reset_reference_to_vehicle();
+        Some(target)
+    }
+
+    /// While an attitude is flown (no position loop): the shaper, the targets and the reference follow the vehicle,
+    /// so that a return to position control starts from where it is.
+    pub(super) fn reset_reference_to_vehicle(&mut self) {
         self.shaper.p = self.nav.position;
         self.shaper.v = self.nav.velocity;
         self.shaper.a = Vector3::zeros();
@@ -170,6 +177,5 @@ impl Vehicle {
             yaw_rate: 0.0,
             yaw_acceleration: 0.0,
         };
-        Some(target)
     }
 }

@@ -431,3 +431,78 @@ fn posctl_sticks_climb_fly_forward_hold_and_turn() {
     assert!(v.telemetry().truth.velocity.norm() < 0.1);
     assert_eq!(v.mode(), FlightMode::Position);
 }
+
+/// ALTCTL and STABILIZED need sticks to start; with them every controller tilts the vehicle as the sticks say, ALTCTL
+/// holds its altitude with the throttle centred, STABILIZED climbs with the throttle up, and losing the sticks in
+/// the air returns (NAV_RCL_ACT 2).
+#[test]
+fn altctl_and_stabilized_fly_the_sticks() {
+    let sticks = |pitch: f64, roll: f64, throttle: f64, yaw: f64| ManualInput { pitch, roll, yaw, throttle };
+    for kind in [ControllerKind::StSmc, ControllerKind::Smc, ControllerKind::It2Fuzzy, ControllerKind::Pid] {
+        let mut v = vehicle();
+        v.set_param("CTRL_TYPE", super::param_table::controller_code(kind)).unwrap();
+        assert!(matches!(v.set_mode(FlightMode::Altitude), Err(Reject::TemporarilyRejected(_))), "{kind:?}");
+        v.arm(false).unwrap();
+        v.takeoff(Some(5.0)).unwrap();
+        assert!(fly_until(&mut v, 20.0, |v| v.mode() == FlightMode::Loiter), "{kind:?}: no take-off");
+        v.set_manual_control(sticks(0.0, 0.0, 0.0, 0.0));
+        v.set_mode(FlightMode::Altitude).unwrap();
+        // ALTCTL, centred sticks: the altitude holds.
+        let z0 = v.telemetry().truth.position.z;
+        fly_until(&mut v, 5.0, |v| {
+            v.set_manual_control(sticks(0.0, 0.0, 0.0, 0.0));
+            false
+        });
+        let t = v.telemetry().truth;
+        assert!((t.position.z - z0).abs() < 0.3, "{kind:?}: ALTCTL drifted from {z0:.2} to {:.2} m", t.position.z);
+        // Half pitch forward: the vehicle tilts nose down and speeds up along its heading (north), at its altitude.
+        let x0 = t.position.x;
+        fly_until(&mut v, 2.0, |v| {
+            v.set_manual_control(sticks(0.5, 0.0, 0.0, 0.0));
+            false
+        });
+        let t = v.telemetry().truth;
+        assert!(t.velocity.x > 1.0 && t.position.x > x0 + 0.5, "{kind:?}: forward stick, v_x {:.2}", t.velocity.x);
+        assert!((t.position.z - z0).abs() < 0.5, "{kind:?}: ALTCTL lost its altitude: {:.2} m", t.position.z);
+        // Half roll right: the vehicle moves east (NWU y decreases).
+        v.set_manual_control(sticks(0.0, 0.5, 0.0, 0.0));
+        v.set_mode(FlightMode::Stabilized).unwrap();
+        let y0 = v.telemetry().truth.position.y;
+        fly_until(&mut v, 1.5, |v| {
+            v.set_manual_control(sticks(0.0, 0.5, 0.2, 0.0));
+            false
+        });
+        let t = v.telemetry().truth;
+        assert!(t.velocity.y < -0.5 && t.position.y < y0, "{kind:?}: right stick, v_y {:.2}", t.velocity.y);
+        // STABILIZED, throttle up: a climb.
+        let z1 = t.position.z;
+        fly_until(&mut v, 1.5, |v| {
+            v.set_manual_control(sticks(0.0, 0.0, 0.6, 0.0));
+            false
+        });
+        assert!(v.telemetry().truth.position.z > z1 + 0.3, "{kind:?}: throttle up did not climb");
+        // The sticks stop: after COM_RC_LOSS_T the vehicle returns.
+        assert!(fly_until(&mut v, 1.0, |v| v.mode() == FlightMode::Rtl), "{kind:?}: no RC-loss failsafe");
+    }
+}
+
+/// STABILIZED armed on the ground idles with the throttle at the bottom and takes off when it is raised.
+#[test]
+fn stabilized_takes_off_with_the_throttle() {
+    let mut v = vehicle();
+    let sticks = |throttle: f64| ManualInput { pitch: 0.0, roll: 0.0, yaw: 0.0, throttle };
+    v.set_manual_control(sticks(-1.0));
+    v.set_mode(FlightMode::Stabilized).unwrap();
+    v.arm(false).unwrap();
+    fly_until(&mut v, 3.0, |v| {
+        v.set_manual_control(sticks(-1.0));
+        false
+    });
+    assert_eq!(v.telemetry().landed, LandedState::OnGround);
+    assert!(v.telemetry().truth.position.z < 0.01);
+    let up = fly_until(&mut v, 5.0, |v| {
+        v.set_manual_control(sticks(0.4));
+        v.telemetry().truth.position.z > 1.0
+    });
+    assert!(up, "raising the throttle never took off");
+}

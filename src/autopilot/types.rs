@@ -27,6 +27,10 @@ pub enum FlightMode {
     Rtl,
     /// AUTO.LAND.
     Land,
+    /// ALTCTL: the pilot's sticks tilt the vehicle and ask for a climb rate; the altitude is held.
+    Altitude,
+    /// STABILIZED: the pilot's sticks tilt the vehicle and set the collective thrust.
+    Stabilized,
 }
 
 impl FlightMode {
@@ -40,6 +44,8 @@ impl FlightMode {
             FlightMode::Mission => "AUTO.MISSION",
             FlightMode::Rtl => "AUTO.RTL",
             FlightMode::Land => "AUTO.LAND",
+            FlightMode::Altitude => "ALTCTL",
+            FlightMode::Stabilized => "STABILIZED",
         }
     }
 }

@@ -99,6 +99,8 @@ pub struct Vehicle {
     sticks: manual::Sticks,
     /// The OFFBOARD attitude and body-rate setpoints received, and the attitude target flown from them.
     att_stream: AttitudeStream,
+    /// The attitude the sticks ask for in ALTCTL and STABILIZED, shaped as an OFFBOARD attitude is.
+    stick_att: AttitudeStream,
     /// Ground-station heartbeats and the data-link-loss failsafe.
     datalink: DataLink,
     /// The battery, navigation and failure-detector failsafes.
@@ -190,6 +192,7 @@ impl Vehicle {
             stream: Stream::default(),
             sticks: manual::Sticks::default(),
             att_stream: AttitudeStream::default(),
+            stick_att: AttitudeStream::default(),
             datalink: DataLink::default(),
             failsafes: failsafe::Failsafes::default(),
             shape_limits: ShapeLimits::default(),
@@ -416,6 +419,7 @@ impl Vehicle {
             FlightMode::Land => self.land(),
             FlightMode::Rtl => self.rtl(),
             FlightMode::Mission => self.start_mission(None),
+            FlightMode::Altitude | FlightMode::Stabilized => self.start_manual(mode),
         }
     }
 
@@ -560,7 +564,10 @@ impl Vehicle {
             yaw_rate: self.yaw.rate,
             yaw_acceleration: self.yaw.acc,
         };
-        let attitude = self.offboard_attitude(dt);
+        let attitude = match self.offboard_attitude(dt) {
+            Some(a) => Some(a),
+            None => self.manual_attitude(dt),
+        };
         self.output = if self.idle_on_ground() {
             self.idle_output(t)
         } else if self.armed {
@@ -644,7 +651,7 @@ impl Vehicle {
                     self.mission_logic(t, self.control_dt());
                 }
             }
-            FlightMode::Position => self.manual_logic(self.control_dt()),
+            FlightMode::Position | FlightMode::Altitude | FlightMode::Stabilized => self.manual_logic(t),
             FlightMode::Loiter => {}
         }
         let _ = t;

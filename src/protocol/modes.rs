@@ -52,6 +52,8 @@ pub fn main_sub(mode: FlightMode) -> (u8, u8) {
         FlightMode::Mission => (main::AUTO, sub::MISSION),
         FlightMode::Rtl => (main::AUTO, sub::RTL),
         FlightMode::Land => (main::AUTO, sub::LAND),
+        FlightMode::Altitude => (main::ALTCTL, 0),
+        FlightMode::Stabilized => (main::STABILIZED, 0),
     }
 }
 
@@ -68,7 +70,7 @@ pub fn base_mode(mode: FlightMode, armed: bool) -> MavModeFlag {
         f |= MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED;
     }
     f |= match mode {
-        FlightMode::Position => {
+        FlightMode::Position | FlightMode::Altitude | FlightMode::Stabilized => {
             MavModeFlag::MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
                 | MavModeFlag::MAV_MODE_FLAG_STABILIZE_ENABLED
                 | MavModeFlag::MAV_MODE_FLAG_GUIDED_ENABLED
@@ -85,7 +87,7 @@ pub fn base_mode(mode: FlightMode, armed: bool) -> MavModeFlag {
 /// Why a (main, sub) pair is not flown here.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum ModeRefusal {
-    /// A mode that needs a pilot's sticks (MANUAL, STABILIZED, ACRO, ALTCTL, RATTITUDE).
+    /// A stick mode this vehicle does not fly (MANUAL, ACRO, RATTITUDE); STABILIZED, ALTCTL and POSCTL it flies.
     NeedsSticks(&'static str),
     /// A mode PX4 has that this vehicle does not fly, or a number PX4 does not define.
     Unknown(u8, u8),
@@ -95,7 +97,9 @@ impl ModeRefusal {
     /// The STATUSTEXT explaining it.
     pub fn text(&self) -> String {
         match self {
-            ModeRefusal::NeedsSticks(name) => format!("{name} refused: needs RC sticks; use POSCTL/AUTO/OFFBOARD"),
+            ModeRefusal::NeedsSticks(name) => {
+                format!("{name} refused: not flown here; use STABILIZED, ALTCTL or POSCTL (with MANUAL_CONTROL)")
+            }
             ModeRefusal::Unknown(m, s) => format!("mode main {m} sub {s} is not supported"),
         }
     }
@@ -105,11 +109,11 @@ impl ModeRefusal {
 pub fn from_main_sub(m: u8, s: u8) -> Result<FlightMode, ModeRefusal> {
     match (m, s) {
         (main::MANUAL, _) => Err(ModeRefusal::NeedsSticks("MANUAL")),
-        (main::ALTCTL, _) => Err(ModeRefusal::NeedsSticks("ALTCTL")),
         (main::ACRO, _) => Err(ModeRefusal::NeedsSticks("ACRO")),
-        (main::STABILIZED, _) => Err(ModeRefusal::NeedsSticks("STABILIZED")),
         (main::RATTITUDE, _) => Err(ModeRefusal::NeedsSticks("RATTITUDE")),
         (main::POSCTL, 0) => Ok(FlightMode::Position),
+        (main::ALTCTL, _) => Ok(FlightMode::Altitude),
+        (main::STABILIZED, _) => Ok(FlightMode::Stabilized),
         (main::OFFBOARD, _) => Ok(FlightMode::Offboard),
         (main::AUTO, sub::TAKEOFF) => Ok(FlightMode::Takeoff),
         (main::AUTO, sub::LOITER) => Ok(FlightMode::Loiter),
@@ -133,6 +137,8 @@ mod tests {
     #[test]
     fn encoding_round_trips() {
         for mode in [
+            FlightMode::Altitude,
+            FlightMode::Stabilized,
             FlightMode::Position,
             FlightMode::Offboard,
             FlightMode::Takeoff,

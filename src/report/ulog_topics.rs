@@ -93,6 +93,7 @@ impl Status {
 
 /// PX4's VehicleStatus.msg NAVIGATION_STATE_* values of the modes flown here.
 mod nav {
+    pub const ALTCTL: u8 = 1;
     pub const POSCTL: u8 = 2;
     pub const AUTO_MISSION: u8 = 3;
     pub const AUTO_LOITER: u8 = 4;
@@ -100,6 +101,7 @@ mod nav {
     pub const OFFBOARD: u8 = 14;
     pub const AUTO_TAKEOFF: u8 = 17;
     pub const AUTO_LAND: u8 = 18;
+    pub const STAB: u8 = 15;
 }
 
 /// PX4's nav_state of a flight mode.
@@ -112,6 +114,8 @@ pub fn nav_state(mode: FlightMode) -> u8 {
         FlightMode::Mission => nav::AUTO_MISSION,
         FlightMode::Rtl => nav::AUTO_RTL,
         FlightMode::Land => nav::AUTO_LAND,
+        FlightMode::Altitude => nav::ALTCTL,
+        FlightMode::Stabilized => nav::STAB,
     }
 }
 
