@@ -626,18 +626,15 @@ fn ulog_failed(error: &mut Option<io::Error>, e: io::Error) {
     *error = Some(e);
 }
 
-/// Logs each STATUSTEXT among `out` (this tick's messages) as a logged string at `t_us`, once: an event goes to
-/// every link, and the same text to two links in one tick is one event.
+/// Logs each STATUSTEXT among `out` (this tick's messages) as a logged string at `t_us`, once, a long text's chunks
+/// joined: an event goes to every link, and the same text to two links in one tick is one event.
 fn log_statustexts<W: io::Write>(log: &mut FlightLog<W>, t_us: u64, out: &[(LinkId, MavMessage)]) -> io::Result<()> {
-    let mut seen: Vec<(u8, &str)> = Vec::new();
-    for (_, msg) in out {
-        if let MavMessage::STATUSTEXT(d) = msg {
-            let text = d.text.to_str().unwrap_or("");
-            let said = (d.severity as u8, text);
-            if !seen.contains(&said) {
-                seen.push(said);
-                log.statustext(said.0, t_us, text)?;
-            }
+    let mut seen: Vec<(u8, String)> = Vec::new();
+    for (severity, text) in crate::protocol::statustext::texts(out.iter().map(|(_, m)| m)) {
+        let said = (severity as u8, text);
+        if !seen.contains(&said) {
+            log.statustext(said.0, t_us, &said.1)?;
+            seen.push(said);
         }
     }
     Ok(())
@@ -673,7 +670,11 @@ mod tests {
             })
         };
         use mavlink::dialects::common::MavSeverity::{MAV_SEVERITY_INFO as INFO, MAV_SEVERITY_WARNING as WARNING};
-        let out = vec![(0, text(INFO, "Armed")), (1, text(INFO, "Armed")), (1, text(WARNING, "refused"))];
+        let mut out = vec![(0, text(INFO, "Armed")), (1, text(INFO, "Armed")), (1, text(WARNING, "refused"))];
+        // A long text goes out in chunks, to each link: logged once, whole.
+        let long = "a text longer than one STATUSTEXT can carry, so it is sent in chunks";
+        crate::protocol::statustext::push(0, WARNING, long, &mut out);
+        crate::protocol::statustext::push(1, WARNING, long, &mut out);
         log_statustexts(&mut log, 7_000, &out).unwrap();
         let bytes = log.finish().unwrap();
         // The logged strings: type 'L', level, timestamp, text.
@@ -688,7 +689,10 @@ mod tests {
             }
             at += 3 + size;
         }
-        assert_eq!(logged, [(b'6', 7_000, "Armed".to_string()), (b'4', 7_000, "refused".to_string())]);
+        assert_eq!(
+            logged,
+            [(b'6', 7_000, "Armed".to_string()), (b'4', 7_000, "refused".to_string()), (b'4', 7_000, long.to_string())]
+        );
     }
 
     #[test]

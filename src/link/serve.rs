@@ -1,6 +1,7 @@
 //! Serving one bound link: a reader thread that reads datagrams in batches, admits them by source, decodes and
-//! verifies them and hands the messages to the simulation thread; and a tokio task that signs, encodes and sends
-//! every message from the simulation to every current peer. The two share the peer table, the link's sequence
+//! verifies them and hands the messages to the simulation thread; and a tokio task that numbers the chunked
+//! STATUSTEXTs ([`protocol::statustext::TextIds`]), signs, encodes and sends every message from the simulation to
+//! every current peer. The two share the peer table, the link's sequence
 //! number and its counters.
 //!
 //! Why a thread of its own, reading in batches: a flood on the link a ground station also uses is harmless only if
@@ -138,13 +139,16 @@ pub async fn serve(
     };
     let mut frame = Vec::with_capacity(300);
     let mut targets = Vec::new();
+    let mut text_ids = protocol::statustext::TextIds::default();
     let c = &*shared.counters;
     while let Some(first) = outbound.recv().await {
         shared.peers().current(Instant::now(), &mut targets);
         c.peers.store(targets.len() as u64, Ordering::Relaxed);
         let mut next = Some(first);
         let now = signing::timestamp_of_unix_us(unix_time_us());
-        while let Some(msg) = next.take() {
+        while let Some(mut msg) = next.take() {
+            // A long STATUSTEXT's chunks get this link's id for the text, as the frames get its sequence numbers.
+            text_ids.number(&mut msg);
             if targets.is_empty() {
                 LinkCounters::add(&c.unsent_no_peer, 1);
             } else {

@@ -13,6 +13,7 @@
 //!   receiver model).
 //! - [`setpoints`]: SET_POSITION_TARGET_* → [`crate::autopilot::Setpoint`].
 //! - [`params`]: PARAM_VALUE and PX4's bytewise INT32 encoding.
+//! - [`mod@statustext`]: STATUSTEXT, long texts in MAVLink 2 chunks, and the per-link ids of those.
 //! - [`mission`]: the mission protocol (upload, download, clear, current item) and its wall-clock timeouts.
 //! - `commands`: COMMAND_LONG / COMMAND_INT.
 //!
@@ -37,6 +38,7 @@ pub mod mission;
 pub mod modes;
 pub mod params;
 pub mod setpoints;
+pub mod statustext;
 pub mod telemetry;
 mod world_telemetry;
 
@@ -484,45 +486,7 @@ fn reject_result(r: &Reject) -> MavResult {
     }
 }
 
-/// STATUSTEXT carries 50 characters; a longer text is split at spaces into several (at most 4).
+/// A STATUSTEXT to `link`: one message, or the MAVLink 2 chunks of a text longer than 50 bytes ([`mod@statustext`]).
 pub(crate) fn statustext(link: LinkId, severity: MavSeverity, text: &str, out: &mut Vec<(LinkId, MavMessage)>) {
-    for chunk in split_text(text, 50).into_iter().take(4) {
-        out.push((
-            link,
-            MavMessage::STATUSTEXT(STATUSTEXT_DATA { severity, text: chunk.as_str().into(), id: 0, chunk_seq: 0 }),
-        ));
-    }
-}
-
-fn split_text(text: &str, width: usize) -> Vec<String> {
-    let mut chunks = Vec::new();
-    let mut line = String::new();
-    for word in text.split_whitespace() {
-        let mut word = word;
-        loop {
-            let sep = usize::from(!line.is_empty());
-            if line.len() + sep + word.len() <= width {
-                if sep == 1 {
-                    line.push(' ');
-                }
-                line.push_str(word);
-                break;
-            }
-            if !line.is_empty() {
-                chunks.push(std::mem::take(&mut line));
-                continue;
-            }
-            // A single word longer than a line: cut it at a character boundary.
-            let mut cut = width;
-            while !word.is_char_boundary(cut) {
-                cut -= 1;
-            }
-            chunks.push(word[..cut].to_string());
-            word = &word[cut..];
-        }
-    }
-    if !line.is_empty() || chunks.is_empty() {
-        chunks.push(line);
-    }
-    chunks
+    statustext::push(link, severity, text, out);
 }

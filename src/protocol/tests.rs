@@ -176,12 +176,7 @@ fn ack(out: &[(LinkId, MavMessage)]) -> Option<(MavCmd, MavResult)> {
 }
 
 fn texts(out: &[(LinkId, MavMessage)]) -> Vec<String> {
-    out.iter()
-        .filter_map(|(_, m)| match m {
-            MavMessage::STATUSTEXT(s) => Some(s.text.to_str().unwrap_or("").to_string()),
-            _ => None,
-        })
-        .collect()
+    super::statustext::texts(out.iter().map(|(_, m)| m)).into_iter().map(|(_, t)| t).collect()
 }
 
 fn heartbeat(m: &MavMessage) -> Option<HEARTBEAT_DATA> {
