@@ -41,9 +41,10 @@ use mavlink::dialects::common::MavMessage;
 use tokio::sync::{mpsc, oneshot};
 
 use crate::autopilot::{Vehicle, VehicleConfig};
-use crate::link::{self, BoundLink, Inbound, LinkStats, Received, Tlog};
+use crate::link::{self, BoundLink, Inbound, LinkRole, LinkStats, Received, Tlog};
 use crate::mission::{Fence, Mission, Rally};
 use crate::persist::{self, Persisted, Submitter};
+use crate::protocol::stream_sets::StreamSet;
 use crate::protocol::{self, GeoHome, LinkId, Protocol};
 use crate::report::csv::CsvLogger;
 use crate::report::metrics::MetricsAccumulator;
@@ -192,6 +193,22 @@ struct SimReport {
 
 type Csv = CsvLogger<fs::File>;
 
+/// The simulation thread's way to one link: its queue, and the streams it starts with.
+struct Outbound {
+    tx: mpsc::Sender<MavMessage>,
+    set: StreamSet,
+}
+
+/// The streams a link starts with, as PX4 SITL starts its links: the GCS link in PX4's `normal` mode, the API
+/// link in `onboard` mode; a `--mavlink` link carries the contract's table.
+fn stream_set(role: LinkRole) -> StreamSet {
+    match role {
+        LinkRole::Gcs => StreamSet::Normal,
+        LinkRole::Api => StreamSet::Onboard,
+        LinkRole::Custom => StreamSet::Table,
+    }
+}
+
 /// The flight's logs, written by the simulation thread.
 struct Logs {
     csv: Option<Csv>,
@@ -240,7 +257,7 @@ pub async fn run(
         link.set_signing(shared.clone());
         let (tx, rx) = mpsc::channel(OUTBOUND_QUEUE);
         let (in_tx, in_rx) = mpsc::channel(INBOUND_QUEUE);
-        out_txs.push(tx);
+        out_txs.push(Outbound { tx, set: stream_set(link.spec().role) });
         in_rxs.push(in_rx);
         names.push(link.spec().name.clone());
         tasks.push(tokio::spawn(link::serve(link, id, config.system_id, in_tx, rx, tlog.clone())));
@@ -406,7 +423,7 @@ fn wait_until(deadline: Instant, stop: &AtomicBool) -> Duration {
 fn sim_loop(
     config: &DaemonConfig,
     mut inbound: Vec<mpsc::Receiver<Inbound>>,
-    outbound: Vec<mpsc::Sender<MavMessage>>,
+    outbound: Vec<Outbound>,
     stop: &AtomicBool,
     logs: Logs,
     submitter: Option<Submitter>,
@@ -417,6 +434,9 @@ fn sim_loop(
     vehicle.set_geo_origin(config.home);
     let mut tracker = config.data.as_ref().zip(submitter).map(|(d, s)| persist::writer::restore(&mut vehicle, d, s));
     let mut protocol = Protocol::new(config.system_id, outbound.len(), config.home);
+    for (link, o) in outbound.iter().enumerate() {
+        protocol.set_stream_set(link, o.set);
+    }
     if let Some(m) = &config.mission {
         match vehicle.set_mission(m.clone()) {
             Ok(()) => tracing::info!("mission loaded: {} items", m.len()),
@@ -559,7 +579,7 @@ fn sim_loop(
             ulog_failed(&mut ulog_error, e);
         }
         for (link, msg) in out.drain(..) {
-            match outbound.get(link) {
+            match outbound.get(link).map(|o| &o.tx) {
                 Some(tx) => {
                     if tx.try_send(msg).is_err() {
                         dropped[link] += 1;

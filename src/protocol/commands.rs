@@ -327,7 +327,7 @@ impl Protocol {
                 let interval_us = if interval == -1.0 {
                     None
                 } else if interval == 0.0 {
-                    stream.default_interval_us()
+                    self.link_mut(link).schedule.default_interval_us(stream)
                 } else if interval > 0.0 && interval.is_finite() {
                     Some(interval as u64)
                 } else {
@@ -359,7 +359,7 @@ impl Protocol {
                     300 => follow.push(protocol_version()),
                     i if i >= 0 && Stream::from_message_id(i as u32).is_some() => {
                         let s = Stream::from_message_id(i as u32).expect("checked");
-                        follow.extend(self.build_now(vehicle, s));
+                        follow.extend(self.build_now(vehicle, link, s));
                     }
                     _ => {
                         return refused(MavResult::MAV_RESULT_UNSUPPORTED, format!("message {id} cannot be requested"));
@@ -376,7 +376,7 @@ impl Protocol {
                 Outcome::Accepted
             }
             MavCmd::MAV_CMD_GET_HOME_POSITION => {
-                follow.extend(self.build_now(vehicle, Stream::HomePosition));
+                follow.extend(self.build_now(vehicle, link, Stream::HomePosition));
                 Outcome::Accepted
             }
             MavCmd::MAV_CMD_DO_SET_HOME => {
@@ -399,7 +399,7 @@ impl Protocol {
                 }
                 vehicle.set_home(home);
                 self.last_home = Some(home);
-                let msgs = self.build_now(vehicle, Stream::HomePosition);
+                let msgs = self.build_now(vehicle, link, Stream::HomePosition);
                 for l in 0..self.links.len() {
                     out.extend(msgs.iter().cloned().map(|m| (l, m)));
                 }

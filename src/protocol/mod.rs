@@ -8,9 +8,12 @@
 //!
 //! - [`frames`]: NWU ⇄ NED, Euler angles, quaternions.
 //! - [`modes`]: PX4's `custom_mode` / `base_mode` encoding.
-//! - [`telemetry`]: the streams, their default rates, the per-link schedule and the message builders;
-//!   `world_telemetry` builds the world's messages (SIM_STATE's ground truth, BATTERY_STATUS, GPS_RAW_INT from the
-//!   receiver model).
+//! - [`telemetry`]: the streams, the per-link schedule and the message builders; `world_telemetry` builds the
+//!   world's messages (SIM_STATE's ground truth, BATTERY_STATUS, GPS_RAW_INT from the receiver model),
+//!   `sensor_telemetry` the sensors' (HIGHRES_IMU, SCALED_PRESSURE, ALTITUDE), `global_telemetry` the reference
+//!   and the origin on the planet (POSITION_TARGET_GLOBAL_INT, GPS_GLOBAL_ORIGIN).
+//! - [`stream_sets`]: the streams each link starts with, PX4's `normal` and `onboard` sets and the contract's
+//!   table, at their rates.
 //! - [`setpoints`]: SET_POSITION_TARGET_* → [`crate::autopilot::Setpoint`].
 //! - [`params`]: PARAM_VALUE and PX4's bytewise INT32 encoding.
 //! - [`mod@statustext`]: STATUSTEXT, long texts in MAVLink 2 chunks, and the per-link ids of those.
@@ -34,11 +37,14 @@
 
 mod commands;
 pub mod frames;
+mod global_telemetry;
 pub mod mission;
 pub mod modes;
 pub mod params;
+mod sensor_telemetry;
 pub mod setpoints;
 pub mod statustext;
+pub mod stream_sets;
 pub mod telemetry;
 mod world_telemetry;
 
@@ -88,6 +94,8 @@ pub struct Counters {
 #[derive(Debug, Clone, Default)]
 struct LinkState {
     schedule: Schedule,
+    /// What this link was last sent of the streams that say only what is new.
+    sent: stream_sets::Sent,
     /// Next parameter index to send in answer to PARAM_REQUEST_LIST.
     param_cursor: Option<usize>,
     /// Parameters still owed from `param_cursor` on (wrapping past the end to index 0). A request while a list is
@@ -145,6 +153,14 @@ impl Protocol {
     /// What was refused so far.
     pub fn counters(&self) -> Counters {
         self.counters
+    }
+
+    /// Starts `link` over with the streams of `set` at its rates (PX4's `mavlink start -m`): the GCS link PX4's
+    /// `normal` set, the API link its `onboard` set; a link not set carries the contract's table.
+    pub fn set_stream_set(&mut self, link: LinkId, set: telemetry::StreamSet) {
+        let state = self.link_mut(link);
+        state.schedule = Schedule::for_set(set);
+        state.sent = stream_sets::Sent::default();
     }
 
     /// The interval (µs) of the stream carrying message `message_id` on `link`; `None` when off or not streamed.
@@ -359,11 +375,14 @@ impl Protocol {
         }
     }
 
-    /// Builds the message(s) of one stream now.
-    fn build_now(&mut self, vehicle: &Vehicle, stream: Stream) -> Vec<MavMessage> {
+    /// Builds the message(s) of one stream now, for `link` (a request: sent even with nothing new).
+    fn build_now(&mut self, vehicle: &Vehicle, link: LinkId, stream: Stream) -> Vec<MavMessage> {
         let tm = vehicle.telemetry();
         let mut msgs = Vec::new();
-        telemetry::build(stream, &snapshot(&self.home, self.failsafe, vehicle, &tm), &mut msgs);
+        let home = self.home;
+        let snap = snapshot(&home, self.failsafe, vehicle, &tm);
+        let sent = &mut self.link_mut(link).sent;
+        stream_sets::build_for_link(stream, &snap, sent, true, &mut msgs);
         msgs
     }
 
@@ -423,7 +442,7 @@ impl Protocol {
             state.schedule.due(tm.t_us, wall_us, &mut self.due);
             for s in &self.due {
                 self.scratch.clear();
-                telemetry::build(*s, &snap, &mut self.scratch);
+                stream_sets::build_for_link(*s, &snap, &mut state.sent, false, &mut self.scratch);
                 out.extend(self.scratch.drain(..).map(|m| (l, m)));
             }
             if let Some(mut i) = state.param_cursor {
@@ -461,6 +480,16 @@ fn snapshot<'a>(
         gps: vehicle.world().sensors().map(|s| world_telemetry::GpsView {
             fix: vehicle.world().gps_fix(),
             off: s.fault(crate::world::sensors::SensorKind::Gps) == crate::world::sensors::SensorFault::Off,
+        }),
+        sensors: vehicle.world().sensors().map(|s| {
+            let est = vehicle.world().estimator();
+            sensor_telemetry::SensorsView {
+                imu: s.last_imu().copied(),
+                mag: s.last_mag().copied(),
+                baro: s.last_baro().copied(),
+                accel_bias: est.map_or_else(nalgebra::Vector3::zeros, |e| e.accel_bias()),
+                gyro_bias: est.map_or_else(nalgebra::Vector3::zeros, |e| e.gyro_bias()),
+            }
         }),
         armable: vehicle.armable(),
         failsafe,

@@ -6,6 +6,7 @@ use mavlink::dialects::common::*;
 use super::GeoHome;
 use super::frames::{euler_to_ned, heading_cdeg, nwu_to_ned, quaternion, rates_to_frd, wrap_pi};
 use super::modes;
+pub use super::stream_sets::StreamSet;
 use crate::autopilot::{LandedState, Telemetry};
 
 /// A message streamed at a rate.
@@ -49,11 +50,21 @@ pub enum Stream {
     SimState,
     /// BATTERY_STATUS (#147): the pack, when the world models one.
     BatteryStatus,
+    /// HIGHRES_IMU (#105): the IMU, magnetometer and barometer samples ([`super::sensor_telemetry`]).
+    HighresImu,
+    /// ALTITUDE (#141).
+    Altitude,
+    /// SCALED_PRESSURE (#29): the barometer.
+    ScaledPressure,
+    /// POSITION_TARGET_GLOBAL_INT (#87): the reference being tracked, on the planet.
+    PositionTargetGlobalInt,
+    /// GPS_GLOBAL_ORIGIN (#49): the local frame's origin, sent on change.
+    GpsGlobalOrigin,
 }
 
 impl Stream {
     /// Every stream, in the order they go out when due together.
-    pub const ALL: [Stream; 19] = [
+    pub const ALL: &[Stream] = &[
         Stream::Heartbeat,
         Stream::SysStatus,
         Stream::ExtendedSysState,
@@ -73,6 +84,11 @@ impl Stream {
         Stream::NamedValueFloat,
         Stream::SimState,
         Stream::BatteryStatus,
+        Stream::HighresImu,
+        Stream::Altitude,
+        Stream::ScaledPressure,
+        Stream::PositionTargetGlobalInt,
+        Stream::GpsGlobalOrigin,
     ];
 
     /// The MAVLink message id.
@@ -97,27 +113,23 @@ impl Stream {
             Stream::NamedValueFloat => 251,
             Stream::SimState => 108,
             Stream::BatteryStatus => 147,
+            Stream::HighresImu => 105,
+            Stream::Altitude => 141,
+            Stream::ScaledPressure => 29,
+            Stream::PositionTargetGlobalInt => 87,
+            Stream::GpsGlobalOrigin => 49,
         }
     }
 
     /// The stream carrying message `id`.
     pub fn from_message_id(id: u32) -> Option<Stream> {
-        Stream::ALL.into_iter().find(|s| s.message_id() == id)
+        Stream::ALL.iter().copied().find(|s| s.message_id() == id)
     }
 
-    /// Default interval (µs); `None`: off until requested.
+    /// Default interval (µs) on a `--mavlink` link, the contract's table ([`StreamSet::Table`]); `None`: off until
+    /// requested.
     pub fn default_interval_us(self) -> Option<u64> {
-        match self {
-            Stream::Heartbeat | Stream::SysStatus | Stream::ExtendedSysState | Stream::MissionCurrent => {
-                Some(1_000_000)
-            }
-            // PX4's NORMAL link: BATTERY_STATUS at 0.5 Hz.
-            Stream::HomePosition | Stream::BatteryStatus => Some(2_000_000),
-            Stream::GpsRawInt => Some(200_000),
-            Stream::VfrHud => Some(250_000),
-            Stream::ActuatorOutputStatus | Stream::NamedValueFloat | Stream::SimState => None,
-            _ => Some(20_000),
-        }
+        StreamSet::Table.interval_us(self)
     }
 
     fn index(self) -> usize {
@@ -153,21 +165,38 @@ struct Slot {
 /// speed.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Schedule {
+    set: StreamSet,
     slots: [Slot; Stream::ALL.len()],
 }
 
 impl Default for Schedule {
     fn default() -> Self {
-        let mut slots =
-            [Slot { interval_us: None, next_due_us: 0, last_wall_us: None, credit_us: 0 }; Stream::ALL.len()];
-        for (slot, s) in slots.iter_mut().zip(Stream::ALL) {
-            slot.interval_us = s.default_interval_us();
-        }
-        Schedule { slots }
+        Schedule::for_set(StreamSet::default())
     }
 }
 
 impl Schedule {
+    /// The streams of `set` at its rates.
+    pub fn for_set(set: StreamSet) -> Self {
+        let mut slots =
+            [Slot { interval_us: None, next_due_us: 0, last_wall_us: None, credit_us: 0 }; Stream::ALL.len()];
+        for (slot, s) in slots.iter_mut().zip(Stream::ALL) {
+            slot.interval_us = set.interval_us(*s);
+        }
+        Schedule { set, slots }
+    }
+
+    /// The set this schedule started from.
+    pub fn set(&self) -> StreamSet {
+        self.set
+    }
+
+    /// The interval (µs) `stream` has in this schedule's set (`None`: off), what an interval of 0 in
+    /// SET_MESSAGE_INTERVAL returns to.
+    pub fn default_interval_us(&self, stream: Stream) -> Option<u64> {
+        self.set.interval_us(stream)
+    }
+
     /// Sets a stream's interval (µs; `None`: off), first due at `now_us`.
     pub fn set_interval(&mut self, stream: Stream, interval_us: Option<u64>, now_us: u64) {
         let slot = &mut self.slots[stream.index()];
@@ -193,7 +222,7 @@ impl Schedule {
                 let credit = slot.credit_us.saturating_add(earned).min(FULL_US);
                 slot.last_wall_us = Some(wall_us);
                 if credit >= MIN_WALL_GAP_US {
-                    out.push(s);
+                    out.push(*s);
                     slot.credit_us = credit - MIN_WALL_GAP_US;
                 } else {
                     slot.credit_us = credit;
@@ -253,6 +282,8 @@ pub struct Snapshot<'a> {
     pub battery: Option<super::world_telemetry::BatteryView>,
     /// The GPS receiver, when the world models the sensors.
     pub gps: Option<super::world_telemetry::GpsView>,
+    /// The last sensor samples, when the world models the sensors.
+    pub sensors: Option<super::sensor_telemetry::SensorsView>,
     /// An arming request would be accepted now.
     pub armable: bool,
     /// A failsafe is acting (HEARTBEAT says CRITICAL).
@@ -503,6 +534,13 @@ pub fn build(stream: Stream, s: &Snapshot<'_>, out: &mut Vec<MavMessage>) {
             }));
         }
         Stream::SimState => out.push(super::world_telemetry::sim_state(s)),
+        Stream::HighresImu => {
+            super::sensor_telemetry::highres_imu(s, &mut super::sensor_telemetry::HighresSent::default(), true, out)
+        }
+        Stream::Altitude => super::sensor_telemetry::altitude(s, out),
+        Stream::ScaledPressure => super::sensor_telemetry::scaled_pressure(s, out),
+        Stream::PositionTargetGlobalInt => super::global_telemetry::position_target_global_int(s, out),
+        Stream::GpsGlobalOrigin => super::global_telemetry::gps_global_origin(s, &mut None, true, out),
         Stream::BatteryStatus => super::world_telemetry::battery_status(s, out),
         Stream::NamedValueFloat => {
             const NAMES: [&str; 10] =

@@ -10,6 +10,8 @@ use super::mission;
 
 #[path = "plan_tests.rs"]
 mod plan_tests;
+#[path = "stream_tests.rs"]
+mod stream_tests;
 #[path = "world_tests.rs"]
 mod world_tests;
 use super::{GeoHome, LinkId, PARAMS_PER_TICK, Protocol};

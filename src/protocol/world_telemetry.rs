@@ -22,9 +22,7 @@ pub fn sim_state(s: &Snapshot<'_>) -> MavMessage {
     let e = euler_to_ned(&t.euler);
     let q = quaternion(e.x, e.y, e.z);
     let w = rates_to_frd(&t.body_rates);
-    // Specific force = acceleration − gravity, gravity being −g along z up; into the body frame FLU, then FRD.
-    let r = rotation_body_to_inertial(&t.euler);
-    let f = r.transpose() * (s.tm.truth_acceleration + Vector3::new(0.0, 0.0, s.gravity_m_s2));
+    let f = true_specific_force_flu(s);
     let f = Vector3::new(f.x, -f.y, -f.z);
     let (lat, lon) = s.geo.to_geo(&t.position);
     let (lat_int, lon_int) = s.geo.to_geo_e7(&t.position);
@@ -54,6 +52,13 @@ pub fn sim_state(s: &Snapshot<'_>) -> MavMessage {
         lat_int,
         lon_int,
     })
+}
+
+/// The true specific force along the body axes, FLU (m/s², +g on z at rest): acceleration − gravity, gravity being
+/// −g along z up, into the body frame; what an ideal accelerometer reads.
+pub(super) fn true_specific_force_flu(s: &Snapshot<'_>) -> Vector3<f64> {
+    let r = rotation_body_to_inertial(&s.tm.truth.euler);
+    r.transpose() * (s.tm.truth_acceleration + Vector3::new(0.0, 0.0, s.gravity_m_s2))
 }
 
 /// The battery as telemetry reports it: `None` in [`Snapshot::battery`] when no battery is modelled.
