@@ -13,6 +13,9 @@
 //! the vehicle is already returning or landing is told but does not interrupt that (a hold would stop a return that is
 //! on its way back inside); terminate always acts.
 //!
+//! A circle of radius 0 or less encloses nothing and is not enforced ([`Fence::enforced`]): it is neither checked
+//! against home nor breached.
+//!
 //! Arming outside a zone is refused while GF_ACTION is set (PX4's pre-arm geofence check), since home would move
 //! there. A fence must contain home, and, while the vehicle flies with GF_ACTION set, the vehicle too: PX4 drops such a zone
 //! with "Geofence invalid, doesn't contain Home position" (`checkHomeRequirementsForGeofence`); here the whole upload
@@ -106,8 +109,7 @@ impl Vehicle {
         let geo = self.geo_origin();
         let local = |[lat, lon]: [f64; 2]| geo.to_local(lat, lon).xy();
         self.fence
-            .zones()
-            .iter()
+            .enforced()
             .map(|z| LocalZone {
                 inclusion: z.inclusion,
                 first_item: z.first_item,

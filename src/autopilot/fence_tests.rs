@@ -166,6 +166,23 @@ fn a_fence_must_contain_home_and_the_flying_vehicle() {
 }
 
 #[test]
+fn a_circle_that_encloses_nothing_is_not_enforced() {
+    let mut v = vehicle();
+    let square = vec![geo(-20.0, -20.0), geo(-20.0, 20.0), geo(20.0, 20.0), geo(20.0, -20.0)];
+    let mut items = zone_items(true, &Shape::Polygon(square));
+    // An inclusion circle of radius 0 far away: enforced, it would leave home (and everything) outside.
+    items.extend(zone_items(true, &Shape::Circle { center: [0.0, 0.0], radius_m: 0.0 }));
+    v.set_fence(Fence::from_items(items).unwrap()).unwrap();
+    hovering_in_offboard(&mut v);
+    fly(&mut v, 10.0, Some(Vector3::new(5.0, 5.0, 3.0)), |v| v.telemetry().state.position.x > 4.9);
+    assert_eq!(breaches(&v.take_events()), 0);
+    assert_eq!(v.mode(), FlightMode::Offboard);
+    // The square still is: out past its north side, the hold acts.
+    fly(&mut v, 20.0, Some(Vector3::new(25.0, 0.0, 3.0)), |v| v.mode() != FlightMode::Offboard);
+    assert_eq!(v.mode(), FlightMode::Loiter);
+}
+
+#[test]
 fn a_mission_outside_the_fence_is_refused_at_start() {
     let mut v = vehicle();
     v.set_fence(square_fence(20.0)).unwrap();

@@ -11,7 +11,15 @@
 //! Choices, where PX4 leaves room:
 //! - A polygon needs at least 3 vertices (PX4's mavlink_mission.cpp refuses fewer, with MAV_MISSION_ERROR); here the
 //!   refusal is the specific MAV_MISSION_INVALID_PARAM1, as is a vertex whose count or command differs from its
-//!   polygon's, and a circle whose radius is not a positive finite number of metres.
+//!   polygon's.
+//! - A circle's radius is taken as PX4 takes it (`mavlink_mission.cpp` copies param1, no check): any finite number
+//!   of metres. A radius of 0 or less encloses no point (PX4's `insideCircle` tests d² < r², so its 0 does too), and
+//!   such a circle is meaningless — MAVSDK's geofence example uploads `Circle(Point(0, 0), 0, INCLUSION)` as "no
+//!   circle". It is kept (a download gives it back) but not enforced ([`Zone::encloses_nothing`]), and the upload
+//!   is told so ([`Fence::meaningless`]). PX4 ends up ignoring it too, but by another road: the zone fails its
+//!   home check (`checkHomeRequirementsForGeofence`) and is dropped, with "Geofence invalid, doesn't contain Home
+//!   position". A negative radius acts as its absolute value in PX4 (r² again); here it is no radius and encloses
+//!   nothing. A NaN or infinite radius is refused (MAV_MISSION_INVALID_PARAM1), where PX4 would take it.
 //! - Coordinates must be on the planet (INVALID_PARAM5_X / PARAM6_Y); frames are the global ones (UNSUPPORTED_FRAME
 //!   otherwise, as PX4's geofence ignores other frames); any other command is MAV_MISSION_UNSUPPORTED.
 //! - One return point at most (MAV_MISSION_INVALID for a second). It is stored and downloaded; PX4's navigator does
@@ -43,6 +51,14 @@ pub struct Zone {
     pub shape: Shape,
     /// The sequence number of its first item (for messages).
     pub first_item: usize,
+}
+
+impl Zone {
+    /// A circle of radius 0 or less: it contains no point, so it is kept as uploaded but not enforced (see the
+    /// module documentation).
+    pub fn encloses_nothing(&self) -> bool {
+        matches!(self.shape, Shape::Circle { radius_m, .. } if radius_m <= 0.0)
+    }
 }
 
 /// A geofence: its items as uploaded, and the zones and return point they describe. Empty: no fence.
@@ -94,7 +110,7 @@ fn open_polygon(items: &[MissionItem]) -> Option<OpenPolygon> {
 ///
 /// The item, the field and what was expected: an unknown command, a frame that is not global, coordinates off the
 /// planet, a vertex count below 3 or different from its polygon's, a polygon cut short, a radius that is not a
-/// positive number of metres, a second return point.
+/// finite number of metres, a second return point.
 pub fn check_item(before: &[MissionItem], item: &MissionItem, index: usize) -> Result<(), MissionError> {
     let err = |field, problem, expected: String| Err(MissionError::new(index, field, problem, expected));
     let known = is_polygon(item.command) || is_circle(item.command) || item.command == cmd::NAV_FENCE_RETURN_POINT;
@@ -147,8 +163,8 @@ pub fn check_item(before: &[MissionItem], item: &MissionItem, index: usize) -> R
             );
         }
     }
-    if is_circle(item.command) && !(p1.is_finite() && p1 > 0.0) {
-        return err(Field::Param(1), Problem::InvalidParam, format!("a radius > 0 m; got {p1}"));
+    if is_circle(item.command) && !p1.is_finite() {
+        return err(Field::Param(1), Problem::InvalidParam, format!("a finite radius in m; got {p1}"));
     }
     if item.command == cmd::NAV_FENCE_RETURN_POINT {
         if before.iter().any(|b| b.command == cmd::NAV_FENCE_RETURN_POINT) {
@@ -214,6 +230,30 @@ impl Fence {
     /// The zones, in the order of their first items.
     pub fn zones(&self) -> &[Zone] {
         &self.zones
+    }
+
+    /// The zones that are enforced: every one but those that enclose nothing ([`Zone::encloses_nothing`]).
+    pub fn enforced(&self) -> impl Iterator<Item = &Zone> {
+        self.zones.iter().filter(|z| !z.encloses_nothing())
+    }
+
+    /// A sentence for each zone that is kept but not enforced, to tell whoever uploaded the fence.
+    pub fn meaningless(&self) -> Vec<String> {
+        self.zones
+            .iter()
+            .filter(|z| z.encloses_nothing())
+            .map(|z| {
+                let side = if z.inclusion { "inclusion" } else { "exclusion" };
+                let r = match z.shape {
+                    Shape::Circle { radius_m, .. } => radius_m,
+                    Shape::Polygon(_) => 0.0,
+                };
+                format!(
+                    "Geofence: {side} circle at item {} has radius {r} m and encloses nothing: ignored",
+                    z.first_item
+                )
+            })
+            .collect()
     }
 
     /// The return point (NAV_FENCE_RETURN_POINT), if there is one.
@@ -326,13 +366,33 @@ mod tests {
         // A polygon cut short at the end of the fence is named at its first vertex.
         check(good[..3].to_vec(), 0, Field::Param(1), Problem::InvalidParam);
         let circle = |r: f32| zone_items(true, &Shape::Circle { center: [LAT, LON], radius_m: f64::from(r) });
-        check(circle(0.0), 0, Field::Param(1), Problem::InvalidParam);
         check(circle(f32::NAN), 0, Field::Param(1), Problem::InvalidParam);
+        check(circle(f32::INFINITY), 0, Field::Param(1), Problem::InvalidParam);
         let mut ret = MissionItem::waypoint(LAT, LON, 15.0);
         ret.command = cmd::NAV_FENCE_RETURN_POINT;
         check(vec![ret, ret], 1, Field::Command, Problem::InvalidParam);
         check(vec![MissionItem { z: f32::NAN, ..ret }], 0, Field::Param(7), Problem::InvalidParam);
         assert_eq!(Fence::from_items(Vec::new()).unwrap(), Fence::default());
+    }
+
+    #[test]
+    fn a_circle_of_radius_0_is_kept_but_not_enforced() {
+        // MAVSDK's geofence example: a polygon around home, and Circle(Point(0, 0), 0, INCLUSION) for "no circle".
+        let mut items = square(true, 0.0001);
+        items.extend(zone_items(true, &Shape::Circle { center: [0.0, 0.0], radius_m: 0.0 }));
+        items.extend(zone_items(false, &Shape::Circle { center: [LAT, LON], radius_m: -5.0 }));
+        items.extend(zone_items(false, &Shape::Circle { center: [LAT, LON + 0.01], radius_m: 30.0 }));
+        let f = Fence::from_items(items.clone()).unwrap();
+        assert_eq!(f.items(), items.as_slice(), "downloaded as uploaded");
+        assert_eq!(f.zones().len(), 4);
+        assert_eq!(f.enforced().map(|z| z.first_item).collect::<Vec<_>>(), [0, 6]);
+        assert_eq!(
+            f.meaningless(),
+            [
+                "Geofence: inclusion circle at item 4 has radius 0 m and encloses nothing: ignored",
+                "Geofence: exclusion circle at item 5 has radius -5 m and encloses nothing: ignored",
+            ]
+        );
     }
 
     #[test]

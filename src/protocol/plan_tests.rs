@@ -98,7 +98,8 @@ fn every_fence_refusal_has_its_result_and_keeps_the_stored_fence() {
         (with(0, &|i| i.param1 = 2.0), MavMissionResult::MAV_MISSION_INVALID_PARAM1),
         (with(2, &|i| i.param1 = 5.0), MavMissionResult::MAV_MISSION_INVALID_PARAM1),
         (fence()[..3].to_vec(), MavMissionResult::MAV_MISSION_INVALID_PARAM1),
-        (with(4, &|i| i.param1 = -1.0), MavMissionResult::MAV_MISSION_INVALID_PARAM1),
+        (with(4, &|i| i.param1 = f32::NAN), MavMissionResult::MAV_MISSION_INVALID_PARAM1),
+        (with(4, &|i| i.param1 = f32::INFINITY), MavMissionResult::MAV_MISSION_INVALID_PARAM1),
         (with(1, &|i| i.x = 999_999_999), MavMissionResult::MAV_MISSION_INVALID_PARAM5_X),
         (with(3, &|i| i.y = i32::MIN), MavMissionResult::MAV_MISSION_INVALID_PARAM6_Y),
         (with(1, &|i| i.command = MavCmd::MAV_CMD_NAV_WAYPOINT), MavMissionResult::MAV_MISSION_UNSUPPORTED),
@@ -137,6 +138,41 @@ fn every_fence_refusal_has_its_result_and_keeps_the_stored_fence() {
     assert!(matches!(&reply[0].1, MavMessage::MISSION_ACK(a) if a.mission_type == FENCE));
     assert!(texts(&reply).iter().any(|t| t.starts_with("geofence refused")), "{:?}", texts(&reply));
     assert_eq!(sim.vehicle.fence(), &stored);
+}
+
+#[test]
+fn a_circle_of_radius_0_is_accepted_and_said_to_be_ignored() {
+    // MAVSDK's geofence example: a square around home, then Circle(Point(0, 0), 0, INCLUSION) for "no circle".
+    let v = MavCmd::MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION;
+    let (la, lo) = (HOME_LAT_E7, HOME_LON_E7);
+    let items = vec![
+        fence_item(0, v, 4.0, la - D, lo - D),
+        fence_item(1, v, 4.0, la + D, lo - D),
+        fence_item(2, v, 4.0, la + D, lo + D),
+        fence_item(3, v, 4.0, la - D, lo + D),
+        fence_item(4, MavCmd::MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION, 0.0, 0, 0),
+    ];
+    let mut sim = Sim::new(1);
+    let count =
+        MISSION_COUNT_DATA { count: 5, target_system: 1, target_component: 1, mission_type: FENCE, opaque_id: 0 };
+    let mut reply = sim.send(0, MavMessage::MISSION_COUNT(count));
+    for item in &items {
+        assert_eq!(requests(&reply), [(item.seq, true)], "{reply:?}");
+        reply = sim.send(0, MavMessage::MISSION_ITEM_INT(item.clone()));
+    }
+    assert_eq!(acks(&reply), [MavMissionResult::MAV_MISSION_ACCEPTED]);
+    assert_eq!(
+        texts(&reply),
+        ["Geofence: inclusion circle at item 4 has radius 0 m and encloses nothing: ignored"],
+        "one warning, to the uploader"
+    );
+    assert!(reply.iter().all(|(l, _)| *l == 0));
+    assert_eq!(sim.vehicle.fence().zones().len(), 2);
+    assert_eq!(sim.vehicle.fence().enforced().count(), 1);
+    assert!(same(&sim.download_plan(FENCE), &items), "downloaded as uploaded");
+    // The square is enforced, the circle is not: arming at home is allowed with GF_ACTION set.
+    assert_eq!(sim.vehicle.params().get("GF_ACTION"), 2.0);
+    sim.arm();
 }
 
 #[test]

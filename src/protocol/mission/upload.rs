@@ -177,6 +177,12 @@ impl Protocol {
             Ok(()) => {
                 self.mission.accepted = Some((p, up.count - 1, plan));
                 out.push((p.link, ack(p, MavMissionResult::MAV_MISSION_ACCEPTED, plan)));
+                // A zone kept but not enforced (a circle of radius 0) is said, as PX4 says it drops a zone.
+                if plan == MavMissionType::MAV_MISSION_TYPE_FENCE {
+                    for why in vehicle.fence().meaningless() {
+                        statustext(p.link, MavSeverity::MAV_SEVERITY_WARNING, &why, out);
+                    }
+                }
             }
             Err(e) => self.refuse_upload(p, result_of(&e), plan, &format!("{name} refused: {e}"), out),
         }
