@@ -185,3 +185,19 @@ fn global_messages_agree_with_the_local_ones() {
         ((geo.lat_deg * 1e7).round() as i32, (geo.lon_deg * 1e7).round() as i32, 488_000)
     );
 }
+
+#[test]
+fn the_wire_test_requests_every_stream() {
+    // tests/python/test_wire.py's REQUESTABLE table drives REQUEST_MESSAGE of each message over the wire: a stream
+    // added here must be added there.
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/test_wire.py");
+    let text = std::fs::read_to_string(&path).expect("tests/python/test_wire.py");
+    let start = text.find("REQUESTABLE = {").expect("the REQUESTABLE table");
+    let table = &text[start..start + text[start..].find("\n}").expect("its end")];
+    let ids: Vec<u32> = table.lines().skip(1).filter_map(|l| l.trim().split(':').next()?.parse().ok()).collect();
+    for s in crate::protocol::telemetry::Stream::ALL {
+        assert!(ids.contains(&s.message_id()), "{s:?} ({}) is not in test_wire.py's REQUESTABLE", s.message_id());
+    }
+    assert!(ids.contains(&148) && ids.contains(&300));
+    assert_eq!(ids.len(), crate::protocol::telemetry::Stream::ALL.len() + 2, "{ids:?}");
+}

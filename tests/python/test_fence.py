@@ -106,12 +106,12 @@ def test_fence_and_rally_round_trip_and_a_breach_holds(sitl):
                             0, 0, 0, math.nan, math.nan, math.nan, HOME_AMSL + 6.0)
     first = recv(m, "STATUSTEXT", 60.0, lambda s: "geofence breached" in s.text, sitl)
     assert first is not None, "no breach STATUSTEXT"
-    # A STATUSTEXT carries 50 characters: the rest of the sentence follows in the next ones.
+    # A STATUSTEXT carries 50 characters: the rest of the sentence follows in the next chunks of its id.
     text = first.text
     while not text.endswith("hold"):
-        more = recv(m, "STATUSTEXT", 2.0, None, sitl)
+        more = recv(m, "STATUSTEXT", 2.0, lambda s: s.id == first.id and s.id != 0, sitl)
         assert more is not None, f"the breach text ends early: {text!r}"
-        text += " " + more.text
+        text += more.text
     assert "GF_MAX_VER_DIST" in text, text
     hb = recv(m, "HEARTBEAT", 5.0, lambda h: h.custom_mode == LOITER, sitl)
     assert hb is not None, "not holding after the breach"
