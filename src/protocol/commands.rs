@@ -359,7 +359,13 @@ impl Protocol {
                     300 => follow.push(protocol_version()),
                     i if i >= 0 && Stream::from_message_id(i as u32).is_some() => {
                         let s = Stream::from_message_id(i as u32).expect("checked");
-                        follow.extend(self.build_now(vehicle, link, s));
+                        let msgs = self.build_now(vehicle, link, s);
+                        // PX4's `handle_request_message_command`: DENIED when the stream has nothing to send (no
+                        // battery, a sensor off), so that an ACCEPTED is always followed by the message.
+                        if msgs.is_empty() {
+                            return refused(MavResult::MAV_RESULT_DENIED, format!("message {id}: nothing to send now"));
+                        }
+                        follow.extend(msgs);
                     }
                     _ => {
                         return refused(MavResult::MAV_RESULT_UNSUPPORTED, format!("message {id} cannot be requested"));

@@ -201,3 +201,18 @@ fn the_wire_test_requests_every_stream() {
     assert!(ids.contains(&148) && ids.contains(&300));
     assert_eq!(ids.len(), crate::protocol::telemetry::Stream::ALL.len() + 2, "{ids:?}");
 }
+
+#[test]
+fn a_request_for_a_message_with_nothing_to_send_is_denied() {
+    // The ideal world has no battery: BATTERY_STATUS has nothing to say, and PX4 answers DENIED then.
+    let mut sim = Sim::new(1);
+    sim.fly(0.1, None);
+    let r = sim.send(0, cmd(MavCmd::MAV_CMD_REQUEST_MESSAGE, [147.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]));
+    assert_eq!(ack(&r), Some((MavCmd::MAV_CMD_REQUEST_MESSAGE, MavResult::MAV_RESULT_DENIED)));
+    assert!(super::texts(&r).iter().any(|t| t.contains("nothing to send")), "{:?}", super::texts(&r));
+    // With a battery, it comes after the ACK.
+    let mut sim = Sim::with_world(1, WorldSpec::realistic());
+    sim.fly(0.1, None);
+    let r = request(&mut sim, 0, 147);
+    assert!(matches!(r.last(), Some((0, MavMessage::BATTERY_STATUS(_)))), "{r:?}");
+}
