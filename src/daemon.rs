@@ -41,9 +41,10 @@ use mavlink::dialects::common::MavMessage;
 use tokio::sync::{mpsc, oneshot};
 
 use crate::autopilot::{Vehicle, VehicleConfig};
-use crate::link::{self, BoundLink, Inbound, LinkStats, Received, Tlog};
+use crate::link::{self, BoundLink, Inbound, LinkRole, LinkStats, Received, Tlog};
 use crate::mission::{Fence, Mission, Rally};
 use crate::persist::{self, Persisted, Submitter};
+use crate::protocol::stream_sets::StreamSet;
 use crate::protocol::{self, GeoHome, LinkId, Protocol};
 use crate::report::csv::CsvLogger;
 use crate::report::metrics::MetricsAccumulator;
@@ -192,6 +193,22 @@ struct SimReport {
 
 type Csv = CsvLogger<fs::File>;
 
+/// The simulation thread's way to one link: its queue, and the streams it starts with.
+struct Outbound {
+    tx: mpsc::Sender<MavMessage>,
+    set: StreamSet,
+}
+
+/// The streams a link starts with, as PX4 SITL starts its links: the GCS link in PX4's `normal` mode, the API
+/// link in `onboard` mode; a `--mavlink` link carries the contract's table.
+fn stream_set(role: LinkRole) -> StreamSet {
+    match role {
+        LinkRole::Gcs => StreamSet::Normal,
+        LinkRole::Api => StreamSet::Onboard,
+        LinkRole::Custom => StreamSet::Table,
+    }
+}
+
 /// The flight's logs, written by the simulation thread.
 struct Logs {
     csv: Option<Csv>,
@@ -240,7 +257,7 @@ pub async fn run(
         link.set_signing(shared.clone());
         let (tx, rx) = mpsc::channel(OUTBOUND_QUEUE);
         let (in_tx, in_rx) = mpsc::channel(INBOUND_QUEUE);
-        out_txs.push(tx);
+        out_txs.push(Outbound { tx, set: stream_set(link.spec().role) });
         in_rxs.push(in_rx);
         names.push(link.spec().name.clone());
         tasks.push(tokio::spawn(link::serve(link, id, config.system_id, in_tx, rx, tlog.clone())));
@@ -406,7 +423,7 @@ fn wait_until(deadline: Instant, stop: &AtomicBool) -> Duration {
 fn sim_loop(
     config: &DaemonConfig,
     mut inbound: Vec<mpsc::Receiver<Inbound>>,
-    outbound: Vec<mpsc::Sender<MavMessage>>,
+    outbound: Vec<Outbound>,
     stop: &AtomicBool,
     logs: Logs,
     submitter: Option<Submitter>,
@@ -417,6 +434,9 @@ fn sim_loop(
     vehicle.set_geo_origin(config.home);
     let mut tracker = config.data.as_ref().zip(submitter).map(|(d, s)| persist::writer::restore(&mut vehicle, d, s));
     let mut protocol = Protocol::new(config.system_id, outbound.len(), config.home);
+    for (link, o) in outbound.iter().enumerate() {
+        protocol.set_stream_set(link, o.set);
+    }
     if let Some(m) = &config.mission {
         match vehicle.set_mission(m.clone()) {
             Ok(()) => tracing::info!("mission loaded: {} items", m.len()),
@@ -559,7 +579,7 @@ fn sim_loop(
             ulog_failed(&mut ulog_error, e);
         }
         for (link, msg) in out.drain(..) {
-            match outbound.get(link) {
+            match outbound.get(link).map(|o| &o.tx) {
                 Some(tx) => {
                     if tx.try_send(msg).is_err() {
                         dropped[link] += 1;
@@ -626,18 +646,15 @@ fn ulog_failed(error: &mut Option<io::Error>, e: io::Error) {
     *error = Some(e);
 }
 
-/// Logs each STATUSTEXT among `out` (this tick's messages) as a logged string at `t_us`, once: an event goes to
-/// every link, and the same text to two links in one tick is one event.
+/// Logs each STATUSTEXT among `out` (this tick's messages) as a logged string at `t_us`, once, a long text's chunks
+/// joined: an event goes to every link, and the same text to two links in one tick is one event.
 fn log_statustexts<W: io::Write>(log: &mut FlightLog<W>, t_us: u64, out: &[(LinkId, MavMessage)]) -> io::Result<()> {
-    let mut seen: Vec<(u8, &str)> = Vec::new();
-    for (_, msg) in out {
-        if let MavMessage::STATUSTEXT(d) = msg {
-            let text = d.text.to_str().unwrap_or("");
-            let said = (d.severity as u8, text);
-            if !seen.contains(&said) {
-                seen.push(said);
-                log.statustext(said.0, t_us, text)?;
-            }
+    let mut seen: Vec<(u8, String)> = Vec::new();
+    for (severity, text) in crate::protocol::statustext::texts(out.iter().map(|(_, m)| m)) {
+        let said = (severity as u8, text);
+        if !seen.contains(&said) {
+            log.statustext(said.0, t_us, &said.1)?;
+            seen.push(said);
         }
     }
     Ok(())
@@ -673,7 +690,11 @@ mod tests {
             })
         };
         use mavlink::dialects::common::MavSeverity::{MAV_SEVERITY_INFO as INFO, MAV_SEVERITY_WARNING as WARNING};
-        let out = vec![(0, text(INFO, "Armed")), (1, text(INFO, "Armed")), (1, text(WARNING, "refused"))];
+        let mut out = vec![(0, text(INFO, "Armed")), (1, text(INFO, "Armed")), (1, text(WARNING, "refused"))];
+        // A long text goes out in chunks, to each link: logged once, whole.
+        let long = "a text longer than one STATUSTEXT can carry, so it is sent in chunks";
+        crate::protocol::statustext::push(0, WARNING, long, &mut out);
+        crate::protocol::statustext::push(1, WARNING, long, &mut out);
         log_statustexts(&mut log, 7_000, &out).unwrap();
         let bytes = log.finish().unwrap();
         // The logged strings: type 'L', level, timestamp, text.
@@ -688,7 +709,10 @@ mod tests {
             }
             at += 3 + size;
         }
-        assert_eq!(logged, [(b'6', 7_000, "Armed".to_string()), (b'4', 7_000, "refused".to_string())]);
+        assert_eq!(
+            logged,
+            [(b'6', 7_000, "Armed".to_string()), (b'4', 7_000, "refused".to_string()), (b'4', 7_000, long.to_string())]
+        );
     }
 
     #[test]
