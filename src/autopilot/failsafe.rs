@@ -218,6 +218,8 @@ impl Vehicle {
                 | FlightMode::Rtl
                 | FlightMode::Takeoff
                 | FlightMode::Offboard
+                | FlightMode::Orbit
+                | FlightMode::FollowTarget
         );
         if needs_position {
             self.failsafe_mode(FlightMode::Land, "no GPS, position lost (dead reckoning)");

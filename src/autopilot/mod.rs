@@ -12,7 +12,8 @@
 //!   (AUTO.MISSION flown), `fence` (geofence and rally points), `datalink` (data-link loss), `world` (the world's
 //!   events and failures injected), `failsafe` (battery, navigation loss, the failure detector's crash),
 //!   `world_params` (the world's parameters: wind, sensor noise, the battery simulator), `stored` (PARAM_SET and
-//!   the counters of what a ground station stored, for `--data-dir`).
+//!   the counters of what a ground station stored, for `--data-dir`); `guided` (what DO_REPOSITION's go-to
+//!   `reposition`, DO_ORBIT's `orbit` and AUTO.FOLLOW_TARGET's `follow` share).
 //! - `offboard`: the setpoint stream followed, with the derivatives a stream leaves out taken from it.
 //! - `shaper`: the jerk-limited reference shaper and the yaw shaper.
 //! - `params`, `param_table`: the parameter store and every parameter with its range.
@@ -28,7 +29,7 @@ pub use params::{ParamError, ParamKind, ParamStore, ParamValue};
 pub use types::{
     BatteryWarning, Event, FlightMode, Generations, LandedState, Reject, Setpoint, Telemetry, VehicleConfig,
 };
-pub use vehicle::{Vehicle, path_distance};
+pub use vehicle::{FollowSample, OrbitCommand, OrbitStatus, Reposition, TARGET_LOST_S, Vehicle, path_distance};
 
 #[cfg(test)]
 mod tests;
@@ -41,3 +42,6 @@ mod stream_tests;
 
 #[cfg(test)]
 mod fence_tests;
+
+#[cfg(test)]
+mod guided_tests;

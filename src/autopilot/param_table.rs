@@ -57,6 +57,18 @@ pub(super) fn base_params() -> Vec<ParamValue> {
         i("FD_FAIL_P", 60.0, 0.0, 180.0, "failure detector: largest pitch before a critical failure (deg); 0 off"),
         p("FD_FAIL_R_TTRI", 0.3, 0.02, 5.0, "time the roll must exceed FD_FAIL_R to be a failure (s, simulated)"),
         p("FD_FAIL_P_TTRI", 0.3, 0.02, 5.0, "time the pitch must exceed FD_FAIL_P to be a failure (s, simulated)"),
+        // PX4 `mc_pos_control_params`: the speed of a go-to (DO_REPOSITION without one) and of an orbit's approach.
+        p("MPC_XY_CRUISE", 5.0, 3.0, 20.0, "horizontal cruise speed of a go-to and an orbit's approach (m/s)"),
+        // PX4 `flight_task_orbit_params.yaml`.
+        p("MC_ORBIT_RAD_MAX", 1000.0, 1.0, 10000.0, "largest orbit radius (m)"),
+        i("MC_ORBIT_YAW_MOD", 0.0, 0.0, 4.0, "orbit yaw: 0 to centre, 1 initial heading, 2 free, 3 tangent, 4 sticks"),
+        // PX4 `follow_target_params.yaml` (AUTO.FOLLOW_TARGET).
+        p("FLW_TGT_HT", 8.0, 8.0, 150.0, "follow-me height above home or the target (m)"),
+        p("FLW_TGT_DST", 8.0, 1.0, 100.0, "follow-me horizontal distance to the target (m)"),
+        p("FLW_TGT_FA", 180.0, -180.0, 180.0, "follow-me angle from the target's course, clockwise (deg; 180 behind)"),
+        i("FLW_TGT_ALT_M", 0.0, 0.0, 2.0, "follow-me altitude: 0 above home, 1 above terrain (as 0), 2 the target's"),
+        p("FLW_TGT_MAX_VEL", 5.0, 0.0, 20.0, "follow-me largest tangential speed around the target (m/s)"),
+        p("FLW_TGT_RS", 0.1, 0.0, 1.0, "follow-me target filter responsiveness: 0 responsive, 1 smooth"),
     ]
 }
 

@@ -27,6 +27,10 @@ pub enum FlightMode {
     Rtl,
     /// AUTO.LAND.
     Land,
+    /// ORBIT (PX4: POSCTL sub mode ORBIT): DO_ORBIT's circle.
+    Orbit,
+    /// AUTO.FOLLOW_TARGET: following FOLLOW_TARGET messages.
+    FollowTarget,
 }
 
 impl FlightMode {
@@ -40,6 +44,8 @@ impl FlightMode {
             FlightMode::Mission => "AUTO.MISSION",
             FlightMode::Rtl => "AUTO.RTL",
             FlightMode::Land => "AUTO.LAND",
+            FlightMode::Orbit => "ORBIT",
+            FlightMode::FollowTarget => "AUTO.FOLLOW_TARGET",
         }
     }
 }

@@ -20,10 +20,18 @@ mod datalink;
 mod failsafe;
 #[path = "fence.rs"]
 mod fence;
+#[path = "follow.rs"]
+mod follow;
+#[path = "guided.rs"]
+mod guided;
 #[path = "landing.rs"]
 mod landing;
+#[path = "orbit.rs"]
+mod orbit;
 #[path = "plan.rs"]
 mod plan;
+#[path = "reposition.rs"]
+mod reposition;
 #[path = "setpoints.rs"]
 mod setpoints;
 #[path = "stored.rs"]
@@ -36,6 +44,9 @@ mod world_params;
 use auto::Auto;
 pub use auto::path_distance;
 use datalink::DataLink;
+pub use follow::{FollowSample, TARGET_LOST_S};
+pub use orbit::{OrbitCommand, OrbitStatus};
+pub use reposition::Reposition;
 
 use super::offboard::Stream;
 use super::param_table::{base_params, controller_code, gain_params};
@@ -125,6 +136,8 @@ pub struct Vehicle {
     rtl_dest: Vector3<f64>,
     /// Changes to the parameters, mission, fence and rally, counted for the shell that saves them.
     generations: Generations,
+    /// DO_REPOSITION's go-to, DO_ORBIT's circle, AUTO.FOLLOW_TARGET.
+    guided: guided::Guided,
 }
 
 impl Vehicle {
@@ -198,6 +211,7 @@ impl Vehicle {
             rally: Rally::default(),
             rtl_dest: Vector3::zeros(),
             generations: Generations::default(),
+            guided: guided::Guided::default(),
             gains,
             airframe: cfg.airframe,
         };
@@ -311,6 +325,7 @@ impl Vehicle {
         self.target_jerk = Vector3::zeros();
         self.target_yaw = self.nav.euler.z;
         self.target_yaw_rate = 0.0;
+        self.guided.cancel();
     }
 
     /// Starts the shaper from the vehicle's current position and heading (at arming, or after a controller switch).
@@ -365,7 +380,15 @@ impl Vehicle {
         self.armed = false;
         self.controller.reset();
         self.events.push(Event::Disarmed(why));
-        if matches!(self.mode, FlightMode::Land | FlightMode::Rtl | FlightMode::Takeoff | FlightMode::Mission) {
+        if matches!(
+            self.mode,
+            FlightMode::Land
+                | FlightMode::Rtl
+                | FlightMode::Takeoff
+                | FlightMode::Mission
+                | FlightMode::Orbit
+                | FlightMode::FollowTarget
+        ) {
             self.set_mode_internal(FlightMode::Loiter);
         }
     }
@@ -392,6 +415,8 @@ impl Vehicle {
             FlightMode::Land => self.land(),
             FlightMode::Rtl => self.rtl(),
             FlightMode::Mission => self.start_mission(None),
+            FlightMode::Orbit => self.orbit(OrbitCommand::default()),
+            FlightMode::FollowTarget => self.follow_start(),
         }
     }
 
@@ -519,7 +544,11 @@ impl Vehicle {
         self.failsafe_logic(t);
         self.mode_logic(t);
         let lim = self.limits();
-        let jerk = if self.mode == FlightMode::Offboard { self.target_jerk } else { Vector3::zeros() };
+        let feeds_jerk = matches!(
+            self.mode,
+            FlightMode::Offboard | FlightMode::Loiter | FlightMode::Orbit | FlightMode::FollowTarget
+        );
+        let jerk = if feeds_jerk { self.target_jerk } else { Vector3::zeros() };
         let target = Target { p: self.target, v: self.target_vel, a: self.target_acc, j: jerk };
         self.shaper.step(&target, &lim, dt);
         // A moving target (an OFFBOARD position + velocity setpoint, a descent) advances with its velocity.
@@ -616,7 +645,10 @@ impl Vehicle {
                     self.mission_logic(t, self.control_dt());
                 }
             }
-            FlightMode::Position | FlightMode::Loiter => {}
+            FlightMode::Loiter => self.reposition_logic(self.control_dt()),
+            FlightMode::Orbit => self.orbit_logic(self.control_dt()),
+            FlightMode::FollowTarget => self.follow_logic(t, self.control_dt()),
+            FlightMode::Position => {}
         }
         let _ = t;
     }

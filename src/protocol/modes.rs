@@ -40,6 +40,14 @@ pub mod sub {
     pub const RTL: u8 = 5;
     /// AUTO.LAND.
     pub const LAND: u8 = 6;
+    /// AUTO.FOLLOW_TARGET.
+    pub const FOLLOW_TARGET: u8 = 8;
+}
+
+/// PX4_CUSTOM_SUB_MODE_POSCTL_*.
+pub mod posctl {
+    /// ORBIT (PX4's NAVIGATION_STATE_ORBIT).
+    pub const ORBIT: u8 = 1;
 }
 
 /// The (main, sub) pair of a mode.
@@ -52,6 +60,8 @@ pub fn main_sub(mode: FlightMode) -> (u8, u8) {
         FlightMode::Mission => (main::AUTO, sub::MISSION),
         FlightMode::Rtl => (main::AUTO, sub::RTL),
         FlightMode::Land => (main::AUTO, sub::LAND),
+        FlightMode::Orbit => (main::POSCTL, posctl::ORBIT),
+        FlightMode::FollowTarget => (main::AUTO, sub::FOLLOW_TARGET),
     }
 }
 
@@ -68,7 +78,8 @@ pub fn base_mode(mode: FlightMode, armed: bool) -> MavModeFlag {
         f |= MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED;
     }
     f |= match mode {
-        FlightMode::Position => {
+        // PX4's commander flags ORBIT as it flags POSCTL.
+        FlightMode::Position | FlightMode::Orbit => {
             MavModeFlag::MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
                 | MavModeFlag::MAV_MODE_FLAG_STABILIZE_ENABLED
                 | MavModeFlag::MAV_MODE_FLAG_GUIDED_ENABLED
@@ -110,6 +121,7 @@ pub fn from_main_sub(m: u8, s: u8) -> Result<FlightMode, ModeRefusal> {
         (main::STABILIZED, _) => Err(ModeRefusal::NeedsSticks("STABILIZED")),
         (main::RATTITUDE, _) => Err(ModeRefusal::NeedsSticks("RATTITUDE")),
         (main::POSCTL, 0) => Ok(FlightMode::Position),
+        (main::POSCTL, posctl::ORBIT) => Ok(FlightMode::Orbit),
         (main::OFFBOARD, _) => Ok(FlightMode::Offboard),
         (main::AUTO, sub::TAKEOFF) => Ok(FlightMode::Takeoff),
         (main::AUTO, sub::LOITER) => Ok(FlightMode::Loiter),
@@ -117,6 +129,7 @@ pub fn from_main_sub(m: u8, s: u8) -> Result<FlightMode, ModeRefusal> {
         (main::AUTO, 0 | sub::MISSION) => Ok(FlightMode::Mission),
         (main::AUTO, sub::RTL) => Ok(FlightMode::Rtl),
         (main::AUTO, sub::LAND) => Ok(FlightMode::Land),
+        (main::AUTO, sub::FOLLOW_TARGET) => Ok(FlightMode::FollowTarget),
         _ => Err(ModeRefusal::Unknown(m, s)),
     }
 }
@@ -140,11 +153,16 @@ mod tests {
             FlightMode::Mission,
             FlightMode::Rtl,
             FlightMode::Land,
+            FlightMode::Orbit,
+            FlightMode::FollowTarget,
         ] {
             assert_eq!(from_custom_mode(custom_mode(mode)), Ok(mode));
         }
         assert_eq!(custom_mode(FlightMode::Offboard), 6 << 16);
         assert_eq!(custom_mode(FlightMode::Land), (4 << 16) | (6 << 24));
+        assert_eq!(custom_mode(FlightMode::Orbit), (3 << 16) | (1 << 24));
+        assert_eq!(custom_mode(FlightMode::FollowTarget), (4 << 16) | (8 << 24));
+        assert_eq!(base_mode(FlightMode::Orbit, false), base_mode(FlightMode::Position, false));
         assert_eq!(from_main_sub(main::MANUAL, 0), Err(ModeRefusal::NeedsSticks("MANUAL")));
         assert!(matches!(from_main_sub(9, 0), Err(ModeRefusal::Unknown(9, 0))));
     }

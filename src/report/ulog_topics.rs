@@ -100,6 +100,8 @@ mod nav {
     pub const OFFBOARD: u8 = 14;
     pub const AUTO_TAKEOFF: u8 = 17;
     pub const AUTO_LAND: u8 = 18;
+    pub const AUTO_FOLLOW_TARGET: u8 = 19;
+    pub const ORBIT: u8 = 21;
 }
 
 /// PX4's nav_state of a flight mode.
@@ -112,6 +114,8 @@ pub fn nav_state(mode: FlightMode) -> u8 {
         FlightMode::Mission => nav::AUTO_MISSION,
         FlightMode::Rtl => nav::AUTO_RTL,
         FlightMode::Land => nav::AUTO_LAND,
+        FlightMode::Orbit => nav::ORBIT,
+        FlightMode::FollowTarget => nav::AUTO_FOLLOW_TARGET,
     }
 }
 
