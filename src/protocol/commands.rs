@@ -36,10 +36,16 @@ impl Cmd {
     }
 
     pub(super) fn from_int(d: &COMMAND_INT_DATA) -> Cmd {
+        // INT32_MAX in both x and y means "no position", as NaN does in COMMAND_LONG (PX4's mavlink_receiver.cpp).
+        let lat_lon = if d.x == i32::MAX && d.y == i32::MAX {
+            (f64::NAN, f64::NAN)
+        } else {
+            (f64::from(d.x) * 1e-7, f64::from(d.y) * 1e-7)
+        };
         Cmd {
             command: d.command,
             p: [d.param1, d.param2, d.param3, d.param4, d.x as f32, d.y as f32, d.z],
-            lat_lon: (f64::from(d.x) * 1e-7, f64::from(d.y) * 1e-7),
+            lat_lon,
             frame: d.frame,
         }
     }
@@ -56,8 +62,23 @@ impl Cmd {
         }
     }
 
-    fn relative_alt(&self) -> bool {
+    pub(super) fn relative_alt(&self) -> bool {
         matches!(self.frame, MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT | MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
+    }
+
+    /// param1…param7 (COMMAND_INT's x and y as floats in param5/6).
+    pub(super) fn params(&self) -> &[f32; 7] {
+        &self.p
+    }
+
+    /// Latitude and longitude (deg), NaN when the command gave none.
+    pub(super) fn lat_lon(&self) -> (f64, f64) {
+        self.lat_lon
+    }
+
+    /// The frame of the position: COMMAND_INT's, GLOBAL for COMMAND_LONG.
+    pub(super) fn frame(&self) -> MavFrame {
+        self.frame
     }
 }
 
@@ -406,6 +427,14 @@ impl Protocol {
                 Outcome::Accepted
             }
             MavCmd::MAV_CMD_INJECT_FAILURE => inject_failure(vehicle, p),
+            MavCmd::MAV_CMD_DO_REPOSITION => match self.reposition(vehicle, cmd) {
+                Ok(()) => self.mode_command(Ok(())),
+                Err((result, why)) => Outcome::Refused(result, why),
+            },
+            MavCmd::MAV_CMD_DO_ORBIT => match self.orbit(vehicle, cmd) {
+                Ok(()) => self.mode_command(Ok(())),
+                Err((result, why)) => Outcome::Refused(result, why),
+            },
             other => refused(MavResult::MAV_RESULT_UNSUPPORTED, format!("command {} is not supported", other as u32)),
         }
     }

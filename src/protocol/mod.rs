@@ -15,6 +15,7 @@
 //! - [`params`]: PARAM_VALUE and PX4's bytewise INT32 encoding.
 //! - [`mission`]: the mission protocol (upload, download, clear, current item) and its wall-clock timeouts.
 //! - `commands`: COMMAND_LONG / COMMAND_INT.
+//! - `guided`: DO_REPOSITION, DO_ORBIT and FOLLOW_TARGET into the autopilot's frame; ORBIT_EXECUTION_STATUS.
 //!
 //! # Choices where PX4 leaves room
 //!
@@ -33,6 +34,7 @@
 
 mod commands;
 pub mod frames;
+mod guided;
 pub mod mission;
 pub mod modes;
 pub mod params;
@@ -265,6 +267,7 @@ impl Protocol {
                 self.mission_clear_all(vehicle, Partner::of(link, header), plan_type(msg), out);
             }
             MavMessage::MISSION_SET_CURRENT(d) => self.mission_set_current(vehicle, d.seq, out),
+            MavMessage::FOLLOW_TARGET(d) => self.follow_target_message(vehicle, link, d, out),
             _ => self.counters.unhandled += 1,
         }
         let plan = plan_type(msg);
@@ -465,6 +468,7 @@ fn snapshot<'a>(
         mission_current: vehicle.mission_current(),
         mission_total: vehicle.mission().len() as u16,
         mission_state: telemetry::mission_state(vehicle),
+        orbit: vehicle.orbit_status(),
     }
 }
 

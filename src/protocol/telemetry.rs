@@ -49,11 +49,13 @@ pub enum Stream {
     SimState,
     /// BATTERY_STATUS (#147): the pack, when the world models one.
     BatteryStatus,
+    /// ORBIT_EXECUTION_STATUS (#360): the orbit flown, only while in ORBIT.
+    OrbitExecutionStatus,
 }
 
 impl Stream {
     /// Every stream, in the order they go out when due together.
-    pub const ALL: [Stream; 19] = [
+    pub const ALL: [Stream; 20] = [
         Stream::Heartbeat,
         Stream::SysStatus,
         Stream::ExtendedSysState,
@@ -73,6 +75,7 @@ impl Stream {
         Stream::NamedValueFloat,
         Stream::SimState,
         Stream::BatteryStatus,
+        Stream::OrbitExecutionStatus,
     ];
 
     /// The MAVLink message id.
@@ -97,6 +100,7 @@ impl Stream {
             Stream::NamedValueFloat => 251,
             Stream::SimState => 108,
             Stream::BatteryStatus => 147,
+            Stream::OrbitExecutionStatus => 360,
         }
     }
 
@@ -113,6 +117,8 @@ impl Stream {
             }
             // PX4's NORMAL link: BATTERY_STATUS at 0.5 Hz.
             Stream::HomePosition | Stream::BatteryStatus => Some(2_000_000),
+            // PX4's NORMAL link: ORBIT_EXECUTION_STATUS at 2 Hz (5 Hz on its ONBOARD link).
+            Stream::OrbitExecutionStatus => Some(500_000),
             Stream::GpsRawInt => Some(200_000),
             Stream::VfrHud => Some(250_000),
             Stream::ActuatorOutputStatus | Stream::NamedValueFloat | Stream::SimState => None,
@@ -263,6 +269,8 @@ pub struct Snapshot<'a> {
     pub mission_total: u16,
     /// Where the mission stands, as MISSION_CURRENT reports it.
     pub mission_state: MissionState,
+    /// The orbit flown, in ORBIT.
+    pub orbit: Option<crate::autopilot::OrbitStatus>,
 }
 
 impl Snapshot<'_> {
@@ -504,6 +512,7 @@ pub fn build(stream: Stream, s: &Snapshot<'_>, out: &mut Vec<MavMessage>) {
         }
         Stream::SimState => out.push(super::world_telemetry::sim_state(s)),
         Stream::BatteryStatus => super::world_telemetry::battery_status(s, out),
+        Stream::OrbitExecutionStatus => out.extend(s.orbit.map(|o| super::guided::orbit_execution_status(s, &o))),
         Stream::NamedValueFloat => {
             const NAMES: [&str; 10] =
                 ["s_x", "s_y", "s_z", "s_phi", "s_theta", "s_psi", "u_z", "u_phi", "u_theta", "u_psi"];

@@ -8,6 +8,8 @@ use mavlink::dialects::common::*;
 
 use super::mission;
 
+#[path = "guided_tests.rs"]
+mod guided_tests;
 #[path = "plan_tests.rs"]
 mod plan_tests;
 #[path = "world_tests.rs"]
