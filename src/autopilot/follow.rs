@@ -38,9 +38,9 @@ const POS_FUSION_GAP_S: f64 = 0.5;
 const VEL_FUSION_GAP_S: f64 = 0.1;
 /// The estimate's acceleration is kept below this (m/s²).
 const ACC_SATURATION: f64 = 20.0;
-/// The second-order model of the target: natural frequency (rad/s) and damping.
+/// The second-order model of the target: natural frequency (rad/s) and damping (PX4's 0.7071, 1/√2).
 const MODEL_W: f64 = 1.0;
-const MODEL_ZETA: f64 = 0.7071;
+const MODEL_ZETA: f64 = std::f64::consts::FRAC_1_SQRT_2;
 /// Slower than this (m/s) the target's course is not updated.
 const COURSE_DEADZONE: f64 = 1.0;
 /// The orbit angle's acceleration limit, tangentially (m/s²), divided by the follow distance.

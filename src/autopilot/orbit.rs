@@ -145,7 +145,7 @@ impl Vehicle {
         };
         let angle_left = match c.angle {
             None => current.and_then(|o| o.angle_left),
-            Some(a) if a == 0.0 => None,
+            Some(0.0) => None,
             Some(a) if a > 0.0 => Some(a),
             Some(a) => return Err(Reject::Denied(format!("orbit refused: the angle to orbit, {a}, is negative"))),
         };
