@@ -142,6 +142,29 @@ fn a_reposition_on_the_ground_climbs_first_then_flies_there() {
     assert!(!v.take_events().iter().any(|e| matches!(e, Event::Landed | Event::Disarmed(_))));
 }
 
+#[test]
+fn a_reposition_during_the_take_off_climbs_before_it_goes() {
+    // MAVSDK's goto example: takeoff, a second later hold and goto_location 20 m up and far away.
+    let mut v = vehicle();
+    v.arm(false).unwrap();
+    v.takeoff(None).unwrap();
+    fly_until(&mut v, 0.3, |_| false);
+    assert_eq!(v.telemetry().landed, LandedState::TakingOff);
+    v.hold().unwrap();
+    v.reposition(goto(-15.0, 190.0, 20.0)).unwrap();
+    let mut worst = 0.0f64;
+    assert!(fly_until(&mut v, 15.0, |v| {
+        let p = v.telemetry().state.position;
+        if p.z < 19.0 {
+            worst = worst.max(p.xy().norm());
+        }
+        p.z > 19.5
+    }));
+    assert!(worst < 0.2, "went {worst} m sideways low down");
+    assert!(!v.take_events().iter().any(|e| matches!(e, Event::Landed | Event::Disarmed(_))));
+    assert!(fly_until(&mut v, 60.0, |v| (v.telemetry().state.position - Vector3::new(-15.0, 190.0, 20.0)).norm() < 0.2));
+}
+
 /// Airborne at 5 m, then an orbit around (10, 0) of radius 5 m clockwise at 2 m/s, flown until on the circle.
 fn orbiting(yaw_behaviour: u8) -> Vehicle {
     let mut v = airborne(5.0);

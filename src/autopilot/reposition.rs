@@ -15,8 +15,9 @@
 //! - Yaw (param4) is in radians (PX4 copies it into the position setpoint's yaw; MAVSDK sends radians), clockwise
 //!   from north.
 //! - Armed on the ground, a position at least 0.2 m above the vehicle takes off (PX4's `_checkTakeoff`); here the
-//!   climb is vertical to the position's altitude and then the line is flown, as a mission's start on the ground.
-//!   One that is not above it leaves the vehicle landed, at idle.
+//!   climb is vertical to the position's altitude and then the line is flown, as a mission's start on the ground
+//!   (also when AUTO.TAKEOFF is still leaving the ground). One that is not above it leaves the vehicle landed, at
+//!   idle.
 //!
 //! Choices where PX4 leaves room: a position farther than 5 km from home, more than 150 m above it, or lower than
 //! 0.5 m above the ground while flying is refused (PX4 would fly there); the line from the reference to the
@@ -127,9 +128,12 @@ impl Vehicle {
             self.events.push(Event::Warning("Reposition not above the vehicle on the ground: staying landed".into()));
             return Ok(());
         }
+        // A take-off under way (MAVSDK's goto example asks for its position a second after `takeoff`) climbs first
+        // too, rather than flying a long shallow line from the ground.
+        let climb = on_ground || (self.landed == LandedState::TakingOff && goal.z > self.nav.position.z);
         let line = Line::moving(self.shaper.p, self.shaper.v, goal);
-        self.guided.goto = Some(Goto { climb: on_ground, line, yaw: r.yaw });
-        if on_ground {
+        self.guided.goto = Some(Goto { climb, line, yaw: r.yaw });
+        if climb {
             self.target = Vector3::new(self.shaper.p.x, self.shaper.p.y, goal.z);
             self.begin_climb();
         }
