@@ -16,8 +16,8 @@
 //! - [`estimate`]: the error-state Kalman filter turning IMU, GPS, barometer and magnetometer samples into the
 //!   state the controllers fly and the telemetry reports, with its covariance. Pure; reads no true state.
 //! - [`autopilot`]: arming, flight modes, take-off / hold / land / return (to home or a rally point), OFFBOARD
-//!   setpoints and their failsafe, the geofence failsafe, the parameter store, around one simulated vehicle. Pure:
-//!   it advances only when stepped.
+//!   setpoints and their failsafe, go-to, orbit and follow-me, the geofence failsafe, the parameter store, around
+//!   one simulated vehicle. Pure: it advances only when stepped.
 //! - [`geo`]: the local origin on the planet ([`geo::GeoHome`]) and PX4's projection around it.
 //! - [`mission`]: mission, geofence and rally items, their validation, and the `.plan` / `.waypoints` files.
 //! - [`config`]: airframe and scenario files (TOML), validated once, with errors that name the file and the key.

@@ -1,5 +1,6 @@
 //! The autopilot: what the vehicle decides, as PX4 would — arming, flight modes, take-off, hold, land and
-//! return-to-launch (to home or the closest rally point), OFFBOARD setpoint streams with their loss failsafe, the
+//! return-to-launch (to home or the closest rally point), go-to (DO_REPOSITION), orbit (DO_ORBIT) and follow-me
+//! (AUTO.FOLLOW_TARGET), OFFBOARD setpoint streams with their loss failsafe, the
 //! data-link-loss and geofence failsafes, and the parameter store — around one simulated vehicle (plant +
 //! controller). Pure and deterministic: it advances only when [`Vehicle::step`] is called, and knows no time but the
 //! simulated one. It speaks in the paper's frame (NWU, z up); MAVLink's NED is converted at the protocol boundary.

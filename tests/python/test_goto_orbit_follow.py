@@ -132,28 +132,42 @@ async def follow_me(udp_port, daemon):
         await asyncio.wait_for(follow.start(), timeout=10)
         await first(telemetry.subscribe_flight_mode(), lambda m: m == FlightMode4.FOLLOW_ME, wall(5), "FOLLOW_ME")
 
-        # A target 10 m north of home walking north at 1.5 m/s of simulated time.
+        # A target 10 m north of home walking north at 1.5 m/s (of simulated time, at the daemon's nominal speed),
+        # told to MAVSDK ten times a wall second, positions only: the estimator takes the velocity from them, so a
+        # daemon slowed by a loaded machine sees a faster target, not an inconsistent one.
         speed, start, t0 = 1.5, 10.0, time.monotonic()
 
         def north_now():
             return start + speed * MAVSDK_SPEED * (time.monotonic() - t0)
 
-        last_sent = None
-        deadline = t0 + wall(30, slack=0)
-        while time.monotonic() < t0 + 30.0 / MAVSDK_SPEED:
-            last_sent = north_now()
-            lat, lon = geo(last_sent, 0.0)
-            await follow.set_target_location(TargetLocation(lat, lon, 488.0, speed, 0.0, 0.0))
-            await asyncio.sleep(0.1)
-            assert time.monotonic() < deadline
-        pv = await first(telemetry.subscribe_position_velocity_ned(), lambda pv: True, wall(2), "position")
-        target = north_now()
+        async def walk():
+            while True:
+                lat, lon = geo(north_now(), 0.0)
+                await follow.set_target_location(TargetLocation(lat, lon, 488.0, math.nan, math.nan, math.nan))
+                await asyncio.sleep(0.1)
+
+        run = [0]
+
+        def behind(pv):
+            # FLW_TGT_DST (5 m) behind (south of) a target going north, FLW_TGT_HT (8 m) above home, moving with it,
+            # for 2 simulated seconds (100 samples of the onboard link's 50 Hz) in a row.
+            p = pv.position
+            ok = (
+                abs(p.east_m) < 0.5
+                and abs(-p.down_m - 8.0) < 0.3
+                and abs((north_now() - p.north_m) - 5.0) < 1.0
+                and pv.velocity.north_m_s > 0.5 * speed
+            )
+            run[0] = run[0] + 1 if ok else 0
+            return run[0] >= 100
+
+        walker = asyncio.create_task(walk())
+        try:
+            pv = await first(telemetry.subscribe_position_velocity_ned(), behind, wall(40), "following 5 m behind")
+        finally:
+            walker.cancel()
         p = pv.position
-        print(f"follow: vehicle {p.north_m:.1f} N {p.east_m:.1f} E {-p.down_m:.1f} up; target {target:.1f} N")
-        # 5 m behind (south of) a target going north, 8 m above home.
-        assert abs(p.east_m) < 1.0 and abs(-p.down_m - 8.0) < 0.5, vars(p)
-        assert abs((target - p.north_m) - 5.0) < 2.0, f"{target - p.north_m:.1f} m behind the target"
-        assert pv.velocity.north_m_s > 0.5 * speed, "not moving with the target"
+        print(f"follow: vehicle {p.north_m:.1f} N {p.east_m:.1f} E {-p.down_m:.1f} up; target {north_now():.1f} N")
         await asyncio.wait_for(follow.stop(), timeout=10)
         await first(telemetry.subscribe_flight_mode(), lambda m: m == FlightMode4.HOLD, wall(5), "HOLD after stop")
         daemon.check_alive()
