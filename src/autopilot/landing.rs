@@ -12,7 +12,7 @@
 
 use nalgebra::Vector3;
 
-use super::{Event, FlightMode, GROUND_PRESS_M, LandedState, RtlPhase, Vehicle};
+use super::{Event, FlightMode, GROUND_PRESS_M, LandedState, RtlPhase, Shaper, Vehicle, YawShaper};
 use crate::control::{ControlOutput, ControllerKind};
 
 /// How far above the vehicle a position setpoint must be to start a take-off (m; PX4 `_checkTakeoff`).
@@ -94,13 +94,11 @@ impl Vehicle {
             self.takeoff_from = (t, self.ground_z.max(self.nav.position.z));
             return;
         }
+        // The mode's own target (a hold, a take-off altitude, a setpoint, a go-to) stays; the reference starts from
+        // here when the take-off begins.
         self.controller.reset();
-        let target = (self.target, self.target_vel, self.target_yaw, self.target_yaw_rate);
-        self.reset_reference();
-        if !matches!(self.mode, FlightMode::Position | FlightMode::Loiter) {
-            // The mode's own target (a take-off altitude, a setpoint) stays; only the reference starts from here.
-            (self.target, self.target_vel, self.target_yaw, self.target_yaw_rate) = target;
-        }
+        self.shaper = Shaper::at(self.nav.position);
+        self.yaw = YawShaper { yaw: self.nav.euler.z, rate: 0.0, acc: 0.0 };
     }
 
     /// The motors' command while armed on the ground: idle at MOT_SPIN_ARM of the maximum rotor speed, reached

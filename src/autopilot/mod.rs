@@ -1,5 +1,6 @@
 //! The autopilot: what the vehicle decides, as PX4 would — arming, flight modes, take-off, hold, land and
-//! return-to-launch (to home or the closest rally point), OFFBOARD setpoint streams with their loss failsafe, the
+//! return-to-launch (to home or the closest rally point), go-to (DO_REPOSITION), orbit (DO_ORBIT) and follow-me
+//! (AUTO.FOLLOW_TARGET), OFFBOARD setpoint streams with their loss failsafe, the
 //! data-link-loss and geofence failsafes, and the parameter store — around one simulated vehicle (plant +
 //! controller). Pure and deterministic: it advances only when [`Vehicle::step`] is called, and knows no time but the
 //! simulated one. It speaks in the paper's frame (NWU, z up); MAVLink's NED is converted at the protocol boundary.
@@ -12,7 +13,8 @@
 //!   (AUTO.MISSION flown), `fence` (geofence and rally points), `datalink` (data-link loss), `world` (the world's
 //!   events and failures injected), `failsafe` (battery, navigation loss, the failure detector's crash),
 //!   `world_params` (the world's parameters: wind, sensor noise, the battery simulator), `stored` (PARAM_SET and
-//!   the counters of what a ground station stored, for `--data-dir`).
+//!   the counters of what a ground station stored, for `--data-dir`); `guided` (what DO_REPOSITION's go-to
+//!   `reposition`, DO_ORBIT's `orbit` and AUTO.FOLLOW_TARGET's `follow` share).
 //! - `offboard`: the setpoint stream followed, with the derivatives a stream leaves out taken from it.
 //! - `attitude`: OFFBOARD attitude and body-rate setpoints, shaped or integrated into the attitude target flown.
 //! - `shaper`: the jerk-limited reference shaper and the yaw shaper.
@@ -31,7 +33,9 @@ pub use types::{
     AttitudeSetpoint, BatteryWarning, Event, FlightMode, Generations, LandedState, Reject, Setpoint, Telemetry,
     VehicleConfig,
 };
-pub use vehicle::{ManualInput, Vehicle, path_distance};
+pub use vehicle::{
+    FollowSample, ManualInput, OrbitCommand, OrbitStatus, Reposition, TARGET_LOST_S, Vehicle, path_distance,
+};
 
 #[cfg(test)]
 mod tests;
@@ -47,3 +51,6 @@ mod offboard_mode_tests;
 
 #[cfg(test)]
 mod fence_tests;
+
+#[cfg(test)]
+mod guided_tests;

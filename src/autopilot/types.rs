@@ -31,6 +31,10 @@ pub enum FlightMode {
     Altitude,
     /// STABILIZED: the pilot's sticks tilt the vehicle and set the collective thrust.
     Stabilized,
+    /// ORBIT (PX4: POSCTL sub mode ORBIT): DO_ORBIT's circle.
+    Orbit,
+    /// AUTO.FOLLOW_TARGET: following FOLLOW_TARGET messages.
+    FollowTarget,
 }
 
 impl FlightMode {
@@ -46,6 +50,8 @@ impl FlightMode {
             FlightMode::Land => "AUTO.LAND",
             FlightMode::Altitude => "ALTCTL",
             FlightMode::Stabilized => "STABILIZED",
+            FlightMode::Orbit => "ORBIT",
+            FlightMode::FollowTarget => "AUTO.FOLLOW_TARGET",
         }
     }
 }

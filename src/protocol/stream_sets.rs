@@ -48,6 +48,9 @@ impl StreamSet {
             (_, Heartbeat | MissionCurrent) => hz(1.0),
             (_, NamedValueFloat | SimState | ActuatorOutputStatus) => None,
             (_, HomePosition | BatteryStatus) => hz(0.5),
+            // Sent only while in ORBIT.
+            (Onboard, OrbitExecutionStatus) => hz(5.0),
+            (_, OrbitExecutionStatus) => hz(2.0),
             (Normal, SysStatus | ExtendedSysState) => hz(1.0),
             (Normal, GpsRawInt | GlobalPositionInt) => hz(5.0),
             (Normal, Attitude) => hz(15.0),

@@ -60,6 +60,8 @@ pub enum Stream {
     PositionTargetGlobalInt,
     /// GPS_GLOBAL_ORIGIN (#49): the local frame's origin, sent on change.
     GpsGlobalOrigin,
+    /// ORBIT_EXECUTION_STATUS (#360): the orbit flown, only while in ORBIT.
+    OrbitExecutionStatus,
 }
 
 impl Stream {
@@ -89,6 +91,7 @@ impl Stream {
         Stream::ScaledPressure,
         Stream::PositionTargetGlobalInt,
         Stream::GpsGlobalOrigin,
+        Stream::OrbitExecutionStatus,
     ];
 
     /// The MAVLink message id.
@@ -118,6 +121,7 @@ impl Stream {
             Stream::ScaledPressure => 29,
             Stream::PositionTargetGlobalInt => 87,
             Stream::GpsGlobalOrigin => 49,
+            Stream::OrbitExecutionStatus => 360,
         }
     }
 
@@ -294,6 +298,8 @@ pub struct Snapshot<'a> {
     pub mission_total: u16,
     /// Where the mission stands, as MISSION_CURRENT reports it.
     pub mission_state: MissionState,
+    /// The orbit flown, in ORBIT.
+    pub orbit: Option<crate::autopilot::OrbitStatus>,
 }
 
 impl Snapshot<'_> {
@@ -542,6 +548,7 @@ pub fn build(stream: Stream, s: &Snapshot<'_>, out: &mut Vec<MavMessage>) {
         Stream::PositionTargetGlobalInt => super::global_telemetry::position_target_global_int(s, out),
         Stream::GpsGlobalOrigin => super::global_telemetry::gps_global_origin(s, &mut None, true, out),
         Stream::BatteryStatus => super::world_telemetry::battery_status(s, out),
+        Stream::OrbitExecutionStatus => out.extend(s.orbit.map(|o| super::guided::orbit_execution_status(s, &o))),
         Stream::NamedValueFloat => {
             const NAMES: [&str; 10] =
                 ["s_x", "s_y", "s_z", "s_phi", "s_theta", "s_psi", "u_z", "u_phi", "u_theta", "u_psi"];

@@ -102,6 +102,8 @@ mod nav {
     pub const AUTO_TAKEOFF: u8 = 17;
     pub const AUTO_LAND: u8 = 18;
     pub const STAB: u8 = 15;
+    pub const AUTO_FOLLOW_TARGET: u8 = 19;
+    pub const ORBIT: u8 = 21;
 }
 
 /// PX4's nav_state of a flight mode.
@@ -116,6 +118,8 @@ pub fn nav_state(mode: FlightMode) -> u8 {
         FlightMode::Land => nav::AUTO_LAND,
         FlightMode::Altitude => nav::ALTCTL,
         FlightMode::Stabilized => nav::STAB,
+        FlightMode::Orbit => nav::ORBIT,
+        FlightMode::FollowTarget => nav::AUTO_FOLLOW_TARGET,
     }
 }
 

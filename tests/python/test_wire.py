@@ -53,6 +53,9 @@ EXTRA_XML = """<?xml version="1.0"?>
 # Every message REQUEST_MESSAGE can ask for (the protocol's streams, `Stream::ALL` in src/protocol/telemetry.rs,
 # and the two it builds on request): id -> (name, streamed). `stream_tests.rs` checks that this table names every
 # stream.
+# Messages that exist only in some states (ORBIT_EXECUTION_STATUS while orbiting): on the ground they are DENIED.
+NOTHING_TO_SEND = {360}
+
 REQUESTABLE = {
     0: ("HEARTBEAT", True),
     1: ("SYS_STATUS", True),
@@ -78,6 +81,7 @@ REQUESTABLE = {
     245: ("EXTENDED_SYS_STATE", True),
     251: ("NAMED_VALUE_FLOAT", True),
     291: ("ESC_STATUS", True),
+    360: ("ORBIT_EXECUTION_STATUS", True),
     300: ("PROTOCOL_VERSION", False),
     375: ("ACTUATOR_OUTPUT_STATUS", True),
 }
@@ -175,6 +179,11 @@ def test_every_requestable_message_arrives(sitl, extra):
     missing = []
     for msg_id, (name, _) in REQUESTABLE.items():
         ack = w.command(mavlink.MAV_CMD_REQUEST_MESSAGE, (msg_id,))
+        if msg_id in NOTHING_TO_SEND:
+            # Nothing to say now (no orbit flown): DENIED, as PX4 answers a request it cannot fill.
+            if ack is None or ack.result != mavlink.MAV_RESULT_DENIED:
+                missing.append(f"{name} ({msg_id}): wanted DENIED, ACK {ack}")
+            continue
         if ack is None or ack.result != mavlink.MAV_RESULT_ACCEPTED:
             missing.append(f"{name} ({msg_id}): ACK {ack}")
             continue
