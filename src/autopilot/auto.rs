@@ -461,7 +461,7 @@ impl Vehicle {
 
 /// The largest speed along `dir` that respects the cruise speed horizontally and the climb/descent limits
 /// vertically (m/s).
-fn segment_speed_cap(dir: &Vector3<f64>, cruise: f64, lim: &ShapeLimits) -> f64 {
+pub(super) fn segment_speed_cap(dir: &Vector3<f64>, cruise: f64, lim: &ShapeLimits) -> f64 {
     let h = dir.xy().norm();
     let mut cap = if h > 1e-9 { cruise.min(lim.xy_vel) / h } else { f64::INFINITY };
     if dir.z > 1e-9 {

@@ -98,25 +98,12 @@ impl Line {
         let a_b = 0.5 * acc;
         let lead = a_b / (2.0 * jerk);
         let v_brake = a_b * (-lead + (lead * lead + 2.0 * d / a_b).sqrt());
-        let goal_speed = speed_cap(&dir, cruise, lim).min(v_brake);
+        let goal_speed = super::auto::segment_speed_cap(&dir, cruise, lim).min(v_brake);
         let j = self.ramp.step(goal_speed, acc, jerk, dt);
         self.ramp.v = self.ramp.v.max(0.0);
         self.p += dir * (self.ramp.v * dt).min(d);
         (self.p, dir * self.ramp.v, dir * self.ramp.a, dir * j)
     }
-}
-
-/// The largest speed along `dir` within `cruise` (and MPC_XY_VEL_MAX) horizontally and the climb and descent limits
-/// vertically (m/s).
-fn speed_cap(dir: &Vector3<f64>, cruise: f64, lim: &ShapeLimits) -> f64 {
-    let h = dir.xy().norm();
-    let mut cap = if h > 1e-9 { cruise.min(lim.xy_vel) / h } else { f64::INFINITY };
-    if dir.z > 1e-9 {
-        cap = cap.min(lim.z_up / dir.z);
-    } else if dir.z < -1e-9 {
-        cap = cap.min(lim.z_down / -dir.z);
-    }
-    if cap.is_finite() { cap } else { cruise }
 }
 
 /// A rate (a speed along a circle, an angular rate) ramped to its goal with bounded change and bounded change of

@@ -4,21 +4,9 @@ use std::f64::consts::{FRAC_PI_2, PI};
 
 use nalgebra::{Vector2, Vector3};
 
-use super::tests::vehicle;
+use super::tests::{fly_until, vehicle};
 use super::*;
 use crate::control::wrap_angle;
-
-/// Steps until `cond` holds or `max_s` of simulated time pass; returns whether it held.
-fn fly_until(v: &mut Vehicle, max_s: f64, mut cond: impl FnMut(&mut Vehicle) -> bool) -> bool {
-    let end = v.time_s() + max_s;
-    while v.time_s() < end {
-        v.step();
-        if cond(v) {
-            return true;
-        }
-    }
-    false
-}
 
 /// Armed and hovering `alt` m above home, in AUTO.LOITER.
 fn airborne(alt: f64) -> Vehicle {

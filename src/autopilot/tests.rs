@@ -22,7 +22,7 @@ pub(super) fn vehicle() -> Vehicle {
 }
 
 /// Steps until `cond` holds or `max_s` of simulated time pass; returns whether it held.
-fn fly_until(v: &mut Vehicle, max_s: f64, mut cond: impl FnMut(&mut Vehicle) -> bool) -> bool {
+pub(super) fn fly_until(v: &mut Vehicle, max_s: f64, mut cond: impl FnMut(&mut Vehicle) -> bool) -> bool {
     let end = v.time_s() + max_s;
     while v.time_s() < end {
         v.step();
