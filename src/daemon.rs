@@ -20,6 +20,9 @@
 //! parameter a message changed, and each STATUSTEXT the tick produced as a logged string, once however many links
 //! it went to.
 //!
+//! The log directory is also served, read-only, to log download and MAVLink FTP ([`crate::log_dir`]); the
+//! component metadata is made from the parameters as they are before anything stored or sent changes them.
+//!
 //! With a data directory ([`crate::persist`]) the stored state is applied before the first tick, and after each
 //! tick's messages the simulation thread hands what changed to the persistence thread, which writes it.
 //!
@@ -42,6 +45,7 @@ use tokio::sync::{mpsc, oneshot};
 
 use crate::autopilot::{Vehicle, VehicleConfig};
 use crate::link::{self, BoundLink, Inbound, LinkStats, Received, Tlog};
+use crate::log_dir::LogDir;
 use crate::mission::{Fence, Mission, Rally};
 use crate::persist::{self, Persisted, Submitter};
 use crate::protocol::{self, GeoHome, LinkId, Protocol};
@@ -415,8 +419,18 @@ fn sim_loop(
     let mut csv = logs.csv;
     let mut vehicle = Vehicle::new(config.vehicle.clone());
     vehicle.set_geo_origin(config.home);
+    // The parameters' defaults, before the data directory's values replace them.
+    let metadata = protocol::Metadata::new(&vehicle.airframe().airframe.name, vehicle.params(), true);
     let mut tracker = config.data.as_ref().zip(submitter).map(|(d, s)| persist::writer::restore(&mut vehicle, d, s));
     let mut protocol = Protocol::new(config.system_id, outbound.len(), config.home);
+    protocol.set_metadata(metadata);
+    if let Some(dir) = &config.log_dir {
+        let written = ["flight.ulg", "flight.csv", "mavlink.tlog"].map(|f| dir.join(f));
+        match LogDir::new(dir, &written) {
+            Ok(d) => protocol.set_file_store(Box::new(d)),
+            Err(e) => tracing::warn!("{}: {e}; no logs are served", dir.display()),
+        }
+    }
     if let Some(m) = &config.mission {
         match vehicle.set_mission(m.clone()) {
             Ok(()) => tracing::info!("mission loaded: {} items", m.len()),

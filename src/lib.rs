@@ -43,6 +43,8 @@
 //! - [`fuzz`]: the fuzz targets — every input taken from outside (datagrams, MAVLink messages in any order, mission,
 //!   airframe, scenario, world and campaign files) as a function of raw bytes that must never panic — shared by
 //!   cargo-fuzz (`fuzz/`) and the test suite.
+//! - [`log_dir`]: `--log-dir` as the vehicle serves it to log download and MAVLink FTP: listings and reads for
+//!   the protocol, nothing outside the directory, nothing removed that the daemon writes.
 //! - [`daemon`]: the `sitl` shell: the simulation thread paced against wall-clock deadlines × speed, channels to the
 //!   links, clean shutdown, `flight.csv` and `flight.ulg`.
 
@@ -56,6 +58,7 @@ pub mod fairness;
 pub mod fuzz;
 pub mod geo;
 pub mod link;
+pub mod log_dir;
 pub mod mission;
 pub mod model;
 pub mod persist;

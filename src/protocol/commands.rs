@@ -81,8 +81,8 @@ fn refused(result: MavResult, why: impl Into<String>) -> Outcome {
 }
 
 /// The capabilities AUTOPILOT_VERSION announces: what is implemented, as PX4's `send_autopilot_capabilities`
-/// (`src/modules/mavlink/mavlink_main.cpp`) announces its own, less FTP, SET_ATTITUDE_TARGET, SET_ACTUATOR_TARGET
-/// and FLIGHT_TERMINATION, which this vehicle does not honour. MISSION_FLOAT and MISSION_INT: the float and the int
+/// (`src/modules/mavlink/mavlink_main.cpp`) announces its own, less SET_ATTITUDE_TARGET, SET_ACTUATOR_TARGET
+/// and FLIGHT_TERMINATION, which this vehicle does not honour. FTP: MAVLink FTP, read-only (`super::ftp`). MISSION_FLOAT and MISSION_INT: the float and the int
 /// item protocol (`super::mission`); MISSION_FENCE and MISSION_RALLY: fence and rally points over the same protocol
 /// (mission_type FENCE and RALLY); PARAM_FLOAT and PARAM_ENCODE_BYTEWISE: parameter values are floats, and the
 /// integer parameters are sent as their bytes, as PX4 does (`super::params`).
@@ -102,6 +102,7 @@ fn capabilities() -> MavProtocolCapability {
         | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
         | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
         | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
+        | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_FTP
 }
 
 const fn starts_with(s: &[u8], prefix: &[u8]) -> bool {
@@ -357,6 +358,8 @@ impl Protocol {
                 match id as i64 {
                     148 => follow.push(autopilot_version(self.system_id)),
                     300 => follow.push(protocol_version()),
+                    395 => follow.push(self.served.component_information(vehicle)),
+                    397 => follow.push(self.served.component_metadata(vehicle)),
                     i if i >= 0 && Stream::from_message_id(i as u32).is_some() => {
                         let s = Stream::from_message_id(i as u32).expect("checked");
                         follow.extend(self.build_now(vehicle, s));

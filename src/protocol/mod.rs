@@ -15,6 +15,10 @@
 //! - [`params`]: PARAM_VALUE and PX4's bytewise INT32 encoding.
 //! - [`mission`]: the mission protocol (upload, download, clear, current item) and its wall-clock timeouts.
 //! - `commands`: COMMAND_LONG / COMMAND_INT.
+//! - [`files`]: the files served, read-only (the shell's [`FileStore`] under `/log`, the generated metadata under
+//!   `/etc/extras`), to `logs` (LOG_REQUEST_LIST / LOG_REQUEST_DATA / LOG_ERASE, PX4's log handler) and `ftp`
+//!   (MAVLink FTP), paced per link by `served`; [`metadata`]: the component metadata files, COMPONENT_METADATA
+//!   and COMPONENT_INFORMATION.
 //!
 //! # Choices where PX4 leaves room
 //!
@@ -32,14 +36,21 @@
 #![allow(deprecated)]
 
 mod commands;
+pub mod files;
 pub mod frames;
+mod ftp;
+mod logs;
+pub mod metadata;
 pub mod mission;
 pub mod modes;
 pub mod params;
+mod served;
 pub mod setpoints;
 pub mod telemetry;
 mod world_telemetry;
 
+#[cfg(test)]
+mod files_tests;
 #[cfg(test)]
 mod tests;
 
@@ -52,6 +63,8 @@ use telemetry::{Schedule, Snapshot, Stream};
 
 pub use crate::geo::GeoHome;
 pub use commands::{RawCommandAck, ack_for_undecodable};
+pub use files::{FileStore, MemStore};
+pub use metadata::Metadata;
 
 /// Index of a link (an endpoint with its peers) in the daemon.
 pub type LinkId = usize;
@@ -110,6 +123,8 @@ pub struct Protocol {
     last_home: Option<nalgebra::Vector3<f64>>,
     /// The mission transfer in progress.
     mission: MissionState,
+    /// The files served (logs, FTP, component metadata) and the transfers from them.
+    served: served::Served,
     due: Vec<Stream>,
     scratch: Vec<MavMessage>,
 }
@@ -125,9 +140,22 @@ impl Protocol {
             failsafe: false,
             last_home: None,
             mission: MissionState::default(),
+            served: served::Served::default(),
             due: Vec::new(),
             scratch: Vec::new(),
         }
+    }
+
+    /// Serves `store` as the log directory (`/log` over FTP, the logs of LOG_REQUEST_LIST); without one the list
+    /// is empty.
+    pub fn set_file_store(&mut self, store: Box<dyn FileStore>) {
+        self.served.set_store(store);
+    }
+
+    /// Serves `metadata` as the component metadata. Without it, the metadata is made from the vehicle when first
+    /// asked for, without parameter defaults (the values then may already differ from them).
+    pub fn set_metadata(&mut self, metadata: Metadata) {
+        self.served.set_metadata(metadata);
     }
 
     /// Our system id.
@@ -265,6 +293,15 @@ impl Protocol {
                 self.mission_clear_all(vehicle, Partner::of(link, header), plan_type(msg), out);
             }
             MavMessage::MISSION_SET_CURRENT(d) => self.mission_set_current(vehicle, d.seq, out),
+            MavMessage::LOG_REQUEST_LIST(_)
+            | MavMessage::LOG_REQUEST_DATA(_)
+            | MavMessage::LOG_REQUEST_END(_)
+            | MavMessage::LOG_ERASE(_)
+            | MavMessage::FILE_TRANSFER_PROTOCOL(_) => {
+                if !self.served.handle(vehicle, link, header, msg, wall_us, out) {
+                    self.counters.unhandled += 1;
+                }
+            }
             _ => self.counters.unhandled += 1,
         }
         let plan = plan_type(msg);
@@ -437,6 +474,8 @@ impl Protocol {
                 state.param_cursor = (state.param_left > 0 && n > 0).then_some(i);
             }
         }
+        // File data last, within each link's budget: after the telemetry it must not crowd out.
+        self.served.tick(self.links.len(), wall_us, out);
     }
 }
 

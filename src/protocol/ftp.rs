@@ -1,0 +1,473 @@
+//! MAVLink FTP (FILE_TRANSFER_PROTOCOL, <https://mavlink.io/en/services/ftp.html>), read-only, as PX4's
+//! `src/modules/mavlink/mavlink_ftp.cpp` serves it: ListDirectory, OpenFileRO, ReadFile, BurstReadFile,
+//! TerminateSession, ResetSessions and CalcFileCRC32 over the served tree ([`super::files`]). Each reply goes to the
+//! link and the sender its request came from, with the request's sequence number plus one.
+//!
+//! The payload (251 bytes): `seq_number` u16, `session` u8, `opcode` u8, `size` u8, `req_opcode` u8,
+//! `burst_complete` u8, padding u8, `offset` u32 (little-endian), then up to 239 bytes of data.
+//!
+//! # Choices where PX4 leaves room
+//!
+//! - Every operation that would write (CreateFile, WriteFile, RemoveFile, CreateDirectory, RemoveDirectory,
+//!   OpenFileWO, TruncateFile, Rename) is refused with NAK FileProtected ("file/directory is write protected",
+//!   the protocol's own error for it; MAVSDK reports it as FileProtected, where PX4's FailErrno with EACCES would
+//!   read as a protocol error). An opcode the protocol does not define, and ListDirectoryWithTime (16), which PX4
+//!   does not implement, are NAK UnknownCommand, as PX4.
+//! - One session per link, number 0, as PX4 (one per MAVLink instance): an OpenFileRO while one is open is NAK
+//!   NoSessionsAvailable (MAVSDK waits and retries). A session no request has touched for 10 s of wall time is
+//!   closed, as PX4 closes it.
+//! - A session reads the file as it was opened: a growing log is read up to the size OpenFileRO announced.
+//! - A directory lists in name order, without hidden entries (`super::files::Tree::list`); ListDirectory's offset
+//!   counts entries. A name too long for one reply is sent as a skip entry (`S`), so the listing goes on.
+//! - ReadFile reads up to 239 bytes from its offset, whatever size it asks for (PX4 reads `kMaxDataLength`).
+//! - BurstReadFile streams within the link's file budget (`super::files::Budget`), in bursts of 35 000 bytes
+//!   (PX4's "determined empirically" chunk) closed by `burst_complete`; at the end of the file, a NAK EOF (PX4).
+//! - CalcFileCRC32 of a file in the log directory is computed over several ticks (32 MB/s of wall time), so a
+//!   large file does not hold up the vehicle; a repeat of the request meanwhile is not started again.
+//! - A request repeated with the same sequence number, its reply lost, is answered with the same reply when that
+//!   reply was small (PX4 keeps replies of up to 4 data bytes; the others are reads, safe to do again).
+
+use mavlink::dialects::common::{FILE_TRANSFER_PROTOCOL_DATA, MavMessage};
+
+use super::LinkId;
+use super::files::{Budget, EntryKind, FileError, Node, Source, Tree, crc32};
+
+/// Data bytes in one payload.
+pub const MAX_DATA: usize = 239;
+/// Header bytes before the data.
+const HEADER: usize = 12;
+/// A FILE_TRANSFER_PROTOCOL frame on the wire, for the budget.
+const FRAME: u64 = 12 + 254;
+/// Bytes of a burst before it is closed with `burst_complete` (PX4's).
+const BURST_CHUNK: u32 = 35_000;
+/// A session idle this long is closed (µs of wall time; PX4's 10 s).
+const SESSION_IDLE_US: u64 = 10_000_000;
+/// CalcFileCRC32 reads this fast (bytes per second of wall time), this much at most in one tick.
+const CRC_BUDGET: Budget = Budget::new(32_000_000, 256 * 1024);
+
+/// The opcodes (MAV_FTP_OPCODE).
+mod op {
+    pub const NONE: u8 = 0;
+    pub const TERMINATE_SESSION: u8 = 1;
+    pub const RESET_SESSIONS: u8 = 2;
+    pub const LIST_DIRECTORY: u8 = 3;
+    pub const OPEN_FILE_RO: u8 = 4;
+    pub const READ_FILE: u8 = 5;
+    pub const CREATE_FILE: u8 = 6;
+    pub const RENAME: u8 = 13;
+    pub const CALC_FILE_CRC32: u8 = 14;
+    pub const BURST_READ_FILE: u8 = 15;
+    pub const ACK: u8 = 128;
+    pub const NAK: u8 = 129;
+}
+
+/// The NAK error codes (MAV_FTP_ERR).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Nak {
+    /// FailErrno (2), with the errno.
+    FailErrno(u8),
+    /// InvalidDataSize (3).
+    InvalidDataSize,
+    /// InvalidSession (4).
+    InvalidSession,
+    /// NoSessionsAvailable (5).
+    NoSessionsAvailable,
+    /// EOF (6).
+    Eof,
+    /// UnknownCommand (7).
+    UnknownCommand,
+    /// FileProtected (9).
+    FileProtected,
+    /// FileNotFound (10).
+    FileNotFound,
+}
+
+impl Nak {
+    /// The NAK's data: the error code, and the errno for FailErrno.
+    fn data(self) -> Vec<u8> {
+        match self {
+            Nak::FailErrno(e) => vec![2, e],
+            Nak::InvalidDataSize => vec![3],
+            Nak::InvalidSession => vec![4],
+            Nak::NoSessionsAvailable => vec![5],
+            Nak::Eof => vec![6],
+            Nak::UnknownCommand => vec![7],
+            Nak::FileProtected => vec![9],
+            Nak::FileNotFound => vec![10],
+        }
+    }
+}
+
+impl From<FileError> for Nak {
+    /// ENOENT is FileNotFound (PX4 maps it so); everything else FailErrno with its errno.
+    fn from(e: FileError) -> Self {
+        match e {
+            FileError::NotFound => Nak::FileNotFound,
+            e => Nak::FailErrno(e.errno()),
+        }
+    }
+}
+
+/// One FTP payload, decoded.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Payload {
+    /// Sequence number.
+    pub seq: u16,
+    /// Session id.
+    pub session: u8,
+    /// Opcode.
+    pub opcode: u8,
+    /// The opcode a reply answers.
+    pub req_opcode: u8,
+    /// The last packet of a burst.
+    pub burst_complete: bool,
+    /// Offset (a file's bytes, or a listing's entries).
+    pub offset: u32,
+    /// The data (at most [`MAX_DATA`] bytes).
+    pub data: Vec<u8>,
+}
+
+impl Payload {
+    /// Decodes the message's payload; `Err(payload)` when its `size` is larger than the data can be, with the
+    /// payload read as far as it goes (to answer it with InvalidDataSize).
+    pub fn decode(raw: &[u8; 251]) -> Result<Payload, Payload> {
+        let size = usize::from(raw[4]);
+        let mut p = Payload {
+            seq: u16::from_le_bytes([raw[0], raw[1]]),
+            session: raw[2],
+            opcode: raw[3],
+            req_opcode: raw[5],
+            burst_complete: raw[6] != 0,
+            offset: u32::from_le_bytes([raw[8], raw[9], raw[10], raw[11]]),
+            data: Vec::new(),
+        };
+        if size > MAX_DATA {
+            return Err(p);
+        }
+        p.data = raw[HEADER..HEADER + size].to_vec();
+        Ok(p)
+    }
+
+    /// Encodes into the message's payload.
+    pub fn encode(&self) -> [u8; 251] {
+        let mut raw = [0u8; 251];
+        let n = self.data.len().min(MAX_DATA);
+        raw[0..2].copy_from_slice(&self.seq.to_le_bytes());
+        raw[2] = self.session;
+        raw[3] = self.opcode;
+        raw[4] = n as u8;
+        raw[5] = self.req_opcode;
+        raw[6] = u8::from(self.burst_complete);
+        raw[8..12].copy_from_slice(&self.offset.to_le_bytes());
+        raw[HEADER..HEADER + n].copy_from_slice(&self.data[..n]);
+        raw
+    }
+
+    /// The data as a path: up to its first NUL, UTF-8 (else none).
+    fn path(&self) -> Option<&str> {
+        let end = self.data.iter().position(|&b| b == 0).unwrap_or(self.data.len());
+        std::str::from_utf8(&self.data[..end]).ok()
+    }
+}
+
+/// Who a reply goes to: the request's sender.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) struct Peer {
+    /// Its system id.
+    pub system: u8,
+    /// Its component id.
+    pub component: u8,
+}
+
+fn message(p: &Payload, to: Peer) -> MavMessage {
+    MavMessage::FILE_TRANSFER_PROTOCOL(FILE_TRANSFER_PROTOCOL_DATA {
+        target_network: 0,
+        target_system: to.system,
+        target_component: to.component,
+        payload: p.encode(),
+    })
+}
+
+/// The open file.
+#[derive(Debug, Clone, PartialEq, Eq)]
+struct Session {
+    source: Source,
+    /// Its size when opened (bytes).
+    size: u32,
+}
+
+/// A burst being streamed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Burst {
+    /// The sequence number of the next packet.
+    seq: u16,
+    offset: u32,
+    /// Bytes sent in this burst.
+    sent: u32,
+    to: Peer,
+}
+
+/// A CalcFileCRC32 under way.
+#[derive(Debug, Clone, PartialEq, Eq)]
+struct CrcJob {
+    request: Payload,
+    source: Source,
+    offset: u64,
+    crc: u32,
+    to: Peer,
+    budget: Budget,
+}
+
+/// One link's FTP state.
+#[derive(Debug, Clone, Default)]
+pub(super) struct FtpLink {
+    session: Option<Session>,
+    /// Wall time of the last request (µs).
+    last_request_us: u64,
+    burst: Option<Burst>,
+    crc: Option<CrcJob>,
+    /// The last small reply, for a repeated request.
+    last_reply: Option<(Payload, Peer)>,
+}
+
+impl FtpLink {
+    /// Handles one request from `to` on `link` at wall time `wall_us`. The generated files must have been made.
+    pub(super) fn handle(
+        &mut self,
+        tree: &mut Tree,
+        raw: &[u8; 251],
+        to: Peer,
+        wall_us: u64,
+        link: LinkId,
+        out: &mut Vec<(LinkId, MavMessage)>,
+    ) {
+        self.last_request_us = wall_us;
+        let request = match Payload::decode(raw) {
+            Ok(p) => p,
+            Err(p) => return self.reply(&p, Err(Nak::InvalidDataSize), to, link, out),
+        };
+        if let Some((last, peer)) = &self.last_reply
+            && *peer == to
+            && request.seq.wrapping_add(1) == last.seq
+        {
+            out.push((link, message(last, to)));
+            return;
+        }
+        if let Some(job) = &self.crc
+            && request.opcode == op::CALC_FILE_CRC32
+            && job.request == request
+        {
+            return; // under way: the answer comes when it is done
+        }
+        let result = match request.opcode {
+            op::NONE => Ok(Vec::new()),
+            op::TERMINATE_SESSION => self.terminate(&request),
+            op::RESET_SESSIONS => {
+                self.session = None;
+                self.burst = None;
+                Ok(Vec::new())
+            }
+            op::LIST_DIRECTORY => list(tree, &request),
+            op::OPEN_FILE_RO => self.open(tree, &request),
+            op::READ_FILE => self.read(tree, &request),
+            op::BURST_READ_FILE => match self.session {
+                Some(_) if request.session == 0 => {
+                    self.burst = Some(Burst { seq: request.seq.wrapping_add(1), offset: request.offset, sent: 0, to });
+                    self.last_reply = None;
+                    return; // the burst's packets are the answer
+                }
+                _ => Err(Nak::InvalidSession),
+            },
+            op::CALC_FILE_CRC32 => match self.crc(tree, &request, to) {
+                Ok(()) => return,
+                Err(n) => Err(n),
+            },
+            op::CREATE_FILE..=op::RENAME => Err(Nak::FileProtected),
+            _ => Err(Nak::UnknownCommand),
+        };
+        self.reply(&request, result, to, link, out);
+    }
+
+    /// Sends the reply to `request`: ACK with `data`, or NAK; keeps it if it is small.
+    fn reply(
+        &mut self,
+        request: &Payload,
+        result: Result<Vec<u8>, Nak>,
+        to: Peer,
+        link: LinkId,
+        out: &mut Vec<(LinkId, MavMessage)>,
+    ) {
+        let (opcode, data) = match result {
+            Ok(d) => (op::ACK, d),
+            Err(n) => (op::NAK, n.data()),
+        };
+        let reply = Payload {
+            seq: request.seq.wrapping_add(1),
+            session: request.session,
+            opcode,
+            req_opcode: request.opcode,
+            burst_complete: false,
+            offset: request.offset,
+            data,
+        };
+        out.push((link, message(&reply, to)));
+        self.last_reply = (reply.data.len() <= 4).then_some((reply, to));
+    }
+
+    fn terminate(&mut self, request: &Payload) -> Result<Vec<u8>, Nak> {
+        if request.session != 0 || self.session.is_none() {
+            return Err(Nak::InvalidSession);
+        }
+        self.session = None;
+        self.burst = None;
+        Ok(Vec::new())
+    }
+
+    fn open(&mut self, tree: &mut Tree, request: &Payload) -> Result<Vec<u8>, Nak> {
+        if self.session.is_some() {
+            return Err(Nak::NoSessionsAvailable);
+        }
+        let node = request.path().and_then(|p| tree.resolve(p)).ok_or(Nak::FileNotFound)?;
+        let (source, size) = tree.open(&node)?;
+        let size = u32::try_from(size).map_err(|_| Nak::FailErrno(27))?; // EFBIG
+        self.session = Some(Session { source, size });
+        self.burst = None;
+        Ok(size.to_le_bytes().to_vec())
+    }
+
+    fn read(&mut self, tree: &mut Tree, request: &Payload) -> Result<Vec<u8>, Nak> {
+        let s = match &self.session {
+            Some(s) if request.session == 0 => s,
+            _ => return Err(Nak::InvalidSession),
+        };
+        if request.offset >= s.size {
+            return Err(Nak::Eof);
+        }
+        let mut buf = vec![0u8; (s.size - request.offset).min(MAX_DATA as u32) as usize];
+        let n = tree.read(&s.source, u64::from(request.offset), &mut buf)?;
+        if n == 0 {
+            return Err(Nak::Eof);
+        }
+        buf.truncate(n);
+        Ok(buf)
+    }
+
+    /// Starts a CalcFileCRC32; a generated file's CRC is answered at the next tick.
+    fn crc(&mut self, tree: &mut Tree, request: &Payload, to: Peer) -> Result<(), Nak> {
+        let node = request.path().and_then(|p| tree.resolve(p)).ok_or(Nak::FileNotFound)?;
+        let (source, _) = tree.open(&node)?;
+        self.last_reply = None;
+        self.crc = Some(CrcJob { request: request.clone(), source, offset: 0, crc: 0, to, budget: CRC_BUDGET });
+        Ok(())
+    }
+
+    /// Sends what is due: burst packets within `budget`, the CRC when it is done; closes an idle session.
+    pub(super) fn tick(
+        &mut self,
+        tree: &mut Tree,
+        budget: &mut Budget,
+        wall_us: u64,
+        link: LinkId,
+        out: &mut Vec<(LinkId, MavMessage)>,
+    ) {
+        if self.session.is_some() && wall_us.saturating_sub(self.last_request_us) > SESSION_IDLE_US {
+            self.session = None;
+            self.burst = None;
+        }
+        self.tick_crc(tree, wall_us, link, out);
+        let (Some(b), Some(s)) = (self.burst.as_mut(), self.session.as_ref()) else { return };
+        let mut buf = [0u8; MAX_DATA];
+        let mut done = false;
+        while !done && budget.take(FRAME) {
+            let mut p = Payload {
+                seq: b.seq,
+                session: 0,
+                opcode: op::ACK,
+                req_opcode: op::BURST_READ_FILE,
+                burst_complete: false,
+                offset: b.offset,
+                data: Vec::new(),
+            };
+            b.seq = b.seq.wrapping_add(1);
+            let want = s.size.saturating_sub(b.offset).min(MAX_DATA as u32) as usize;
+            let read = match want {
+                0 => Ok(0),
+                _ => tree.read(&s.source, u64::from(b.offset), &mut buf[..want]).map_err(Nak::from),
+            };
+            match read {
+                Ok(n) if n > 0 => {
+                    p.data = buf[..n].to_vec();
+                    b.offset += n as u32;
+                    b.sent += n as u32;
+                    p.burst_complete = b.sent >= BURST_CHUNK && b.offset < s.size;
+                    done = p.burst_complete;
+                }
+                result => {
+                    p.opcode = op::NAK;
+                    p.data = result.err().unwrap_or(Nak::Eof).data();
+                    done = true;
+                }
+            }
+            out.push((link, message(&p, b.to)));
+        }
+        if done {
+            self.burst = None;
+        }
+    }
+
+    fn tick_crc(&mut self, tree: &mut Tree, wall_us: u64, link: LinkId, out: &mut Vec<(LinkId, MavMessage)>) {
+        let Some(job) = self.crc.as_mut() else { return };
+        job.budget.refill(wall_us);
+        let mut buf = vec![0u8; 64 * 1024];
+        let result = loop {
+            if !job.budget.take(buf.len() as u64) {
+                break None;
+            }
+            match tree.read(&job.source, job.offset, &mut buf) {
+                Ok(0) => break Some(Ok(job.crc.to_le_bytes().to_vec())),
+                Ok(n) => {
+                    job.crc = crc32(job.crc, &buf[..n]);
+                    job.offset += n as u64;
+                }
+                Err(e) => break Some(Err(Nak::from(e))),
+            }
+        };
+        if let Some(result) = result {
+            let job = self.crc.take().expect("a job is under way");
+            self.reply(&job.request, result, job.to, link, out);
+        }
+    }
+}
+
+/// ListDirectory: the entries of the directory from entry `offset` on, as many as fit: `F<name>\t<size>\0` for a
+/// file, `D<name>\0` for a directory.
+fn list(tree: &mut Tree, request: &Payload) -> Result<Vec<u8>, Nak> {
+    let node = request.path().and_then(|p| tree.resolve(p)).ok_or(Nak::FileNotFound)?;
+    let entries = match node {
+        Node::Generated(_) => return Err(Nak::FileNotFound), // PX4: opendir fails, FileNotFound
+        n => tree.list(&n).map_err(|e| match e {
+            FileError::NotADirectory => Nak::FileNotFound,
+            e => Nak::from(e),
+        })?,
+    };
+    let skip = usize::try_from(request.offset).unwrap_or(usize::MAX);
+    if skip > 0 && skip >= entries.len() {
+        return Err(Nak::Eof);
+    }
+    let mut data = Vec::new();
+    for e in entries.iter().skip(skip) {
+        let mut item = match e.kind {
+            EntryKind::File { size, .. } => format!("F{}\t{}", e.name, size.min(u64::from(u32::MAX))).into_bytes(),
+            EntryKind::Dir => format!("D{}", e.name).into_bytes(),
+        };
+        if item.len() + 1 > MAX_DATA {
+            item = b"S".to_vec();
+        }
+        if data.len() + item.len() + 1 > MAX_DATA {
+            break;
+        }
+        data.extend_from_slice(&item);
+        data.push(0);
+    }
+    Ok(data)
+}
