@@ -11,8 +11,8 @@
 //!
 //! The protocol never touches a file itself: the shell hands it a [`FileStore`] (the daemon's is
 //! [`crate::log_dir::LogDir`], over `--log-dir`) and the protocol asks it for listings and bytes, as it is asked.
-//! Paths from the network are resolved here, lexically, inside the tree: `..` stops at the root, so no path
-//! reaches outside it whatever the store does.
+//! Paths from the network are resolved here, inside the tree: a `..` is refused (as PX4 refuses it), so no path
+//! reaches outside it whatever the store does; `@MAV_LOG` (the FTP spec's virtual log directory) is `/log`.
 //!
 //! Also here: MAVLink's CRC-32 (as PX4's `crc32part` and its `generate_crc.py` compute it) and the byte budget that
 //! paces file data on a link.
@@ -62,6 +62,9 @@ pub enum FileError {
     /// The file may not be removed: the daemon is writing it.
     #[error("in use")]
     Protected,
+    /// A path with a `..` component, refused.
+    #[error("a path may not go up")]
+    Traversal,
     /// Any other failure, with its errno.
     #[error("I/O error (errno {0})")]
     Io(u8),
@@ -75,6 +78,7 @@ impl FileError {
             FileError::IsADirectory => 21,
             FileError::NotADirectory => 20,
             FileError::Protected => 16,
+            FileError::Traversal => 13,
             FileError::Io(e) => e,
         }
     }
@@ -263,28 +267,39 @@ impl Generated {
     }
 }
 
-/// Resolves `path` (as a client sends it: absolute or relative to the root, `/`-separated) lexically inside the
-/// tree: empty and `.` components are dropped, `..` goes up and stops at the root (as `/..` is `/`). `None`: no
-/// such node (which includes `/log` when there is no log directory).
-pub fn resolve(path: &str, has_log: bool) -> Option<Node> {
+/// The MAVLink FTP spec's virtual directory for the flight stack's logs (PX4's `_mav_log_prefix`): a path that
+/// starts with it is a path below `/log`.
+pub const MAV_LOG: &str = "@MAV_LOG";
+
+/// Resolves `path` (as a client sends it: absolute or relative to the root, `/`-separated; `@MAV_LOG…` for the
+/// logs) inside the tree: empty and `.` components are dropped.
+///
+/// # Errors
+///
+/// [`FileError::Traversal`] for a `..` component (PX4's `_validatePath` refuses any), [`FileError::NotFound`] for a
+/// path to nothing (which includes `/log` when there is no log directory).
+pub fn resolve(path: &str, has_log: bool) -> Result<Node, FileError> {
+    let path = match path.strip_prefix('/').unwrap_or(path).strip_prefix(MAV_LOG) {
+        Some(rest) if rest.is_empty() || rest.starts_with('/') => format!("log{rest}"),
+        _ => path.to_string(),
+    };
     let mut parts: Vec<&str> = Vec::new();
     for c in path.split('/') {
         match c {
             "" | "." => {}
-            ".." => {
-                parts.pop();
-            }
+            ".." => return Err(FileError::Traversal),
             c => parts.push(c),
         }
     }
-    match parts.as_slice() {
+    let node = match parts.as_slice() {
         [] => Some(Node::Root),
         ["etc"] => Some(Node::Etc),
         ["etc", "extras"] => Some(Node::Extras),
         ["etc", "extras", name] => Generated::ALL.into_iter().find(|g| g.name() == *name).map(Node::Generated),
         ["log", rest @ ..] if has_log => Some(Node::Log(rest.iter().map(|s| (*s).to_string()).collect())),
         _ => None,
-    }
+    };
+    node.ok_or(FileError::NotFound)
 }
 
 /// What a session reads: a generated file or a file of the store.
@@ -325,7 +340,11 @@ impl Tree {
     }
 
     /// Resolves a client's `path` ([`resolve`]).
-    pub fn resolve(&self, path: &str) -> Option<Node> {
+    ///
+    /// # Errors
+    ///
+    /// As [`resolve`].
+    pub fn resolve(&self, path: &str) -> Result<Node, FileError> {
         resolve(path, self.store.is_some())
     }
 
@@ -506,22 +525,27 @@ mod tests {
     }
 
     #[test]
-    fn paths_resolve_inside_the_tree_whatever_they_say() {
-        assert_eq!(resolve("/", true), Some(Node::Root));
-        assert_eq!(resolve("", true), Some(Node::Root));
-        assert_eq!(resolve("etc/extras", true), Some(Node::Extras));
-        assert_eq!(resolve("/etc/extras/", true), Some(Node::Extras));
-        assert_eq!(resolve("etc/extras/parameters.json", true), Some(Node::Generated(Generated::Parameters)));
-        assert_eq!(resolve("//etc/./extras/component_general.json", true), Some(Node::Generated(Generated::General)));
-        assert_eq!(resolve("/log", true), Some(Node::Log(vec![])));
-        assert_eq!(resolve("/log", false), None);
-        assert_eq!(resolve("/log/2024-01-01/a.ulg", true), Some(Node::Log(parts("2024-01-01/a.ulg"))));
-        // `..` never leaves the root: the store is asked only for paths below its own root.
-        assert_eq!(resolve("/log/../../../etc/passwd", true), None);
-        assert_eq!(resolve("/log/../../log/../log/x", true), Some(Node::Log(parts("x"))));
-        assert_eq!(resolve("/log/a/../../..", true), Some(Node::Root));
-        assert_eq!(resolve("/etc/extras/other.json", true), None);
-        assert_eq!(resolve("/fs/microsd", true), None);
+    fn paths_resolve_inside_the_tree_and_never_go_up() {
+        assert_eq!(resolve("/", true), Ok(Node::Root));
+        assert_eq!(resolve("", true), Ok(Node::Root));
+        assert_eq!(resolve("etc/extras", true), Ok(Node::Extras));
+        assert_eq!(resolve("/etc/extras/", true), Ok(Node::Extras));
+        assert_eq!(resolve("etc/extras/parameters.json", true), Ok(Node::Generated(Generated::Parameters)));
+        assert_eq!(resolve("//etc/./extras/component_general.json", true), Ok(Node::Generated(Generated::General)));
+        assert_eq!(resolve("/log", true), Ok(Node::Log(vec![])));
+        assert_eq!(resolve("/log", false), Err(FileError::NotFound));
+        assert_eq!(resolve("/log/2024-01-01/a.ulg", true), Ok(Node::Log(parts("2024-01-01/a.ulg"))));
+        assert_eq!(resolve("@MAV_LOG", true), Ok(Node::Log(vec![])));
+        assert_eq!(resolve("@MAV_LOG/2024-01-01/a.ulg", true), Ok(Node::Log(parts("2024-01-01/a.ulg"))));
+        assert_eq!(resolve("/@MAV_LOG/x.ulg", true), Ok(Node::Log(parts("x.ulg"))));
+        assert_eq!(resolve("@MAV_LOGS", true), Err(FileError::NotFound));
+        // No `..`, wherever it is (PX4's `_validatePath`): the store is asked only for paths below its root.
+        for up in ["/log/../../../etc/passwd", "/log/..", "..", "@MAV_LOG/../etc", "/etc/extras/../extras"] {
+            assert_eq!(resolve(up, true), Err(FileError::Traversal), "{up}");
+        }
+        assert_eq!(resolve("/log/..hidden", true), Ok(Node::Log(parts("..hidden"))), "not a `..` component");
+        assert_eq!(resolve("/etc/extras/other.json", true), Err(FileError::NotFound));
+        assert_eq!(resolve("/fs/microsd", true), Err(FileError::NotFound));
     }
 
     #[test]

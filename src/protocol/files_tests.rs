@@ -104,11 +104,11 @@ impl Bench {
         let size = u32::from_le_bytes(open.data[..4].try_into().unwrap());
         let mut bytes = Vec::new();
         while (bytes.len() as u32) < size {
-            let r = self.ftp_one(READ, 0, bytes.len() as u32, &[]);
+            let r = self.ftp_one(READ, open.session, bytes.len() as u32, &[0; 239]);
             assert_eq!((r.opcode, r.req_opcode, r.offset), (ACK, READ, bytes.len() as u32));
             bytes.extend_from_slice(&r.data);
         }
-        assert_eq!(self.ftp_one(TERMINATE, 0, 0, &[]).opcode, ACK);
+        assert_eq!(self.ftp_one(TERMINATE, open.session, 0, &[]).opcode, ACK);
         bytes
     }
 }
@@ -126,6 +126,7 @@ fn is_file_message(m: &MavMessage) -> bool {
 const TERMINATE: u8 = 1;
 const RESET: u8 = 2;
 const LIST: u8 = 3;
+const LIST_WITH_TIME: u8 = 16;
 const OPEN: u8 = 4;
 const READ: u8 = 5;
 const CRC: u8 = 14;
@@ -345,6 +346,7 @@ fn ftp_lists_the_tree_in_name_order_with_offsets_and_eof() {
     assert!(names.starts_with("Fcomponent_general.json\t") && names.contains("\0Fparameters.json\t"), "{names}");
     let r = b.ftp_one(LIST, 0, 0, b"/log/");
     assert_eq!(r.data, b"D2024-05-01\0Da\0Fflight.csv\t4\0Fflight.ulg\t1234\0", "no hidden file");
+    assert_eq!(b.ftp_one(LIST, 0, 0, b"@MAV_LOG").data, r.data, "the spec's virtual log directory");
     let r = b.ftp_one(LIST, 0, 2, b"/log");
     assert_eq!(r.data, b"Fflight.csv\t4\0Fflight.ulg\t1234\0", "from entry 2");
     let r = b.ftp_one(LIST, 0, 4, b"/log");
@@ -353,10 +355,21 @@ fn ftp_lists_the_tree_in_name_order_with_offsets_and_eof() {
     assert_eq!((r.opcode, r.data.as_slice()), (NAK, &[10u8][..]), "FileNotFound");
     let r = b.ftp_one(LIST, 0, 0, b"/log/flight.ulg");
     assert_eq!((r.opcode, r.data.as_slice()), (NAK, &[10u8][..]), "a file is not listed (PX4)");
+    let r = b.ftp_one(LIST, 0, 0, b"/log/../..");
+    assert_eq!((r.opcode, r.data.as_slice()), (NAK, &[9u8][..]), "FileProtected: no `..` (PX4)");
+    // With time: name, size and modification time, a directory's size 0.
+    let r = b.ftp_one(LIST_WITH_TIME, 0, 0, b"/log/2024-05-01");
+    assert_eq!((r.opcode, r.req_opcode), (ACK, LIST_WITH_TIME));
+    assert_eq!(r.data, b"F12_30_00.ulg\t5000\t1714566600\0");
+    assert_eq!(b.ftp_one(LIST_WITH_TIME, 0, 0, b"/").data, b"Detc\t0\t0\0Dlog\t0\t0\0");
     // Without a log directory there is no /log.
     let mut none = Bench::new(None);
     assert_eq!(none.ftp_one(LIST, 0, 0, b"/").data, b"Detc\0");
     assert_eq!(none.ftp_one(LIST, 0, 0, b"/log").data, [10]);
+    // An empty directory is EOF at once (PX4).
+    let mut empty = MemStore::new();
+    empty.insert("only/.hidden", vec![1], 1);
+    assert_eq!(Bench::new(Some(empty)).ftp_one(LIST, 0, 0, b"/log/only").data, [6]);
 }
 
 #[test]
@@ -392,24 +405,69 @@ fn ftp_reads_a_file_in_a_session_and_refuses_what_it_cannot() {
     let mut b = Bench::new(Some(store()));
     let bytes = b.ftp_download("/log/2024-05-01/12_30_00.ulg");
     assert_eq!(bytes, store().get("2024-05-01/12_30_00.ulg").unwrap());
+    assert_eq!(b.ftp_download("@MAV_LOG/flight.csv"), b"t,x\n");
 
     let open = b.ftp_one(OPEN, 0, 0, b"log/flight.ulg\0");
     assert_eq!((open.opcode, open.data.as_slice()), (ACK, &1234u32.to_le_bytes()[..]));
-    assert_eq!(b.ftp_one(OPEN, 0, 0, b"/log/flight.csv").data, [5], "NoSessionsAvailable");
-    assert_eq!(b.ftp_one(READ, 1, 0, &[]).data, [4], "InvalidSession: session 1");
-    assert_eq!(b.ftp_one(READ, 0, 1234, &[]).data, [6], "EOF");
-    let last = b.ftp_one(READ, 0, 1200, &[]);
-    assert_eq!(last.data.len(), 34, "up to the end");
-    assert_eq!(b.ftp_one(TERMINATE, 0, 0, &[]).opcode, ACK);
-    assert_eq!(b.ftp_one(TERMINATE, 0, 0, &[]).data, [4], "no session left");
-    assert_eq!(b.ftp_one(READ, 0, 0, &[]).data, [4]);
+    let s = open.session;
+    assert_eq!(s, 2, "session ids count up");
+    assert_eq!(b.ftp_one(READ, s + 1, 0, &[]).data, [4], "InvalidSession: not open");
+    assert_eq!(b.ftp_one(READ, s, 1234, &[]).data, [6], "EOF");
+    assert_eq!(b.ftp_one(READ, s, 1200, &[]).data.len(), 34, "up to the end");
+    let r = b.ftp_one(READ, s, 100, &[0; 10]);
+    assert_eq!((r.offset, r.data.as_slice()), (100, &store().get("flight.ulg").unwrap()[100..110]), "the size asked");
+    assert_eq!(b.ftp_one(READ, s, 0, &[]).data.len(), MAX_DATA, "0 asks for as much as fits");
+    assert_eq!(b.ftp_one(TERMINATE, s, 0, &[]).opcode, ACK);
+    assert_eq!(b.ftp_one(TERMINATE, s, 0, &[]).data, [4], "closed");
+    assert_eq!(b.ftp_one(READ, s, 0, &[]).data, [4]);
 
     assert_eq!(b.ftp_one(OPEN, 0, 0, b"/log/missing.ulg").data, [10], "FileNotFound");
     assert_eq!(b.ftp_one(OPEN, 0, 0, b"/log/2024-05-01").data, [2, 21], "FailErrno EISDIR");
     assert_eq!(b.ftp_one(OPEN, 0, 0, b"/etc").data, [2, 21]);
-    assert_eq!(b.ftp_one(OPEN, 0, 0, b"/log/../../../etc/passwd").data, [10], "nothing outside the tree");
+    assert_eq!(b.ftp_one(OPEN, 0, 0, b"/log/../../../etc/passwd").data, [9], "FileProtected: no `..`");
     assert_eq!(b.ftp_one(OPEN, 0, 0, b"/log/.flight.ulg.partial").data, [10], "hidden");
+}
+
+#[test]
+fn ftp_keeps_four_sessions_per_link_each_its_clients() {
+    let mut b = Bench::new(Some(store()));
+    let ids: Vec<u8> = (0..4).map(|_| b.ftp_one(OPEN, 0, 0, b"/log/flight.csv").session).collect();
+    assert_eq!(ids, [0, 1, 2, 3]);
+    assert_eq!(b.ftp_one(OPEN, 0, 0, b"/log/flight.csv").data, [5], "NoSessionsAvailable");
+    // That NAK is not kept for a repeat: the same request again, once the sessions were closed for idling, opens.
+    let p = Payload {
+        seq: b.seq + 1,
+        session: 0,
+        opcode: OPEN,
+        req_opcode: 0,
+        burst_complete: false,
+        offset: 0,
+        data: b"/log/flight.ulg".to_vec(),
+    };
+    b.seq += 1;
+    let first: Vec<Payload> = b.send(0, ftp_message(&p)).iter().filter_map(|(_, m)| ftp_payload(m)).collect();
+    assert_eq!(first[0].data, [5]);
+    b.wall_us += 31_000_000;
+    b.run(1);
+    let again: Vec<Payload> = b.send(0, ftp_message(&p)).iter().filter_map(|(_, m)| ftp_payload(m)).collect();
+    assert_eq!((again[0].opcode, again[0].session), (ACK, 4));
+    // Another client cannot use them; ResetSessions closes every one.
+    let other = MavHeader { system_id: 245, component_id: 158, sequence: 0 };
+    let read = ftp_message(&Payload {
+        seq: 50,
+        session: 0,
+        opcode: READ,
+        req_opcode: 0,
+        burst_complete: false,
+        offset: 0,
+        data: vec![],
+    });
+    let mut out = Vec::new();
+    b.proto.handle(&mut b.vehicle, 0, &other, &read, b.wall_us, &mut out);
+    assert_eq!(ftp_payload(&out[0].1).unwrap().data, [4], "session 0 is not theirs");
     assert_eq!(b.ftp_one(RESET, 0, 0, &[]).opcode, ACK);
+    assert_eq!(b.ftp_one(READ, 0, 0, &[]).data, [4]);
+    assert_eq!(b.ftp_one(OPEN, 0, 0, b"/log/flight.csv").opcode, ACK);
 }
 
 #[test]
@@ -419,7 +477,7 @@ fn ftp_refuses_writes_unknown_opcodes_and_bad_sizes() {
         let r = b.ftp_one(opcode, 0, 0, b"/log/flight.ulg");
         assert_eq!((r.opcode, r.req_opcode, r.data.as_slice()), (NAK, opcode, &[9u8][..]), "opcode {opcode}");
     }
-    for opcode in [16, 17, 100, 128, 129, 255] {
+    for opcode in [17, 100, 128, 129, 255] {
         assert_eq!(b.ftp_one(opcode, 0, 0, &[]).data, [7], "UnknownCommand {opcode}");
     }
     assert_eq!(b.ftp_one(0, 0, 0, &[]).opcode, ACK, "None is acknowledged (PX4)");
@@ -438,18 +496,11 @@ fn ftp_refuses_writes_unknown_opcodes_and_bad_sizes() {
     );
     let r = ftp_payload(&out[0].1).unwrap();
     assert_eq!((r.opcode, r.seq, r.data.as_slice()), (NAK, 78, &[3u8][..]), "InvalidDataSize");
-    assert!(b.store_is_intact());
-}
-
-impl Bench {
-    /// The log directory still holds what [`store`] put in it.
-    fn store_is_intact(&mut self) -> bool {
-        self.ftp_one(LIST, 0, 0, b"/log").data == b"D2024-05-01\0Da\0Fflight.csv\t4\0Fflight.ulg\t1234\0"
-    }
+    assert_eq!(b.ftp_one(LIST, 0, 0, b"/log").data, b"D2024-05-01\0Da\0Fflight.csv\t4\0Fflight.ulg\t1234\0", "intact");
 }
 
 #[test]
-fn ftp_burst_streams_the_file_in_bursts_and_ends_with_eof() {
+fn ftp_burst_streams_the_file_in_parts_and_ends_with_eof() {
     let mut s = MemStore::new();
     let want: Vec<u8> = (0..100_000u32).map(|i| (i * 13 % 256) as u8).collect();
     s.insert("big.ulg", want.clone(), 1);
@@ -460,30 +511,32 @@ fn ftp_burst_streams_the_file_in_bursts_and_ends_with_eof() {
     let mut bursts = 0;
     loop {
         let first_seq = b.seq + 2; // the request is b.seq + 1
-        let packets = b.ftp(BURST, 0, got.len() as u32, &[], 400);
+        let packets = b.ftp(BURST, open.session, got.len() as u32, &[0; 239], 400);
         bursts += 1;
         assert!(!packets.is_empty());
         for (i, p) in packets.iter().enumerate() {
             assert_eq!(p.seq, first_seq.wrapping_add(i as u16), "sequence numbers follow the request's");
-            assert_eq!(p.req_opcode, BURST);
+            assert_eq!((p.req_opcode, p.session), (BURST, open.session));
         }
         let last = packets.last().unwrap();
         for p in packets.iter().filter(|p| p.opcode == ACK) {
             assert_eq!(p.offset as usize, got.len());
             got.extend_from_slice(&p.data);
         }
+        assert!(last.burst_complete, "a part ends with burst_complete");
         if last.opcode == NAK {
             assert_eq!(last.data, [6], "EOF after the last byte");
             break;
         }
-        assert!(last.burst_complete, "a burst ends with burst_complete");
         assert!(bursts < 10);
     }
     assert_eq!(got, want);
-    assert_eq!(bursts, 3, "35 000 bytes a burst");
-    assert_eq!(b.ftp(BURST, 0, 0, &[], 1)[0].opcode, ACK, "within the session");
-    b.ftp_one(TERMINATE, 0, 0, &[]);
-    assert_eq!(b.ftp(BURST, 0, 0, &[], 1)[0].data, [4], "InvalidSession without one");
+    assert_eq!(bursts, 3, "35 000 bytes a part");
+    // The size asked for is the size of each packet.
+    let small = b.ftp(BURST, open.session, 0, &[0; 80], 1);
+    assert!(small.len() > 10 && small.iter().all(|p| p.data.len() == 80), "{}", small.len());
+    b.ftp_one(TERMINATE, open.session, 0, &[]);
+    assert_eq!(b.ftp(BURST, open.session, 0, &[], 1)[0].data, [4], "InvalidSession without one");
 }
 
 #[test]
@@ -535,14 +588,14 @@ fn ftp_answers_a_repeated_request_with_the_same_reply() {
 }
 
 #[test]
-fn ftp_closes_a_session_idle_for_ten_seconds() {
+fn ftp_closes_the_sessions_after_thirty_seconds_without_activity() {
     let mut b = Bench::new(Some(store()));
-    assert_eq!(b.ftp_one(OPEN, 0, 0, b"/log/flight.ulg").opcode, ACK);
-    b.wall_us += 9_000_000;
-    assert_eq!(b.ftp_one(READ, 0, 0, &[]).opcode, ACK, "9 s: still open");
-    b.wall_us += 10_500_000;
+    let s = b.ftp_one(OPEN, 0, 0, b"/log/flight.ulg").session;
+    b.wall_us += 29_000_000;
+    assert_eq!(b.ftp_one(READ, s, 0, &[]).opcode, ACK, "29 s: still open");
+    b.wall_us += 30_500_000;
     b.run(1);
-    assert_eq!(b.ftp_one(READ, 0, 0, &[]).data, [4], "closed");
+    assert_eq!(b.ftp_one(READ, s, 0, &[]).data, [4], "closed");
     assert_eq!(b.ftp_one(OPEN, 0, 0, b"/log/flight.ulg").opcode, ACK, "a new one can open");
 }
 
@@ -565,16 +618,17 @@ fn ftp_replies_go_to_the_sender_on_its_link_and_sessions_are_per_link() {
     let mut out = Vec::new();
     b.proto.handle(&mut b.vehicle, 0, &qgc, &open(b"/log/flight.ulg"), b.wall_us, &mut out);
     b.proto.handle(&mut b.vehicle, 1, &sdk, &open(b"/log/flight.csv"), b.wall_us, &mut out);
-    let to: Vec<(LinkId, u8, u8, u8)> = out
+    let to: Vec<(LinkId, u8, u8, u8, u8)> = out
         .iter()
         .map(|(l, m)| match m {
             MavMessage::FILE_TRANSFER_PROTOCOL(d) => {
-                (*l, d.target_system, d.target_component, ftp_payload(m).unwrap().opcode)
+                let p = ftp_payload(m).unwrap();
+                (*l, d.target_system, d.target_component, p.opcode, p.session)
             }
             _ => panic!("{m:?}"),
         })
         .collect();
-    assert_eq!(to, [(0, 255, 190, ACK), (1, 245, 158, ACK)], "each link its own session");
+    assert_eq!(to, [(0, 255, 190, ACK, 0), (1, 245, 158, ACK, 0)], "each link its own sessions");
 }
 
 // -- component metadata --------------------------------------------------------------------------------------

@@ -6,26 +6,35 @@
 //! The payload (251 bytes): `seq_number` u16, `session` u8, `opcode` u8, `size` u8, `req_opcode` u8,
 //! `burst_complete` u8, padding u8, `offset` u32 (little-endian), then up to 239 bytes of data.
 //!
+//! PX4's current server (`mavlink_ftp.cpp` on main) is followed where it has moved on from its older releases:
+//! several sessions per MAVLink instance, each owned by the client that opened it; `..` in a path refused with
+//! FileProtected (`_validatePath`); writes outside its storage refused with FileProtected
+//! (`_validatePathIsWritable`); `@MAV_LOG` for the log directory; ListDirectoryWithTime (16), each entry
+//! `<name>\t<size>\t<mtime>`; ReadFile and BurstReadFile read the size asked for; the NAK EOF that ends a burst has
+//! `burst_complete` set; a NoSessionsAvailable NAK is not kept for a repeat; every session closed after 30 s
+//! without a request or a burst packet.
+//!
 //! # Choices where PX4 leaves room
 //!
 //! - Every operation that would write (CreateFile, WriteFile, RemoveFile, CreateDirectory, RemoveDirectory,
-//!   OpenFileWO, TruncateFile, Rename) is refused with NAK FileProtected ("file/directory is write protected",
-//!   the protocol's own error for it; MAVSDK reports it as FileProtected, where PX4's FailErrno with EACCES would
-//!   read as a protocol error). An opcode the protocol does not define, and ListDirectoryWithTime (16), which PX4
-//!   does not implement, are NAK UnknownCommand, as PX4.
-//! - One session per link, number 0, as PX4 (one per MAVLink instance): an OpenFileRO while one is open is NAK
-//!   NoSessionsAvailable (MAVSDK waits and retries). A session no request has touched for 10 s of wall time is
-//!   closed, as PX4 closes it.
+//!   OpenFileWO, TruncateFile, Rename) is refused with NAK FileProtected: nothing served is writable, as PX4
+//!   answers a write outside its storage directory (MAVSDK reports FileProtected). An opcode the protocol does not
+//!   define is NAK UnknownCommand, as PX4.
+//! - Up to [`MAX_SESSIONS`] sessions per link (PX4: a fixed table per MAVLink instance), ids counting up from 0;
+//!   one more OpenFileRO is NAK NoSessionsAvailable (MAVSDK waits and retries).
 //! - A session reads the file as it was opened: a growing log is read up to the size OpenFileRO announced.
-//! - A directory lists in name order, without hidden entries (`super::files::Tree::list`); ListDirectory's offset
-//!   counts entries. A name too long for one reply is sent as a skip entry (`S`), so the listing goes on.
-//! - ReadFile reads up to 239 bytes from its offset, whatever size it asks for (PX4 reads `kMaxDataLength`).
-//! - BurstReadFile streams within the link's file budget (`super::files::Budget`), in bursts of 35 000 bytes
-//!   (PX4's "determined empirically" chunk) closed by `burst_complete`; at the end of the file, a NAK EOF (PX4).
+//! - A directory lists in name order, without hidden entries (`super::files::Tree::list`); the offset counts
+//!   entries. A name too long for one reply is sent as a skip entry (`S`), so the listing goes on. A directory's
+//!   time in ListDirectoryWithTime is 0 ("unknown", PX4's value when it cannot stat).
+//! - ReadFile and BurstReadFile asking for 0 bytes read as many as fit (239), as ArduPilot and the spec's burst
+//!   do; PX4 answers a ReadFile of 0 bytes with EOF.
+//! - Bursts go out within the link's file budget (`super::files::Budget`), one packet of each bursting session in
+//!   turn, in parts of 35 000 bytes (PX4's "determined empirically") closed by `burst_complete`.
 //! - CalcFileCRC32 of a file in the log directory is computed over several ticks (32 MB/s of wall time), so a
-//!   large file does not hold up the vehicle; a repeat of the request meanwhile is not started again.
-//! - A request repeated with the same sequence number, its reply lost, is answered with the same reply when that
-//!   reply was small (PX4 keeps replies of up to 4 data bytes; the others are reads, safe to do again).
+//!   large file does not hold up the vehicle; the same request repeated meanwhile is not started again.
+//! - A request repeated with the same sequence number by the same client, its reply lost, is answered with the
+//!   same reply when that reply was small (PX4 keeps replies of up to 4 data bytes; the others are reads, safe to
+//!   do again).
 
 use mavlink::dialects::common::{FILE_TRANSFER_PROTOCOL_DATA, MavMessage};
 
@@ -40,8 +49,8 @@ const HEADER: usize = 12;
 const FRAME: u64 = 12 + 254;
 /// Bytes of a burst before it is closed with `burst_complete` (PX4's).
 const BURST_CHUNK: u32 = 35_000;
-/// A session idle this long is closed (µs of wall time; PX4's 10 s).
-const SESSION_IDLE_US: u64 = 10_000_000;
+/// With no request or burst packet for this long the sessions are closed (µs of wall time; PX4's 30 s).
+const SESSION_IDLE_US: u64 = 30_000_000;
 /// CalcFileCRC32 reads this fast (bytes per second of wall time), this much at most in one tick.
 const CRC_BUDGET: Budget = Budget::new(32_000_000, 256 * 1024);
 
@@ -57,6 +66,7 @@ mod op {
     pub const RENAME: u8 = 13;
     pub const CALC_FILE_CRC32: u8 = 14;
     pub const BURST_READ_FILE: u8 = 15;
+    pub const LIST_DIRECTORY_WITH_TIME: u8 = 16;
     pub const ACK: u8 = 128;
     pub const NAK: u8 = 129;
 }
@@ -99,10 +109,12 @@ impl Nak {
 }
 
 impl From<FileError> for Nak {
-    /// ENOENT is FileNotFound (PX4 maps it so); everything else FailErrno with its errno.
+    /// ENOENT is FileNotFound (PX4 maps it so), a `..` FileProtected (PX4's `_validatePath`); everything else
+    /// FailErrno with its errno.
     fn from(e: FileError) -> Self {
         match e {
             FileError::NotFound => Nak::FileNotFound,
+            FileError::Traversal => Nak::FileProtected,
             e => Nak::FailErrno(e.errno()),
         }
     }
@@ -188,13 +200,8 @@ fn message(p: &Payload, to: Peer) -> MavMessage {
     })
 }
 
-/// The open file.
-#[derive(Debug, Clone, PartialEq, Eq)]
-struct Session {
-    source: Source,
-    /// Its size when opened (bytes).
-    size: u32,
-}
+/// Sessions a link keeps open at once.
+pub const MAX_SESSIONS: usize = 4;
 
 /// A burst being streamed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -202,9 +209,22 @@ struct Burst {
     /// The sequence number of the next packet.
     seq: u16,
     offset: u32,
-    /// Bytes sent in this burst.
+    /// Data bytes per packet (1..=239).
+    size: u32,
+    /// Bytes sent in this part of the burst.
     sent: u32,
-    to: Peer,
+}
+
+/// An open file.
+#[derive(Debug, Clone, PartialEq, Eq)]
+struct Session {
+    id: u8,
+    /// The client that opened it: only its requests reach the session, and its replies go to it.
+    owner: Peer,
+    source: Source,
+    /// Its size when opened (bytes).
+    size: u32,
+    burst: Option<Burst>,
 }
 
 /// A CalcFileCRC32 under way.
@@ -221,13 +241,20 @@ struct CrcJob {
 /// One link's FTP state.
 #[derive(Debug, Clone, Default)]
 pub(super) struct FtpLink {
-    session: Option<Session>,
-    /// Wall time of the last request (µs).
-    last_request_us: u64,
-    burst: Option<Burst>,
+    sessions: Vec<Session>,
+    next_id: u8,
+    /// Wall time of the last request or burst packet (µs).
+    last_activity_us: u64,
+    /// The session whose burst sends next (round robin).
+    burst_turn: usize,
     crc: Option<CrcJob>,
-    /// The last small reply, for a repeated request.
+    /// The last small reply and who it went to, for a repeated request.
     last_reply: Option<(Payload, Peer)>,
+}
+
+/// The data size a read or burst asks for: 0 is as much as fits.
+fn asked(size: usize) -> u32 {
+    if size == 0 { MAX_DATA as u32 } else { size.min(MAX_DATA) as u32 }
 }
 
 impl FtpLink {
@@ -241,7 +268,7 @@ impl FtpLink {
         link: LinkId,
         out: &mut Vec<(LinkId, MavMessage)>,
     ) {
-        self.last_request_us = wall_us;
+        self.last_activity_us = wall_us;
         let request = match Payload::decode(raw) {
             Ok(p) => p,
             Err(p) => return self.reply(&p, Err(Nak::InvalidDataSize), to, link, out),
@@ -256,27 +283,40 @@ impl FtpLink {
         if let Some(job) = &self.crc
             && request.opcode == op::CALC_FILE_CRC32
             && job.request == request
+            && job.to == to
         {
             return; // under way: the answer comes when it is done
         }
+        let session = self.sessions.iter().position(|s| s.id == request.session && s.owner == to);
         let result = match request.opcode {
-            op::NONE => Ok(Vec::new()),
-            op::TERMINATE_SESSION => self.terminate(&request),
+            op::NONE => Ok((request.session, Vec::new())),
+            op::TERMINATE_SESSION => match session {
+                Some(i) => {
+                    self.sessions.remove(i);
+                    Ok((request.session, Vec::new()))
+                }
+                None => Err(Nak::InvalidSession),
+            },
             op::RESET_SESSIONS => {
-                self.session = None;
-                self.burst = None;
-                Ok(Vec::new())
+                self.sessions.clear();
+                Ok((request.session, Vec::new()))
             }
-            op::LIST_DIRECTORY => list(tree, &request),
-            op::OPEN_FILE_RO => self.open(tree, &request),
-            op::READ_FILE => self.read(tree, &request),
-            op::BURST_READ_FILE => match self.session {
-                Some(_) if request.session == 0 => {
-                    self.burst = Some(Burst { seq: request.seq.wrapping_add(1), offset: request.offset, sent: 0, to });
+            op::LIST_DIRECTORY => list(tree, &request, false),
+            op::LIST_DIRECTORY_WITH_TIME => list(tree, &request, true),
+            op::OPEN_FILE_RO => self.open(tree, &request, to),
+            op::READ_FILE => match session {
+                Some(i) => read(tree, &self.sessions[i], &request),
+                None => Err(Nak::InvalidSession),
+            },
+            op::BURST_READ_FILE => match session {
+                Some(i) => {
+                    let size = asked(request.data.len());
+                    let burst = Burst { seq: request.seq.wrapping_add(1), offset: request.offset, size, sent: 0 };
+                    self.sessions[i].burst = Some(burst);
                     self.last_reply = None;
                     return; // the burst's packets are the answer
                 }
-                _ => Err(Nak::InvalidSession),
+                None => Err(Nak::InvalidSession),
             },
             op::CALC_FILE_CRC32 => match self.crc(tree, &request, to) {
                 Ok(()) => return,
@@ -288,22 +328,22 @@ impl FtpLink {
         self.reply(&request, result, to, link, out);
     }
 
-    /// Sends the reply to `request`: ACK with `data`, or NAK; keeps it if it is small.
+    /// Sends the reply to `request`: ACK with `data`, or NAK; keeps it for a repeat if it is small.
     fn reply(
         &mut self,
         request: &Payload,
-        result: Result<Vec<u8>, Nak>,
+        result: Result<(u8, Vec<u8>), Nak>,
         to: Peer,
         link: LinkId,
         out: &mut Vec<(LinkId, MavMessage)>,
     ) {
-        let (opcode, data) = match result {
-            Ok(d) => (op::ACK, d),
-            Err(n) => (op::NAK, n.data()),
+        let (opcode, session, data) = match result {
+            Ok((session, d)) => (op::ACK, session, d),
+            Err(n) => (op::NAK, request.session, n.data()),
         };
         let reply = Payload {
             seq: request.seq.wrapping_add(1),
-            session: request.session,
+            session,
             opcode,
             req_opcode: request.opcode,
             burst_complete: false,
@@ -311,57 +351,37 @@ impl FtpLink {
             data,
         };
         out.push((link, message(&reply, to)));
-        self.last_reply = (reply.data.len() <= 4).then_some((reply, to));
+        let no_session = opcode == op::NAK && reply.data == Nak::NoSessionsAvailable.data();
+        self.last_reply = (reply.data.len() <= 4 && !no_session).then_some((reply, to));
     }
 
-    fn terminate(&mut self, request: &Payload) -> Result<Vec<u8>, Nak> {
-        if request.session != 0 || self.session.is_none() {
-            return Err(Nak::InvalidSession);
-        }
-        self.session = None;
-        self.burst = None;
-        Ok(Vec::new())
-    }
-
-    fn open(&mut self, tree: &mut Tree, request: &Payload) -> Result<Vec<u8>, Nak> {
-        if self.session.is_some() {
+    fn open(&mut self, tree: &mut Tree, request: &Payload, to: Peer) -> Result<(u8, Vec<u8>), Nak> {
+        if self.sessions.len() >= MAX_SESSIONS {
             return Err(Nak::NoSessionsAvailable);
         }
-        let node = request.path().and_then(|p| tree.resolve(p)).ok_or(Nak::FileNotFound)?;
+        let node = tree.resolve(request.path().ok_or(Nak::FileNotFound)?)?;
         let (source, size) = tree.open(&node)?;
         let size = u32::try_from(size).map_err(|_| Nak::FailErrno(27))?; // EFBIG
-        self.session = Some(Session { source, size });
-        self.burst = None;
-        Ok(size.to_le_bytes().to_vec())
-    }
-
-    fn read(&mut self, tree: &mut Tree, request: &Payload) -> Result<Vec<u8>, Nak> {
-        let s = match &self.session {
-            Some(s) if request.session == 0 => s,
-            _ => return Err(Nak::InvalidSession),
-        };
-        if request.offset >= s.size {
-            return Err(Nak::Eof);
+        let mut id = self.next_id;
+        while self.sessions.iter().any(|s| s.id == id) {
+            id = id.wrapping_add(1);
         }
-        let mut buf = vec![0u8; (s.size - request.offset).min(MAX_DATA as u32) as usize];
-        let n = tree.read(&s.source, u64::from(request.offset), &mut buf)?;
-        if n == 0 {
-            return Err(Nak::Eof);
-        }
-        buf.truncate(n);
-        Ok(buf)
+        self.next_id = id.wrapping_add(1);
+        self.sessions.push(Session { id, owner: to, source, size, burst: None });
+        Ok((id, size.to_le_bytes().to_vec()))
     }
 
     /// Starts a CalcFileCRC32; a generated file's CRC is answered at the next tick.
     fn crc(&mut self, tree: &mut Tree, request: &Payload, to: Peer) -> Result<(), Nak> {
-        let node = request.path().and_then(|p| tree.resolve(p)).ok_or(Nak::FileNotFound)?;
+        let node = tree.resolve(request.path().ok_or(Nak::FileNotFound)?)?;
         let (source, _) = tree.open(&node)?;
         self.last_reply = None;
         self.crc = Some(CrcJob { request: request.clone(), source, offset: 0, crc: 0, to, budget: CRC_BUDGET });
         Ok(())
     }
 
-    /// Sends what is due: burst packets within `budget`, the CRC when it is done; closes an idle session.
+    /// Sends what is due: burst packets within `budget`, the CRC when it is done; closes the sessions after 30 s
+    /// without activity.
     pub(super) fn tick(
         &mut self,
         tree: &mut Tree,
@@ -370,18 +390,27 @@ impl FtpLink {
         link: LinkId,
         out: &mut Vec<(LinkId, MavMessage)>,
     ) {
-        if self.session.is_some() && wall_us.saturating_sub(self.last_request_us) > SESSION_IDLE_US {
-            self.session = None;
-            self.burst = None;
+        if !self.sessions.is_empty() && wall_us.saturating_sub(self.last_activity_us) > SESSION_IDLE_US {
+            self.sessions.clear();
         }
         self.tick_crc(tree, wall_us, link, out);
-        let (Some(b), Some(s)) = (self.burst.as_mut(), self.session.as_ref()) else { return };
         let mut buf = [0u8; MAX_DATA];
-        let mut done = false;
-        while !done && budget.take(FRAME) {
+        loop {
+            let n = self.sessions.len();
+            let Some(i) = (0..n).map(|k| (self.burst_turn + k) % n.max(1)).find(|&i| self.sessions[i].burst.is_some())
+            else {
+                return;
+            };
+            if !budget.take(FRAME) {
+                return;
+            }
+            self.burst_turn = i + 1;
+            self.last_activity_us = wall_us;
+            let s = &mut self.sessions[i];
+            let Some(b) = s.burst.as_mut() else { return };
             let mut p = Payload {
                 seq: b.seq,
-                session: 0,
+                session: s.id,
                 opcode: op::ACK,
                 req_opcode: op::BURST_READ_FILE,
                 burst_complete: false,
@@ -389,7 +418,7 @@ impl FtpLink {
                 data: Vec::new(),
             };
             b.seq = b.seq.wrapping_add(1);
-            let want = s.size.saturating_sub(b.offset).min(MAX_DATA as u32) as usize;
+            let want = s.size.saturating_sub(b.offset).min(b.size) as usize;
             let read = match want {
                 0 => Ok(0),
                 _ => tree.read(&s.source, u64::from(b.offset), &mut buf[..want]).map_err(Nak::from),
@@ -400,18 +429,18 @@ impl FtpLink {
                     b.offset += n as u32;
                     b.sent += n as u32;
                     p.burst_complete = b.sent >= BURST_CHUNK && b.offset < s.size;
-                    done = p.burst_complete;
                 }
                 result => {
+                    // The burst ends here, at the end of the file or on an error: PX4 marks it complete too.
                     p.opcode = op::NAK;
                     p.data = result.err().unwrap_or(Nak::Eof).data();
-                    done = true;
+                    p.burst_complete = true;
                 }
             }
-            out.push((link, message(&p, b.to)));
-        }
-        if done {
-            self.burst = None;
+            if p.burst_complete {
+                s.burst = None;
+            }
+            out.push((link, message(&p, s.owner)));
         }
     }
 
@@ -424,7 +453,7 @@ impl FtpLink {
                 break None;
             }
             match tree.read(&job.source, job.offset, &mut buf) {
-                Ok(0) => break Some(Ok(job.crc.to_le_bytes().to_vec())),
+                Ok(0) => break Some(Ok((0, job.crc.to_le_bytes().to_vec()))),
                 Ok(n) => {
                     job.crc = crc32(job.crc, &buf[..n]);
                     job.offset += n as u64;
@@ -439,10 +468,26 @@ impl FtpLink {
     }
 }
 
-/// ListDirectory: the entries of the directory from entry `offset` on, as many as fit: `F<name>\t<size>\0` for a
-/// file, `D<name>\0` for a directory.
-fn list(tree: &mut Tree, request: &Payload) -> Result<Vec<u8>, Nak> {
-    let node = request.path().and_then(|p| tree.resolve(p)).ok_or(Nak::FileNotFound)?;
+/// ReadFile: up to the size asked for from the offset, within the size the file had when opened.
+fn read(tree: &mut Tree, s: &Session, request: &Payload) -> Result<(u8, Vec<u8>), Nak> {
+    if request.offset >= s.size {
+        return Err(Nak::Eof);
+    }
+    let want = (s.size - request.offset).min(asked(request.data.len())) as usize;
+    let mut buf = vec![0u8; want];
+    let n = tree.read(&s.source, u64::from(request.offset), &mut buf)?;
+    if n == 0 {
+        return Err(Nak::Eof);
+    }
+    buf.truncate(n);
+    Ok((s.id, buf))
+}
+
+/// ListDirectory (and with `time`, ListDirectoryWithTime): the entries of the directory from entry `offset` on,
+/// as many as fit: `F<name>\t<size>\0` for a file, `D<name>\0` for a directory; with time every entry is
+/// `<type><name>\t<size>\t<mtime>\0`, a directory's size 0.
+fn list(tree: &mut Tree, request: &Payload, time: bool) -> Result<(u8, Vec<u8>), Nak> {
+    let node = tree.resolve(request.path().ok_or(Nak::FileNotFound)?)?;
     let entries = match node {
         Node::Generated(_) => return Err(Nak::FileNotFound), // PX4: opendir fails, FileNotFound
         n => tree.list(&n).map_err(|e| match e {
@@ -451,15 +496,20 @@ fn list(tree: &mut Tree, request: &Payload) -> Result<Vec<u8>, Nak> {
         })?,
     };
     let skip = usize::try_from(request.offset).unwrap_or(usize::MAX);
-    if skip > 0 && skip >= entries.len() {
-        return Err(Nak::Eof);
+    if skip >= entries.len() {
+        return Err(Nak::Eof); // past the last entry, or an empty directory (PX4)
     }
     let mut data = Vec::new();
-    for e in entries.iter().skip(skip) {
-        let mut item = match e.kind {
-            EntryKind::File { size, .. } => format!("F{}\t{}", e.name, size.min(u64::from(u32::MAX))).into_bytes(),
-            EntryKind::Dir => format!("D{}", e.name).into_bytes(),
-        };
+    for e in &entries[skip..] {
+        let mut item = match (e.kind, time) {
+            (EntryKind::File { size, .. }, false) => format!("F{}\t{}", e.name, size.min(u64::from(u32::MAX))),
+            (EntryKind::File { size, modified_s }, true) => {
+                format!("F{}\t{}\t{}", e.name, size.min(u64::from(u32::MAX)), modified_s.min(u64::from(u32::MAX)))
+            }
+            (EntryKind::Dir, false) => format!("D{}", e.name),
+            (EntryKind::Dir, true) => format!("D{}\t0\t0", e.name),
+        }
+        .into_bytes();
         if item.len() + 1 > MAX_DATA {
             item = b"S".to_vec();
         }
@@ -469,5 +519,5 @@ fn list(tree: &mut Tree, request: &Payload) -> Result<Vec<u8>, Nak> {
         data.extend_from_slice(&item);
         data.push(0);
     }
-    Ok(data)
+    Ok((request.session, data))
 }
