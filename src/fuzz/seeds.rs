@@ -300,6 +300,48 @@ fn plan_items(file: &mission::MissionFile) -> Vec<(MavMissionType, Vec<MavMessag
     plans
 }
 
+/// A FILE_TRANSFER_PROTOCOL request: sequence number, session, opcode, offset, data.
+fn ftp(seq: u16, session: u8, opcode: u8, offset: u32, data: &[u8]) -> Step {
+    let mut payload = [0u8; 251];
+    payload[0..2].copy_from_slice(&seq.to_le_bytes());
+    payload[2] = session;
+    payload[3] = opcode;
+    payload[4] = data.len() as u8;
+    payload[8..12].copy_from_slice(&offset.to_le_bytes());
+    payload[12..12 + data.len()].copy_from_slice(data);
+    let d = FILE_TRANSFER_PROTOCOL_DATA { target_network: 0, target_system: 1, target_component: 1, payload };
+    message(&MavMessage::FILE_TRANSFER_PROTOCOL(d))
+}
+
+/// Log download and FTP as a ground station drives them: the log list and a log's data, the component metadata,
+/// a listing, a file opened, read, burst and closed, a CRC, a write refused, the logs erased.
+fn file_transfers() -> Vec<Step> {
+    let list = LOG_REQUEST_LIST_DATA { start: 0, end: 0xffff, target_system: 1, target_component: 1 };
+    let data = LOG_REQUEST_DATA_DATA { ofs: 0, count: 900, id: 1, target_system: 1, target_component: 1 };
+    let end = LOG_REQUEST_END_DATA { target_system: 1, target_component: 1 };
+    let erase = LOG_ERASE_DATA { target_system: 1, target_component: 1 };
+    vec![
+        message(&MavMessage::LOG_REQUEST_LIST(list)),
+        Step::Ticks(5),
+        message(&MavMessage::LOG_REQUEST_DATA(data)),
+        Step::Ticks(10),
+        message(&MavMessage::LOG_REQUEST_END(end)),
+        command(MavCmd::MAV_CMD_REQUEST_MESSAGE, [397.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]),
+        ftp(1, 0, 3, 0, b"/log"),
+        ftp(3, 0, 16, 0, b"@MAV_LOG/2024-05-01"),
+        ftp(5, 0, 4, 0, b"/log/flight.ulg"),
+        ftp(7, 0, 5, 100, &[0; 100]),
+        ftp(9, 0, 15, 0, &[0; 239]),
+        Step::Ticks(10),
+        ftp(11, 0, 1, 0, &[]),
+        ftp(13, 0, 14, 0, b"/etc/extras/component_general.json"),
+        Step::Ticks(2),
+        ftp(15, 0, 8, 0, b"/log/flight.ulg"),
+        ftp(17, 0, 4, 0, b"/log/../etc"),
+        message(&MavMessage::LOG_ERASE(erase)),
+    ]
+}
+
 fn protocol_seeds() -> Vec<(String, Vec<u8>)> {
     use MavCmd::*;
     let hb = message(&gcs_heartbeat());
@@ -356,6 +398,7 @@ fn protocol_seeds() -> Vec<(String, Vec<u8>)> {
             seeds.push((format!("upload-{name}-{kind}"), steps(&up)));
         }
     }
+    seeds.push(("files".into(), steps(&file_transfers())));
     let count = MISSION_COUNT_DATA {
         count: 3,
         target_system: 1,

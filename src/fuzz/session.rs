@@ -65,11 +65,18 @@ impl Session {
         }))
     }
 
-    /// A session around `vehicle`.
+    /// A session around `vehicle`, its log directory a small one in memory (so that log download and FTP reach a
+    /// store).
     pub(super) fn with(vehicle: Vehicle) -> Session {
+        let mut proto = Protocol::new(1, LINKS, GeoHome::default());
+        let mut logs = protocol::MemStore::new();
+        logs.insert("flight.ulg", (0..=255).collect(), 1_800_000_000);
+        logs.insert("2024-05-01/12_30_00.ulg", vec![0x55; 1000], 1_714_566_600);
+        logs.protect("flight.ulg");
+        proto.set_file_store(Box::new(logs));
         Session {
             vehicle,
-            proto: Protocol::new(1, LINKS, GeoHome::default()),
+            proto,
             out: Vec::new(),
             wall_us: 0,
             ticks_left: MAX_TICKS,
@@ -175,7 +182,7 @@ impl Sender {
 }
 
 /// The messages the protocol handles (src/protocol/mod.rs, `Protocol::handle`).
-pub(super) const HANDLED: [u32; 18] = [
+pub(super) const HANDLED: [u32; 23] = [
     HEARTBEAT_DATA::ID,
     COMMAND_LONG_DATA::ID,
     COMMAND_INT_DATA::ID,
@@ -194,6 +201,11 @@ pub(super) const HANDLED: [u32; 18] = [
     MISSION_ACK_DATA::ID,
     MISSION_CLEAR_ALL_DATA::ID,
     MISSION_SET_CURRENT_DATA::ID,
+    LOG_REQUEST_LIST_DATA::ID,
+    LOG_REQUEST_DATA_DATA::ID,
+    LOG_REQUEST_END_DATA::ID,
+    LOG_ERASE_DATA::ID,
+    FILE_TRANSFER_PROTOCOL_DATA::ID,
 ];
 
 /// The commands the protocol acts on (src/protocol/commands.rs), so that COMMAND_LONG / COMMAND_INT reach them

@@ -410,7 +410,7 @@ fn ftp_reads_a_file_in_a_session_and_refuses_what_it_cannot() {
     let open = b.ftp_one(OPEN, 0, 0, b"log/flight.ulg\0");
     assert_eq!((open.opcode, open.data.as_slice()), (ACK, &1234u32.to_le_bytes()[..]));
     let s = open.session;
-    assert_eq!(s, 2, "session ids count up");
+    assert_eq!(s, 0, "the lowest id free: the two sessions before were closed");
     assert_eq!(b.ftp_one(READ, s + 1, 0, &[]).data, [4], "InvalidSession: not open");
     assert_eq!(b.ftp_one(READ, s, 1234, &[]).data, [6], "EOF");
     assert_eq!(b.ftp_one(READ, s, 1200, &[]).data.len(), 34, "up to the end");
@@ -450,7 +450,7 @@ fn ftp_keeps_four_sessions_per_link_each_its_clients() {
     b.wall_us += 31_000_000;
     b.run(1);
     let again: Vec<Payload> = b.send(0, ftp_message(&p)).iter().filter_map(|(_, m)| ftp_payload(m)).collect();
-    assert_eq!((again[0].opcode, again[0].session), (ACK, 4));
+    assert_eq!((again[0].opcode, again[0].session), (ACK, 0), "the lowest id free");
     // Another client cannot use them; ResetSessions closes every one.
     let other = MavHeader { system_id: 245, component_id: 158, sequence: 0 };
     let read = ftp_message(&Payload {
@@ -465,6 +465,21 @@ fn ftp_keeps_four_sessions_per_link_each_its_clients() {
     let mut out = Vec::new();
     b.proto.handle(&mut b.vehicle, 0, &other, &read, b.wall_us, &mut out);
     assert_eq!(ftp_payload(&out[0].1).unwrap().data, [4], "session 0 is not theirs");
+    let open = ftp_message(&Payload {
+        seq: 52,
+        session: 0,
+        opcode: OPEN,
+        req_opcode: 0,
+        burst_complete: false,
+        offset: 0,
+        data: b"/log/flight.csv".to_vec(),
+    });
+    out.clear();
+    b.proto.handle(&mut b.vehicle, 0, &other, &open, b.wall_us, &mut out);
+    b.proto.handle(&mut b.vehicle, 0, &other, &read, b.wall_us, &mut out);
+    let theirs: Vec<Payload> = out.iter().filter_map(|(_, m)| ftp_payload(m)).collect();
+    assert_eq!((theirs[0].opcode, theirs[0].session), (ACK, 0), "their own session 0");
+    assert_eq!((theirs[1].opcode, theirs[1].data.as_slice()), (ACK, &b"t,x\n"[..]), "read from their file");
     assert_eq!(b.ftp_one(RESET, 0, 0, &[]).opcode, ACK);
     assert_eq!(b.ftp_one(READ, 0, 0, &[]).data, [4]);
     assert_eq!(b.ftp_one(OPEN, 0, 0, b"/log/flight.csv").opcode, ACK);

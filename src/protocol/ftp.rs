@@ -20,8 +20,10 @@
 //!   OpenFileWO, TruncateFile, Rename) is refused with NAK FileProtected: nothing served is writable, as PX4
 //!   answers a write outside its storage directory (MAVSDK reports FileProtected). An opcode the protocol does not
 //!   define is NAK UnknownCommand, as PX4.
-//! - Up to [`MAX_SESSIONS`] sessions per link (PX4: a fixed table per MAVLink instance), ids counting up from 0;
-//!   one more OpenFileRO is NAK NoSessionsAvailable (MAVSDK waits and retries).
+//! - Up to [`MAX_SESSIONS`] sessions per link (PX4: a fixed table per MAVLink instance); one more OpenFileRO is
+//!   NAK NoSessionsAvailable (MAVSDK waits and retries). A session's id is the lowest its client has free, so a
+//!   client with one transfer at a time always has session 0: MAVSDK's client (4.x) sends session 0 whatever
+//!   OpenFileRO answered, and PX4's ids counting up across clients break its second download.
 //! - A session reads the file as it was opened: a growing log is read up to the size OpenFileRO announced.
 //! - A directory lists in name order, without hidden entries (`super::files::Tree::list`); the offset counts
 //!   entries. A name too long for one reply is sent as a skip entry (`S`), so the listing goes on. A directory's
@@ -45,8 +47,9 @@ use super::files::{Budget, EntryKind, FileError, Node, Source, Tree, crc32};
 pub const MAX_DATA: usize = 239;
 /// Header bytes before the data.
 const HEADER: usize = 12;
-/// A FILE_TRANSFER_PROTOCOL frame on the wire, for the budget.
-const FRAME: u64 = 12 + 254;
+/// A FILE_TRANSFER_PROTOCOL frame on the wire but its data, for the budget: MAVLink 2's header and checksum, the
+/// three target fields and the FTP header (the data's trailing zeros are not sent, MAVLink 2 trims them).
+const FRAME: u64 = 12 + 3 + HEADER as u64;
 /// Bytes of a burst before it is closed with `burst_complete` (PX4's).
 const BURST_CHUNK: u32 = 35_000;
 /// With no request or burst packet for this long the sessions are closed (µs of wall time; PX4's 30 s).
@@ -242,7 +245,6 @@ struct CrcJob {
 #[derive(Debug, Clone, Default)]
 pub(super) struct FtpLink {
     sessions: Vec<Session>,
-    next_id: u8,
     /// Wall time of the last request or burst packet (µs).
     last_activity_us: u64,
     /// The session whose burst sends next (round robin).
@@ -362,11 +364,10 @@ impl FtpLink {
         let node = tree.resolve(request.path().ok_or(Nak::FileNotFound)?)?;
         let (source, size) = tree.open(&node)?;
         let size = u32::try_from(size).map_err(|_| Nak::FailErrno(27))?; // EFBIG
-        let mut id = self.next_id;
-        while self.sessions.iter().any(|s| s.id == id) {
-            id = id.wrapping_add(1);
+        let mut id = 0;
+        while self.sessions.iter().any(|s| s.id == id && s.owner == to) {
+            id += 1;
         }
-        self.next_id = id.wrapping_add(1);
         self.sessions.push(Session { id, owner: to, source, size, burst: None });
         Ok((id, size.to_le_bytes().to_vec()))
     }
@@ -401,7 +402,9 @@ impl FtpLink {
             else {
                 return;
             };
-            if !budget.take(FRAME) {
+            let s = &self.sessions[i];
+            let next = s.burst.map_or(0, |b| s.size.saturating_sub(b.offset).min(b.size));
+            if !budget.take(FRAME + u64::from(next)) {
                 return;
             }
             self.burst_turn = i + 1;
