@@ -290,7 +290,7 @@ fn log_data_is_paced_by_the_links_file_budget() {
     let second = b.run(1000);
     let bytes: usize = reassemble(&second, 90 * n as u32).0.len();
     let frames = bytes.div_ceil(90) as u64 * 109;
-    assert!(frames <= FILE_BYTES_PER_S + 109 && frames >= FILE_BYTES_PER_S * 9 / 10, "{frames} bytes of frames in 1 s");
+    assert!((FILE_BYTES_PER_S * 9 / 10..=FILE_BYTES_PER_S + 109).contains(&frames), "{frames} bytes of frames in 1 s");
     // Telemetry keeps going meanwhile.
     let mut out = Vec::new();
     b.wall_us += 1000;
@@ -547,9 +547,26 @@ fn ftp_burst_streams_the_file_in_parts_and_ends_with_eof() {
     }
     assert_eq!(got, want);
     assert_eq!(bursts, 3, "35 000 bytes a part");
-    // The size asked for is the size of each packet.
+    // The request repeated while its burst goes out (the client heard nothing yet) does not start it again.
+    b.seq += 1;
+    let p = Payload {
+        seq: b.seq,
+        session: open.session,
+        opcode: BURST,
+        req_opcode: 0,
+        burst_complete: false,
+        offset: 0,
+        data: vec![0; 239],
+    };
+    assert!(b.send(0, ftp_message(&p)).is_empty());
+    let first: Vec<Payload> = b.run(1).iter().filter_map(|(_, m)| ftp_payload(m)).collect();
+    assert!(b.send(0, ftp_message(&p)).is_empty());
+    let rest: Vec<Payload> = b.run(400).iter().filter_map(|(_, m)| ftp_payload(m)).collect();
+    assert_eq!(rest[0].offset, first.last().unwrap().offset + 239, "goes on where it was");
+    assert_eq!(first.len() + rest.len(), 147, "35 000 bytes once: 147 packets of 239");
+    // Full packets whatever the request asks for (PX4's releases).
     let small = b.ftp(BURST, open.session, 0, &[0; 80], 1);
-    assert!(small.len() > 10 && small.iter().all(|p| p.data.len() == 80), "{}", small.len());
+    assert!(small.len() > 10 && small.iter().all(|p| p.data.len() == MAX_DATA), "{}", small.len());
     b.ftp_one(TERMINATE, open.session, 0, &[]);
     assert_eq!(b.ftp(BURST, open.session, 0, &[], 1)[0].data, [4], "InvalidSession without one");
 }

@@ -10,7 +10,7 @@
 //! several sessions per MAVLink instance, each owned by the client that opened it; `..` in a path refused with
 //! FileProtected (`_validatePath`); writes outside its storage refused with FileProtected
 //! (`_validatePathIsWritable`); `@MAV_LOG` for the log directory; ListDirectoryWithTime (16), each entry
-//! `<name>\t<size>\t<mtime>`; ReadFile and BurstReadFile read the size asked for; the NAK EOF that ends a burst has
+//! `<name>\t<size>\t<mtime>`; ReadFile reads the size asked for; the NAK EOF that ends a burst has
 //! `burst_complete` set; a NoSessionsAvailable NAK is not kept for a repeat; every session closed after 30 s
 //! without a request or a burst packet.
 //!
@@ -28,15 +28,20 @@
 //! - A directory lists in name order, without hidden entries (`super::files::Tree::list`); the offset counts
 //!   entries. A name too long for one reply is sent as a skip entry (`S`), so the listing goes on. A directory's
 //!   time in ListDirectoryWithTime is 0 ("unknown", PX4's value when it cannot stat).
-//! - ReadFile and BurstReadFile asking for 0 bytes read as many as fit (239), as ArduPilot and the spec's burst
-//!   do; PX4 answers a ReadFile of 0 bytes with EOF.
+//! - A ReadFile asking for 0 bytes reads as many as fit (239), as ArduPilot does; PX4 answers it with EOF.
+//! - A burst's packets are full (239 bytes) whatever size the request asks for, as PX4's releases send them (PX4
+//!   main and ArduPilot honour the size, which serves a radio). Over a local link small packets only multiply the
+//!   packets: pymavlink's `mavftp` asks for 80 bytes, and at 400 kB/s of them behind its socket's default buffer it
+//!   drops so many that it never catches up; given full packets it takes them, as it is written to.
 //! - Bursts go out within the link's file budget (`super::files::Budget`), one packet of each bursting session in
 //!   turn, in parts of 35 000 bytes (PX4's "determined empirically") closed by `burst_complete`.
 //! - CalcFileCRC32 of a file in the log directory is computed over several ticks (32 MB/s of wall time), so a
 //!   large file does not hold up the vehicle; the same request repeated meanwhile is not started again.
 //! - A request repeated with the same sequence number by the same client, its reply lost, is answered with the
 //!   same reply when that reply was small (PX4 keeps replies of up to 4 data bytes; the others are reads, safe to
-//!   do again).
+//!   do again). A BurstReadFile repeated while its burst is still going out does not start it again (PX4 restarts
+//!   it from the request's offset: a client slow to read, which asks again, then gets the same bytes over and over,
+//!   as pymavlink's `mavftp` does behind a full socket buffer).
 
 use mavlink::dialects::common::{FILE_TRANSFER_PROTOCOL_DATA, MavMessage};
 
@@ -209,11 +214,11 @@ pub const MAX_SESSIONS: usize = 4;
 /// A burst being streamed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 struct Burst {
+    /// The request's sequence number.
+    request: u16,
     /// The sequence number of the next packet.
     seq: u16,
     offset: u32,
-    /// Data bytes per packet (1..=239).
-    size: u32,
     /// Bytes sent in this part of the burst.
     sent: u32,
 }
@@ -312,8 +317,11 @@ impl FtpLink {
             },
             op::BURST_READ_FILE => match session {
                 Some(i) => {
-                    let size = asked(request.data.len());
-                    let burst = Burst { seq: request.seq.wrapping_add(1), offset: request.offset, size, sent: 0 };
+                    if self.sessions[i].burst.is_some_and(|b| b.request == request.seq) {
+                        return; // the same request again while its burst is going out: it goes on
+                    }
+                    let seq = request.seq.wrapping_add(1);
+                    let burst = Burst { request: request.seq, seq, offset: request.offset, sent: 0 };
                     self.sessions[i].burst = Some(burst);
                     self.last_reply = None;
                     return; // the burst's packets are the answer
@@ -403,7 +411,7 @@ impl FtpLink {
                 return;
             };
             let s = &self.sessions[i];
-            let next = s.burst.map_or(0, |b| s.size.saturating_sub(b.offset).min(b.size));
+            let next = s.burst.map_or(0, |b| s.size.saturating_sub(b.offset).min(MAX_DATA as u32));
             if !budget.take(FRAME + u64::from(next)) {
                 return;
             }
@@ -421,7 +429,7 @@ impl FtpLink {
                 data: Vec::new(),
             };
             b.seq = b.seq.wrapping_add(1);
-            let want = s.size.saturating_sub(b.offset).min(b.size) as usize;
+            let want = s.size.saturating_sub(b.offset).min(MAX_DATA as u32) as usize;
             let read = match want {
                 0 => Ok(0),
                 _ => tree.read(&s.source, u64::from(b.offset), &mut buf[..want]).map_err(Nak::from),

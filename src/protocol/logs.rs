@@ -141,7 +141,10 @@ impl LogLink {
         link: LinkId,
         out: &mut Vec<(LinkId, MavMessage)>,
     ) {
-        let logs = tree.store().map(|s| list_logs(s)).unwrap_or_default();
+        let logs = match tree.store() {
+            Some(store) => list_logs(store),
+            None => Vec::new(),
+        };
         self.sending = None;
         if logs.is_empty() {
             self.listing = None;

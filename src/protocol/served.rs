@@ -74,7 +74,7 @@ impl Served {
             }
             MavMessage::FILE_TRANSFER_PROTOCOL(d) => {
                 tree.metadata(|| made_now(vehicle));
-                let to = Peer { system: header.system_id as u8, component: header.component_id as u8 };
+                let to = Peer { system: u8::try_from(header.system_id).unwrap_or(0), component: header.component_id };
                 files.ftp.handle(tree, &d.payload, to, wall_us, link, out);
             }
             _ => return false,
