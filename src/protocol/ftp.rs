@@ -259,7 +259,7 @@ pub(super) struct FtpLink {
     last_reply: Option<(Payload, Peer)>,
 }
 
-/// The data size a read or burst asks for: 0 is as much as fits.
+/// The data size a ReadFile asks for: 0 is as much as fits.
 fn asked(size: usize) -> u32 {
     if size == 0 { MAX_DATA as u32 } else { size.min(MAX_DATA) as u32 }
 }
