@@ -1,9 +1,9 @@
-//! Component metadata (the dev guide's component information service, <https://mavlink.io/en/services/component_information.html>):
-//! the general metadata file, COMP_METADATA_TYPE_GENERAL, and the parameter metadata it points to,
-//! COMP_METADATA_TYPE_PARAMETER, both generated from the parameter table and served over MAVLink FTP at
-//! `/etc/extras/` (`super::files`); COMPONENT_METADATA (397) and COMPONENT_INFORMATION (395) carry the general
-//! file's URI and CRC, as PX4's streams `COMPONENT_METADATA.hpp` and `COMPONENT_INFORMATION.hpp` answer
-//! REQUEST_MESSAGE.
+//! Component metadata (the dev guide's component information service,
+//! <https://mavlink.io/en/services/component_information.html>): the general metadata file,
+//! COMP_METADATA_TYPE_GENERAL, and the parameter metadata it points to, COMP_METADATA_TYPE_PARAMETER, both generated
+//! from the parameter table and served over MAVLink FTP at `/etc/extras/` (`super::files`); COMPONENT_METADATA
+//! (397) and COMPONENT_INFORMATION (395) carry the general file's URI and CRC, as PX4's streams
+//! `COMPONENT_METADATA.hpp` and `COMPONENT_INFORMATION.hpp` answer REQUEST_MESSAGE.
 //!
 //! # Choices where PX4 leaves room
 //!
@@ -30,6 +30,15 @@ use crate::autopilot::{ParamKind, ParamStore};
 const UNITS: &[&str] =
     &["m", "m/s", "m/s^2", "m/s^3", "s", "ms", "us", "deg", "deg/s", "rad", "rad/s", "Hz", "%", "N", "kg", "V", "A"];
 
+/// This crate's version as the general file's schema wants it, `major.minor.patch` (no pre-release tag).
+const FIRMWARE_VERSION: &str = concat!(
+    env!("CARGO_PKG_VERSION_MAJOR"),
+    ".",
+    env!("CARGO_PKG_VERSION_MINOR"),
+    ".",
+    env!("CARGO_PKG_VERSION_PATCH")
+);
+
 /// The generated files, with their CRCs.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Metadata {
@@ -47,9 +56,7 @@ impl Metadata {
             "version": 1,
             "vendorName": "supertwist",
             "modelName": model,
-            "firmwareVersion": concat!(
-                env!("CARGO_PKG_VERSION_MAJOR"), ".", env!("CARGO_PKG_VERSION_MINOR"), ".", env!("CARGO_PKG_VERSION_PATCH")
-            ),
+            "firmwareVersion": FIRMWARE_VERSION,
             "metadataTypes": [{
                 "type": CompMetadataType::COMP_METADATA_TYPE_PARAMETER as u32,
                 "uri": Generated::Parameters.uri(),

@@ -150,6 +150,12 @@ def test_pymavlink_downloads_the_logs_byte_for_byte_and_erases_the_earlier_one(s
     assert [e.size > 0 for e in list_logs(m)] == [True]
 
 
+def request_message(m, message_id):
+    m.mav.command_long_send(
+        m.target_system, m.target_component, mavlink.MAV_CMD_REQUEST_MESSAGE, 0, message_id, 0, 0, 0, 0, 0, 0
+    )
+
+
 def component_metadata_message(raw):
     """COMPONENT_METADATA from pymavlink's UNKNOWN_397 (its message set lacks it): the frame, header 10 bytes."""
     payload = bytes(raw.data[10:-2]).ljust(108, b"\0")
@@ -161,7 +167,7 @@ def component_metadata_message(raw):
 def test_pymavlink_gets_the_component_metadata_within_a_second_and_its_files_over_ftp(sitl):
     m = sitl.mavlink()
     t0 = time.monotonic()
-    m.mav.command_long_send(m.target_system, m.target_component, mavlink.MAV_CMD_REQUEST_MESSAGE, 0, 397, 0, 0, 0, 0, 0, 0)
+    request_message(m, 397)
     ack = next_of(m, "COMMAND_ACK", 2, lambda a: a.command == mavlink.MAV_CMD_REQUEST_MESSAGE)
     raw = next_of(m, "UNKNOWN_397", 2)
     took = time.monotonic() - t0
@@ -195,7 +201,7 @@ def test_pymavlink_gets_the_component_metadata_within_a_second_and_its_files_ove
     current = ftp.read("/log/flight.ulg", 100_000)
     assert current is not None and len(current) == 100_000 and current == current_log_prefix(sitl, len(current))
 
-    m.mav.command_long_send(m.target_system, m.target_component, mavlink.MAV_CMD_REQUEST_MESSAGE, 0, 395, 0, 0, 0, 0, 0, 0)
+    request_message(m, 395)
     raw = next_of(m, "UNKNOWN_395", 2)
     assert raw is not None, "no COMPONENT_INFORMATION"
     payload = bytes(raw.data[10:-2]).ljust(212, b"\0")
