@@ -241,7 +241,10 @@ def run_one(ex, args, python, workdir, log_dir):
         time.sleep(2.5)
         stop.set()
         mon.join(timeout=5)
-        tail = " | ".join(out.strip().splitlines()[-3:])
+        # What the example said last before any traceback (MAVSDK's own shutdown noise comes after it).
+        said = out.split("Traceback")[0].strip().splitlines()
+        error = [line for line in out.splitlines() if "Error" in line and "ImportError: sys.meta_path" not in line]
+        tail = " | ".join(said[-2:] + error[-1:])
         if args.verbose:
             print(out)
         if timed_out and not ex.forever:
