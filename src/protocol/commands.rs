@@ -102,8 +102,9 @@ fn refused(result: MavResult, why: impl Into<String>) -> Outcome {
 }
 
 /// The capabilities AUTOPILOT_VERSION announces: what is implemented, as PX4's `send_autopilot_capabilities`
-/// (`src/modules/mavlink/mavlink_main.cpp`) announces its own, less SET_ATTITUDE_TARGET, SET_ACTUATOR_TARGET
-/// and FLIGHT_TERMINATION, which this vehicle does not honour. MISSION_FLOAT and MISSION_INT: the float and the int
+/// (`src/modules/mavlink/mavlink_main.cpp`) announces its own, less SET_ACTUATOR_TARGET and FLIGHT_TERMINATION,
+/// which this vehicle does not honour. SET_ATTITUDE_TARGET: OFFBOARD attitude and body rates
+/// (`crate::autopilot` `attitude`). MISSION_FLOAT and MISSION_INT: the float and the int
 /// item protocol (`super::mission`); MISSION_FENCE and MISSION_RALLY: fence and rally points over the same protocol
 /// (mission_type FENCE and RALLY); PARAM_FLOAT and PARAM_ENCODE_BYTEWISE: parameter values are floats, and the
 /// integer parameters are sent as their bytes, as PX4 does (`super::params`).
@@ -124,6 +125,7 @@ fn capabilities() -> MavProtocolCapability {
         | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
         | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
         | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
+        | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
         | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_FTP
 }
 

@@ -570,13 +570,14 @@ fn requested_messages_and_health() {
 }
 
 /// The MAV_PROTOCOL_CAPABILITY bits of the spec (common.xml), by value, for what this vehicle implements.
-const CAPABILITIES: [(u64, &str); 11] = [
+const CAPABILITIES: [(u64, &str); 12] = [
     (1, "MISSION_FLOAT"),
     (2, "PARAM_FLOAT"),
     (4, "MISSION_INT"),
     (8, "COMMAND_INT"),
     (16, "PARAM_ENCODE_BYTEWISE"),
     (32, "FTP"),
+    (64, "SET_ATTITUDE_TARGET"),
     (128, "SET_POSITION_TARGET_LOCAL_NED"),
     (256, "SET_POSITION_TARGET_GLOBAL_INT"),
     (8192, "MAVLINK2"),
