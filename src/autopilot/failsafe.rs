@@ -10,11 +10,15 @@
 //!   returns with 1, lands with 2 or 3; 0 only warns. A level already reached when the vehicle armed only warns
 //!   (PX4: the action is Warn when the warning at arming was as bad). A pack that stops reporting (FAILURE_TYPE OFF)
 //!   is said as PX4 says it, "Battery 1 disconnected", with no action.
-//! - **Navigation loss** (PX4 `failsafe.cpp` `checkModeFallback`, EKF2_NOAID_TOUT): once the estimator has
-//!   dead-reckoned without GPS past its timeout, the horizontal position is invalid; a mode that needs it (POSCTL,
-//!   LOITER, MISSION, RTL, TAKEOFF, OFFBOARD) cannot run, and with no pilot to take over (PX4's COM_POSCTL_NAVL 1
-//!   case) the vehicle lands. PX4 descends blind ("Descend") when even the local position is gone; here AUTO.LAND
-//!   holds the dead-reckoned position, which is the same without a position to hold. Said once per loss.
+//! - **Navigation loss** (PX4 `failsafe.cpp` `checkModeFallback`, `HealthAndArmingChecks/checks/modeCheck.cpp`):
+//!   the estimator's own validity decides ([`crate::estimate::EstimatorStatus::xy_valid`], EKF2's `xy_valid`:
+//!   nothing has aided the horizontal position for EKF2_NOAID_TOUT). Without it a mode that needs a position
+//!   (POSCTL, LOITER, MISSION, RTL, TAKEOFF, OFFBOARD) cannot run, and with no pilot to take over (PX4's
+//!   COM_POSCTL_NAVL 1 case) the vehicle lands. PX4 descends blind ("Descend") when even the local position is gone;
+//!   here AUTO.LAND holds the estimate's position, which the estimator's fake-position fusion keeps at the last known
+//!   one, the same as descending level without a position. Said once per loss. Arming in such a mode is refused
+//!   while the position is invalid ("No valid local position estimate", PX4's arming check). Each tick the estimator
+//!   is told what the land detector says (landed, at rest: disarmed on the ground), as EKF2 is.
 //! - **Failure detector** (PX4 `commander/failure_detector/FailureDetector.cpp`, `failure_detector_params.c`): roll
 //!   beyond FD_FAIL_R for FD_FAIL_R_TTRI, or pitch beyond FD_FAIL_P for FD_FAIL_P_TTRI (both angles of the
 //!   estimate, 0 disables each), or an estimate or true state that is no longer finite, is a critical failure: the
@@ -57,14 +61,13 @@ pub(super) struct Failsafes {
     params: FailsafeParams,
 }
 
-/// BAT_*_THR, COM_LOW_BAT_ACT, EKF2_NOAID_TOUT and FD_FAIL_*, read when a parameter is set.
+/// BAT_*_THR, COM_LOW_BAT_ACT and FD_FAIL_*, read when a parameter is set.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub(super) struct FailsafeParams {
     bat_low: f64,
     bat_crit: f64,
     bat_emergen: f64,
     low_bat_act: i32,
-    noaid_tout_s: f64,
     fd_roll_deg: f32,
     fd_pitch_deg: f32,
     fd_roll_s: f64,
@@ -78,7 +81,6 @@ impl FailsafeParams {
             bat_crit: f64::from(p.get("BAT_CRIT_THR")),
             bat_emergen: f64::from(p.get("BAT_EMERGEN_THR")),
             low_bat_act: p.get("COM_LOW_BAT_ACT") as i32,
-            noaid_tout_s: f64::from(p.get("EKF2_NOAID_TOUT")) * 1e-6,
             fd_roll_deg: p.get("FD_FAIL_R"),
             fd_pitch_deg: p.get("FD_FAIL_P"),
             fd_roll_s: f64::from(p.get("FD_FAIL_R_TTRI")),
@@ -109,8 +111,10 @@ impl Vehicle {
     }
 
     pub(super) fn failsafe_logic(&mut self, t: f64) {
+        let landed = self.landed == LandedState::OnGround;
+        self.world.set_landed(landed, landed && !self.armed);
         self.battery_failsafe();
-        self.navigation_failsafe(t);
+        self.navigation_failsafe();
         self.failure_detector(t);
     }
 
@@ -135,10 +139,19 @@ impl Vehicle {
             self.failsafes.crash_grounded = false;
             self.events.push(Event::Warning("Crash cleared: vehicle righted for a new flight".into()));
         }
+        if !self.position_ok_for_arming() {
+            return Err(Reject::Denied("Arming denied: no valid local position estimate".into()));
+        }
         self.failsafes.battery_at_arm = self.failsafes.battery;
         self.failsafes.roll_since = None;
         self.failsafes.pitch_since = None;
         Ok(())
+    }
+
+    /// True unless the mode needs a position and the estimate's horizontal position is invalid: arming would be
+    /// refused (PX4 `modeCheck.cpp`, "No valid local position estimate").
+    pub fn position_ok_for_arming(&self) -> bool {
+        !needs_position(self.mode) || self.world.estimator_status().xy_valid
     }
 
     fn battery_failsafe(&mut self) {
@@ -195,14 +208,10 @@ impl Vehicle {
         }
     }
 
-    /// True when the vehicle dead-reckons: the estimator has fused no GNSS fix for EKF2_NOAID_TOUT (PX4's limit on
-    /// inertial dead reckoning before the horizontal position is invalid). Never with ideal sensors.
-    fn dead_reckoning(&self, _t: f64) -> bool {
-        self.world.since_gps_s() > self.failsafes.params.noaid_tout_s
-    }
-
-    fn navigation_failsafe(&mut self, t: f64) {
-        if !self.dead_reckoning(t) {
+    /// The horizontal position lost (the estimator's `xy_valid`, never with ideal sensors): a mode that needs it
+    /// lands, once per loss.
+    fn navigation_failsafe(&mut self) {
+        if self.world.estimator_status().xy_valid {
             self.failsafes.nav_lost = false;
             return;
         }
@@ -210,16 +219,7 @@ impl Vehicle {
             return;
         }
         self.failsafes.nav_lost = true;
-        let needs_position = matches!(
-            self.mode,
-            FlightMode::Position
-                | FlightMode::Loiter
-                | FlightMode::Mission
-                | FlightMode::Rtl
-                | FlightMode::Takeoff
-                | FlightMode::Offboard
-        );
-        if needs_position {
+        if needs_position(self.mode) {
             self.failsafe_mode(FlightMode::Land, "no GPS, position lost (dead reckoning)");
         }
     }
@@ -306,6 +306,19 @@ impl Vehicle {
             self.events.push(Event::Critical("Crashed: on the ground, arm to reset".into()));
         }
     }
+}
+
+/// The modes that fly to a position and cannot run without one (PX4's `mode_req_local_position`).
+fn needs_position(mode: FlightMode) -> bool {
+    matches!(
+        mode,
+        FlightMode::Position
+            | FlightMode::Loiter
+            | FlightMode::Mission
+            | FlightMode::Rtl
+            | FlightMode::Takeoff
+            | FlightMode::Offboard
+    )
 }
 
 /// PX4's "Low battery level", with the level and the charge.

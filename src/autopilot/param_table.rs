@@ -50,8 +50,7 @@ pub(super) fn base_params() -> Vec<ParamValue> {
             3.0,
             "battery failsafe: 0 warning, 1 return, 2 land, 3 return at critical then land at emergency",
         ),
-        // PX4 `ekf2_params.c`: how long the estimator may dead-reckon without GPS before the position is invalid.
-        i("EKF2_NOAID_TOUT", 5.0e6, 5.0e5, 1.0e7, "dead reckoning allowed without GPS (us, simulated)"),
+        // EKF2_NOAID_TOUT and EKF2_NOAID_NOISE are the estimator's: world_params.rs.
         // PX4 `failure_detector_params.c` (releases with separate roll and pitch limits).
         i("FD_FAIL_R", 60.0, 0.0, 180.0, "failure detector: largest roll before a critical failure (deg); 0 off"),
         i("FD_FAIL_P", 60.0, 0.0, 180.0, "failure detector: largest pitch before a critical failure (deg); 0 off"),

@@ -18,6 +18,8 @@
 //! | SIM_MAG_RND | mG | magnetometer white noise σ | ArduPilot SITL |
 //! | SIM_BAT_DRAIN | s | time to drain the pack while armed; 0 off | PX4 `battery_simulator` |
 //! | SIM_BAT_MIN_PCT | % | the charge the drain never goes below | PX4 `battery_simulator` |
+//! | EKF2_NOAID_TOUT | µs | dead reckoning allowed without horizontal aiding before the position is invalid | PX4 `ekf2_params.c` |
+//! | EKF2_NOAID_NOISE | m | 1σ of the fake position fused at the last known position once GPS has stopped | PX4 `ekf2_params.c` |
 //!
 //! Differences from the sources, on purpose:
 //! - SIH_WIND_N/E follow PX4 SIH's code, not a plain reading of their name: `sih_params.yaml` documents them as the
@@ -59,6 +61,7 @@ pub(super) fn world_params(world: &World) -> Vec<ParamValue> {
     let (n, e) = world.wind_ned();
     let (n, e) = (-n, -e);
     let s = world.sensors().map_or_else(SensorSpec::default, |s| s.spec().clone());
+    let est = &world.spec().estimator;
     vec![
         p("SIH_WIND_N", n, -50.0, 50.0, "mean wind from the north, as PX4 SIH: +5 pushes the vehicle south (m/s)"),
         p("SIH_WIND_E", e, -50.0, 50.0, "mean wind from the east, as PX4 SIH: +5 pushes the vehicle west (m/s)"),
@@ -74,6 +77,15 @@ pub(super) fn world_params(world: &World) -> Vec<ParamValue> {
         p("SIM_MAG_RND", s.mag.noise_gauss * 1000.0, 0.0, 1000.0, "magnetometer white noise sigma (mG)"),
         p("SIM_BAT_DRAIN", 0.0, 0.0, 86_400.0, "battery simulator: time to drain while armed (s); 0 off"),
         p("SIM_BAT_MIN_PCT", 50.0, 0.0, 100.0, "battery simulator: the charge the drain stops at (%)"),
+        // PX4 `ekf2_params.c`, with its ranges; the initial values are `[world.estimator]`'s.
+        i(
+            "EKF2_NOAID_TOUT",
+            (est.dead_reckoning_timeout_s * 1e6).clamp(5.0e5, 1.0e7),
+            5.0e5,
+            1.0e7,
+            "dead reckoning allowed without GPS before the position is invalid (us, simulated)",
+        ),
+        p("EKF2_NOAID_NOISE", est.noaid_noise_m.clamp(0.5, 50.0), 0.5, 50.0, "fake position sigma without aiding (m)"),
     ]
 }
 
@@ -123,6 +135,11 @@ impl Vehicle {
                     return Err("the supply is ideal in this world (no battery is modelled)".into());
                 };
                 battery.set_sim_drain(drain, min_pct);
+            }
+            "EKF2_NOAID_TOUT" | "EKF2_NOAID_NOISE" => {
+                let timeout_s = f64::from(self.params.get("EKF2_NOAID_TOUT")) * 1e-6;
+                let noise_m = f64::from(self.params.get("EKF2_NOAID_NOISE"));
+                self.world.set_estimator_noaid(timeout_s, noise_m);
             }
             _ => {}
         }

@@ -3,6 +3,7 @@
 
 use nalgebra::{Matrix3, Quaternion, UnitQuaternion, Vector3};
 
+use super::aiding::Aiding;
 use super::{EstimatorSpec, ImuNoise, Nees, StdDev};
 use crate::model::State;
 use crate::world::measure::{ImuSample, Readings};
@@ -83,6 +84,8 @@ pub struct Estimator {
     pub(super) last_gps_pos_t: f64,
     /// Samples refused as malformed (non-finite, non-positive interval) or GPS fixes older than the history.
     pub(super) refused: u64,
+    /// Which sources aid, since when, and the fake position (`aiding.rs`).
+    pub(super) aid: Aiding,
 }
 
 /// Wraps an angle to (−π, π] (rad).
@@ -152,6 +155,7 @@ impl Estimator {
             gps_resets: 0,
             last_gps_pos_t: 0.0,
             refused: 0,
+            aid: Aiding::new(0.0),
         };
         est.remember();
         est
@@ -163,12 +167,14 @@ impl Estimator {
         self.t = t;
         self.last_gps_t = t;
         self.last_gps_pos_t = t;
+        self.aid.restart_at(t);
         self.filled = 0;
         self.remember();
     }
 
     /// One control tick: predict with `readings.imu` (if any and well formed; without one, hold velocity and
-    /// attitude, coast the position and grow P), then fuse whatever else arrived: GPS, barometer, magnetometer.
+    /// attitude, coast the position and grow P), then fuse whatever else arrived: GPS, barometer, magnetometer;
+    /// then the aiding status and, without horizontal aiding, the fake position (`aiding.rs`).
     pub fn update(&mut self, readings: &Readings) {
         match readings.imu {
             Some(s) if Self::well_formed(&s) => self.predict(&s),
@@ -187,6 +193,7 @@ impl Estimator {
         if let Some(mag) = &readings.mag {
             self.fuse_mag(mag);
         }
+        self.control_aiding();
     }
 
     fn well_formed(s: &ImuSample) -> bool {
@@ -223,6 +230,7 @@ impl Estimator {
         self.q_vel += (self.noise.accel_noise_m_s2 * dt).powi(2);
         self.q_att += (self.noise.gyro_noise_rad_s * dt).powi(2);
         self.t = s.t;
+        self.aid.last_imu_t = s.t;
         self.last_dt = dt;
         self.last_rate = rate;
         self.remember();
@@ -403,9 +411,10 @@ impl Estimator {
         self.gps_resets
     }
 
-    /// True when no GPS measurement has been fused for longer than the spec's dead-reckoning timeout.
+    /// True when nothing has aided the horizontal position for longer than the spec's dead-reckoning timeout: the
+    /// horizontal position is invalid ([`Estimator::status`]).
     pub fn dead_reckoning(&self) -> bool {
-        self.since_gps_s() > self.spec.dead_reckoning_timeout_s
+        !self.status().xy_valid
     }
 
     /// Innovations rejected by a gate since the start: a GPS position or velocity triple counts once, a

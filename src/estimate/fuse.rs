@@ -3,23 +3,37 @@
 
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
+use super::aiding::Ratio;
 use super::eskf::{BA, BG, Estimator, N, P, Past, TH, V, wrap_pi};
 use super::{altitude_at_pressure, pressure_gradient};
 use crate::world::measure::{BaroSample, FixType, GpsFix, MagSample};
 
 /// One scalar measurement: z = H δx + noise, with H's non-zero entries.
-struct Scalar<'a> {
+pub(super) struct Scalar<'a> {
     /// (index, value) of H's non-zero entries.
-    h: &'a [(usize, f64)],
+    pub h: &'a [(usize, f64)],
     /// Innovation (measured − predicted).
-    y: f64,
+    pub y: f64,
     /// Measurement noise variance.
-    r: f64,
+    pub r: f64,
     /// Gate (σ); infinite when the caller has gated already.
-    gate: f64,
+    pub gate: f64,
     /// Error-state indices that must not be corrected by this measurement (their gain is set to zero).
-    frozen: &'a [usize],
+    pub frozen: &'a [usize],
 }
+
+/// What the barometer may not correct while nothing aids the horizontal position: the horizontal position,
+/// velocity and accelerometer bias and the attitude. The barometer observes none of them; the correlations dead
+/// reckoning builds between them and the height are all that would carry its innovation there, and with nothing
+/// horizontal to check them the corrections are the barometer's noise moved sideways. The controllers fly that
+/// noise; in hover on dead reckoning the loop it closed tilted the x500 past 28° and diverged 12 s after GPS was
+/// lost (the same flight with this zero gain: under 4°). The gain on these states is set to zero and the Joseph form
+/// keeps the covariance right for it, as for the heading's tilt (a Schmidt, or "consider", update). With GPS the
+/// full gain is used: the correlations are then measured.
+const UNAIDED_BARO_FROZEN: [usize; 9] = [P, P + 1, V, V + 1, TH, TH + 1, TH + 2, BA, BA + 1];
+/// What the heading may not correct while nothing aids the horizontal position: everything but the heading and the
+/// gyro bias, for the same reason.
+const UNAIDED_HEADING_FROZEN: [usize; 11] = [P, P + 1, P + 2, V, V + 1, V + 2, TH, TH + 1, BA, BA + 1, BA + 2];
 
 impl Estimator {
     /// GPS position and velocity. The innovation is formed against the nominal state at the fix's measurement time
@@ -40,6 +54,7 @@ impl Estimator {
             self.refused += 1;
             return;
         };
+        self.aid.last_gps_data_t = self.t;
         self.propagate_covariance();
         let sp = self.spec.gps_position_noise_min_m;
         let sv = self.spec.gps_velocity_noise_min_m_s;
@@ -47,11 +62,23 @@ impl Estimator {
         let vel_var = fix.s_acc_m_s.max(sv).powi(2);
         let y_pos = fix.position - past.p;
         let y_vel = fix.velocity - past.v;
+        if !self.aid.gps {
+            self.start_gps(fix, &past, pos_var, vel_var);
+            return;
+        }
         let passes = |start: usize, y: &Vector3<f64>, var: [f64; 3], gate: f64, cov: &[[f64; N]; N]| {
             (0..3).all(|k| y[k] * y[k] <= gate * gate * (cov[start + k][start + k] + var[k]))
         };
+        // The test ratios y² / (gate² S) per axis, for the status (above 1: the gate rejects the triple).
+        let ratios = |start: usize, y: &Vector3<f64>, var: [f64; 3], gate: f64, cov: &[[f64; N]; N]| {
+            let t = self.t;
+            [0, 1, 2].map(|k| Ratio { value: y[k] * y[k] / (gate * gate * (cov[start + k][start + k] + var[k])), t })
+        };
         let pos_ok = passes(P, &y_pos, pos_var, self.spec.gps_position_gate, &self.cov);
         let vel_ok = passes(V, &y_vel, [vel_var; 3], self.spec.gps_velocity_gate, &self.cov);
+        self.aid.gps_position = ratios(P, &y_pos, pos_var, self.spec.gps_position_gate, &self.cov);
+        self.aid.gps_velocity = ratios(V, &y_vel, [vel_var; 3], self.spec.gps_velocity_gate, &self.cov);
+        self.aid.gps_innovation = y_pos;
         self.rejected += u64::from(!pos_ok) + u64::from(!vel_ok);
         // Fixes rejected for longer than the dead-reckoning timeout while they keep arriving: the filter, not the
         // receiver, is wrong. Reset position and velocity to the fix (moved on by what the filter integrated over
@@ -62,47 +89,73 @@ impl Estimator {
             self.v = fix.velocity + (self.v - past.v);
             for (start, var) in [(P, pos_var), (V, [vel_var; 3])] {
                 for (k, v) in var.iter().enumerate() {
-                    for j in 0..N {
-                        self.cov[start + k][j] = 0.0;
-                        self.cov[j][start + k] = 0.0;
-                    }
-                    self.cov[start + k][start + k] = *v;
+                    self.set_uncorrelated(start + k, *v);
                 }
             }
             self.gps_resets += 1;
-            self.last_gps_t = self.t;
-            self.last_gps_pos_t = self.t;
+            self.gps_fused_at_reset();
             return;
         }
         // Each scalar's innovation is corrected by what the previous scalars of this fix already moved.
         let start_p = self.p;
         let start_v = self.v;
-        let mut fused = false;
+        let (mut pos_fused, mut vel_fused) = ([false; 3], [false; 3]);
         for k in 0..3 {
             if pos_ok {
                 let y = y_pos[k] - (self.p[k] - start_p[k]);
-                fused |= self.fuse_scalar(&Scalar {
-                    h: &[(P + k, 1.0)],
-                    y,
-                    r: pos_var[k],
-                    gate: f64::INFINITY,
-                    frozen: &[],
-                });
+                let s = Scalar { h: &[(P + k, 1.0)], y, r: pos_var[k], gate: f64::INFINITY, frozen: &[] };
+                pos_fused[k] = self.fuse_scalar(&s).0;
             }
         }
         for k in 0..3 {
             if vel_ok {
                 let y = y_vel[k] - (self.v[k] - start_v[k]);
-                fused |=
-                    self.fuse_scalar(&Scalar { h: &[(V + k, 1.0)], y, r: vel_var, gate: f64::INFINITY, frozen: &[] });
+                let s = Scalar { h: &[(V + k, 1.0)], y, r: vel_var, gate: f64::INFINITY, frozen: &[] };
+                vel_fused[k] = self.fuse_scalar(&s).0;
             }
         }
-        if fused {
+        if pos_fused.iter().chain(vel_fused.iter()).any(|f| *f) {
             self.last_gps_t = self.t;
         }
         if pos_ok {
             self.last_gps_pos_t = self.t;
         }
+        if pos_fused[0] || pos_fused[1] || vel_fused[0] || vel_fused[1] {
+            self.aid.last_horizontal_fuse_t = self.t;
+        }
+        if pos_fused[2] {
+            self.aid.last_height_fuse_t = self.t;
+        }
+        if vel_fused[2] {
+            self.aid.last_vertical_velocity_fuse_t = self.t;
+        }
+    }
+
+    /// The first usable fix after GPS fusion stopped: resets the horizontal position (moved on by what the filter
+    /// integrated over the latency) and the velocity to the fix with its variances, and fusion runs again (EKF2
+    /// release 1.14 `gps_control.cpp`, "starting GPS fusion": `resetHorizontalPositionToGps`,
+    /// `resetVelocityToGps`). The height goes on from the barometer.
+    fn start_gps(&mut self, fix: &GpsFix, past: &Past, pos_var: [f64; 3], vel_var: f64) {
+        for (k, var) in pos_var.iter().enumerate().take(2) {
+            self.p[k] = fix.position[k] + (self.p[k] - past.p[k]);
+            self.set_uncorrelated(P + k, *var);
+        }
+        self.v = fix.velocity + (self.v - past.v);
+        for k in 0..3 {
+            self.set_uncorrelated(V + k, vel_var);
+        }
+        self.aid.gps = true;
+        self.gps_fused_at_reset();
+    }
+
+    /// A reset to GPS counts as a fusion of every GPS quantity now.
+    fn gps_fused_at_reset(&mut self) {
+        let t = self.t;
+        self.last_gps_t = t;
+        self.last_gps_pos_t = t;
+        self.aid.last_horizontal_fuse_t = t;
+        self.aid.last_height_fuse_t = t;
+        self.aid.last_vertical_velocity_fuse_t = t;
     }
 
     /// The nominal position and velocity at time `t`, linearly interpolated between the two stored states around
@@ -138,7 +191,13 @@ impl Estimator {
         self.propagate_covariance();
         let sigma = self.spec.baro_noise_pa / pressure_gradient(alt, home);
         let y = alt - self.p.z;
-        self.fuse_scalar(&Scalar { h: &[(P + 2, 1.0)], y, r: sigma * sigma, gate: self.spec.baro_gate, frozen: &[] });
+        let frozen: &[usize] = if self.horizontally_aided() { &[] } else { &UNAIDED_BARO_FROZEN };
+        let s = Scalar { h: &[(P + 2, 1.0)], y, r: sigma * sigma, gate: self.spec.baro_gate, frozen };
+        let (fused, value) = self.fuse_scalar(&s);
+        self.aid.baro = Ratio { value, t: self.t };
+        if fused {
+            self.aid.last_height_fuse_t = self.t;
+        }
     }
 
     /// Magnetic heading only, as EKF2's heading fusion (`EKF2_MAG_TYPE` = heading). The body field is rotated
@@ -176,13 +235,16 @@ impl Estimator {
         let tilt_var = dx * dx * c[TH][TH] + 2.0 * dx * dy * c[TH][TH + 1] + dy * dy * c[TH + 1][TH + 1];
         let r = self.spec.mag_noise_gauss.powi(2) / h2 + tilt_var.max(0.0);
         let h = [(TH, jx), (TH + 1, jy), (TH + 2, 1.0)];
-        self.fuse_scalar(&Scalar { h: &h, y, r, gate: self.spec.heading_gate, frozen: &[TH, TH + 1] });
+        let frozen: &[usize] = if self.horizontally_aided() { &[TH, TH + 1] } else { &UNAIDED_HEADING_FROZEN };
+        let (_, value) = self.fuse_scalar(&Scalar { h: &h, y, r, gate: self.spec.heading_gate, frozen });
+        self.aid.heading = Ratio { value, t: self.t };
     }
 
     /// One scalar update: S = H P Hᵀ + R, gate y² ≤ gate² S, K = P Hᵀ / S (zeroed where frozen), then the Joseph
     /// form (I − KH) P (I − KH)ᵀ + K R Kᵀ written out for a scalar, P − K (PHᵀ)ᵀ − PHᵀ Kᵀ + S K Kᵀ, which holds for
-    /// any K; computed on the upper triangle and mirrored, so P stays symmetric. Returns whether it was fused.
-    fn fuse_scalar(&mut self, m: &Scalar<'_>) -> bool {
+    /// any K; computed on the upper triangle and mirrored, so P stays symmetric. Returns whether it was fused, and
+    /// the test ratio y² / (gate² S) (0 for an infinite gate, NaN when S or y is not usable).
+    pub(super) fn fuse_scalar(&mut self, m: &Scalar<'_>) -> (bool, f64) {
         let mut ph = [0.0; N];
         for (i, phi) in ph.iter_mut().enumerate() {
             *phi = m.h.iter().map(|&(k, hk)| self.cov[i][k] * hk).sum();
@@ -190,11 +252,12 @@ impl Estimator {
         let s: f64 = m.h.iter().map(|&(k, hk)| hk * ph[k]).sum::<f64>() + m.r;
         if !(s.is_finite() && s > 0.0 && m.y.is_finite()) {
             self.refused += 1;
-            return false;
+            return (false, f64::NAN);
         }
+        let ratio = m.y * m.y / (m.gate * m.gate * s);
         if m.y * m.y > m.gate * m.gate * s {
             self.rejected += 1;
-            return false;
+            return (false, ratio);
         }
         let mut k = ph.map(|v| v / s);
         for &i in m.frozen {
@@ -203,7 +266,7 @@ impl Estimator {
         let dx = k.map(|v| v * m.y);
         if !dx.iter().all(|v| v.is_finite()) {
             self.refused += 1;
-            return false;
+            return (false, ratio);
         }
         if m.frozen.is_empty() {
             for i in 0..N {
@@ -223,7 +286,7 @@ impl Estimator {
             }
         }
         self.inject(&dx);
-        true
+        (true, ratio)
     }
 
     /// Adds the error estimate to the nominal state, q ← Exp(δθ) ⊗ q for the global angular error (Solà §7.3).

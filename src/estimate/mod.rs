@@ -15,15 +15,21 @@
 //!   past nominal states), barometric altitude (1, through the ISA), and the magnetometer as heading only (1).
 //! - **Innovation gates** of 5σ on each fused quantity (PX4's `EKF2_GPS_P_GATE`, `EKF2_GPS_V_GATE`,
 //!   `EKF2_BARO_GATE`, `EKF2_HDG_GATE`), rejections counted.
+//! - **Aiding and validity** (`aiding.rs`): which sources constrain the horizontal drift, how long the filter has
+//!   dead-reckoned, the validity EKF2 publishes with its position (xy, z, v_xy, v_z, global), and, once GPS has
+//!   stopped, EKF2's fake-position fusion at the last known position, which bounds the velocity and the drift.
+//!   [`Estimator::status`] reports it all with the test ratios and accuracies of EKF2's `estimator_status`.
 //!
 //! Pure and deterministic: no I/O, no clock, no random draw. The true state is read only by [`Estimator::nees`],
 //! which the tests use to judge the filter.
 
+mod aiding;
 mod eskf;
 mod fuse;
 #[cfg(test)]
 mod tests;
 
+pub use aiding::EstimatorStatus;
 pub use eskf::Estimator;
 
 use crate::world::sensors::baro::{ISA_EXPONENT, ISA_LAPSE_K_M, ISA_P0_PA, ISA_T0_K};
@@ -108,12 +114,20 @@ pub struct EstimatorSpec {
     /// Heading innovation gate (σ); default 5 (PX4 `EKF2_HDG_GATE` is 2.6; five as the other gates).
     pub heading_gate: f64,
     /// Without a GPS fix fused for this long the filter is dead reckoning (s); default 5 (PX4 `EKF2_NOAID_TOUT`
-    /// = 5 000 000 µs).
+    /// = 5 000 000 µs). Past it the horizontal position and velocity are invalid.
     pub dead_reckoning_timeout_s: f64,
+    /// 1σ of the fake position fused at the last known position while nothing aids the horizontal position in the
+    /// air (m); default 10 (PX4 `EKF2_NOAID_NOISE`). Below 1 m it counts as 1 m, as EKF2 floors it.
+    pub noaid_noise_m: f64,
     /// Gravity (m/s²); default 9.81, the shipped airframes' `gravity_m_s2`.
     pub gravity_m_s2: f64,
-    /// Accelerometer full scale per axis (m/s²): samples are clipped to it as the sensor would saturate; default
-    /// 156.9 (±16 g, e.g. the ICM-42688-P's largest range).
+    /// Accelerometer full scale per axis (m/s²): samples are clipped to it as a sensor saturates; default 1961
+    /// (±200 g, a high-g MEMS range). Flight stays far inside a flight-control IMU's ±16 g, but the world's ground
+    /// stops a descending vehicle within one plant step (1 ms): a touchdown at the land speed (0.7 m/s) is one
+    /// 70 g sample, where a real airframe's gear spreads the same change of velocity over tens of milliseconds.
+    /// Clipped at 16 g, that sample loses 0.5 m/s of vertical velocity at every touchdown: GPS puts it right within
+    /// a second, but without GPS the estimate slid away on the ground and the vehicle, holding it, tipped over
+    /// (issue 18). ±200 g passes touchdowns up to 2 m/s whole and still keeps absurd samples finite.
     pub accel_range_m_s2: f64,
     /// Gyro full scale per axis (rad/s): samples are clipped to it; default 34.9 (±2000 °/s).
     pub gyro_range_rad_s: f64,
@@ -149,8 +163,9 @@ impl Default for EstimatorSpec {
             mag_declination_deg: 0.0,
             heading_gate: 5.0,
             dead_reckoning_timeout_s: 5.0,
+            noaid_noise_m: 10.0,
             gravity_m_s2: 9.81,
-            accel_range_m_s2: 156.9,
+            accel_range_m_s2: 1961.3,
             gyro_range_rad_s: 34.9,
             no_imu_velocity_walk: 2.0,
             no_imu_attitude_walk: 0.2,
@@ -190,6 +205,7 @@ impl EstimatorSpec {
         }
         positive("heading_gate", self.heading_gate)?;
         positive("dead_reckoning_timeout_s", self.dead_reckoning_timeout_s)?;
+        positive("noaid_noise_m", self.noaid_noise_m)?;
         positive("gravity_m_s2", self.gravity_m_s2)?;
         positive("accel_range_m_s2", self.accel_range_m_s2)?;
         positive("gyro_range_rad_s", self.gyro_range_rad_s)?;

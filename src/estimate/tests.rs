@@ -254,3 +254,4 @@ fn the_spec_validates_and_refuses_unknown_keys() {
 }
 
 mod flight;
+mod gps_loss;

@@ -49,11 +49,13 @@ pub enum Stream {
     SimState,
     /// BATTERY_STATUS (#147): the pack, when the world models one.
     BatteryStatus,
+    /// ESTIMATOR_STATUS (#230): the estimator's solution flags, test ratios and accuracies.
+    EstimatorStatus,
 }
 
 impl Stream {
     /// Every stream, in the order they go out when due together.
-    pub const ALL: [Stream; 19] = [
+    pub const ALL: [Stream; 20] = [
         Stream::Heartbeat,
         Stream::SysStatus,
         Stream::ExtendedSysState,
@@ -73,6 +75,7 @@ impl Stream {
         Stream::NamedValueFloat,
         Stream::SimState,
         Stream::BatteryStatus,
+        Stream::EstimatorStatus,
     ];
 
     /// The MAVLink message id.
@@ -97,6 +100,7 @@ impl Stream {
             Stream::NamedValueFloat => 251,
             Stream::SimState => 108,
             Stream::BatteryStatus => 147,
+            Stream::EstimatorStatus => 230,
         }
     }
 
@@ -111,8 +115,8 @@ impl Stream {
             Stream::Heartbeat | Stream::SysStatus | Stream::ExtendedSysState | Stream::MissionCurrent => {
                 Some(1_000_000)
             }
-            // PX4's NORMAL link: BATTERY_STATUS at 0.5 Hz.
-            Stream::HomePosition | Stream::BatteryStatus => Some(2_000_000),
+            // PX4's NORMAL link: BATTERY_STATUS and ESTIMATOR_STATUS at 0.5 Hz (ONBOARD: ESTIMATOR_STATUS 1 Hz).
+            Stream::HomePosition | Stream::BatteryStatus | Stream::EstimatorStatus => Some(2_000_000),
             Stream::GpsRawInt => Some(200_000),
             Stream::VfrHud => Some(250_000),
             Stream::ActuatorOutputStatus | Stream::NamedValueFloat | Stream::SimState => None,
@@ -253,6 +257,8 @@ pub struct Snapshot<'a> {
     pub battery: Option<super::world_telemetry::BatteryView>,
     /// The GPS receiver, when the world models the sensors.
     pub gps: Option<super::world_telemetry::GpsView>,
+    /// What the estimate is valid for ([`crate::estimate::EstimatorStatus::exact`] with ideal sensors).
+    pub estimator: crate::estimate::EstimatorStatus,
     /// An arming request would be accepted now.
     pub armable: bool,
     /// A failsafe is acting (HEARTBEAT says CRITICAL).
@@ -312,6 +318,7 @@ pub fn build(stream: Stream, s: &Snapshot<'_>, out: &mut Vec<MavMessage>) {
             if !battery_healthy {
                 health.remove(MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_BATTERY);
             }
+            health.remove(super::world_telemetry::sys_status_unhealthy(s));
             if s.armable || tm.armed {
                 health |= MavSysStatusSensor::MAV_SYS_STATUS_PREARM_CHECK;
             }
@@ -401,6 +408,9 @@ pub fn build(stream: Stream, s: &Snapshot<'_>, out: &mut Vec<MavMessage>) {
                 repr_offset_q: [0.0; 4],
             }));
         }
+        // PX4 sends no position it does not have (`LOCAL_POSITION_NED.hpp`, `GLOBAL_POSITION_INT.hpp`).
+        Stream::LocalPositionNed | Stream::GlobalPositionInt
+            if !super::world_telemetry::position_reported(stream, s) => {}
         Stream::LocalPositionNed => {
             let p = nwu_to_ned(&st.position);
             let v = nwu_to_ned(&st.velocity);
@@ -504,6 +514,7 @@ pub fn build(stream: Stream, s: &Snapshot<'_>, out: &mut Vec<MavMessage>) {
         }
         Stream::SimState => out.push(super::world_telemetry::sim_state(s)),
         Stream::BatteryStatus => super::world_telemetry::battery_status(s, out),
+        Stream::EstimatorStatus => out.push(super::world_telemetry::estimator_status(s)),
         Stream::NamedValueFloat => {
             const NAMES: [&str; 10] =
                 ["s_x", "s_y", "s_z", "s_phi", "s_theta", "s_psi", "u_z", "u_phi", "u_theta", "u_psi"];

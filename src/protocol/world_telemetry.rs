@@ -1,11 +1,13 @@
-//! The world's telemetry: the ground truth (SIM_STATE), the battery (BATTERY_STATUS, SYS_STATUS's battery fields)
-//! and the GPS receiver (GPS_RAW_INT) as the world models them. Built from a [`Snapshot`] like every other stream (NWU → NED at this boundary).
+//! The world's telemetry: the ground truth (SIM_STATE), the battery (BATTERY_STATUS, SYS_STATUS's battery fields),
+//! the GPS receiver (GPS_RAW_INT) as the world models them, and what the estimator says of its estimate
+//! (ESTIMATOR_STATUS, the position messages' validity, SYS_STATUS's GPS and position health). Built from a
+//! [`Snapshot`] like every other stream (NWU → NED at this boundary).
 
 use mavlink::dialects::common::*;
 use nalgebra::Vector3;
 
 use super::frames::{euler_to_ned, heading_cdeg, nwu_to_ned, quaternion, rates_to_frd};
-use super::telemetry::Snapshot;
+use super::telemetry::{Snapshot, Stream};
 use crate::autopilot::BatteryWarning;
 use crate::model::rotation_body_to_inertial;
 use crate::world::battery::BatteryReport;
@@ -171,4 +173,80 @@ pub fn gps_raw_int(s: &Snapshot<'_>) -> Option<MavMessage> {
         hdg_acc: 0,
         yaw: 0,
     }))
+}
+
+/// Whether LOCAL_POSITION_NED or GLOBAL_POSITION_INT goes out now: only with a position the estimator has. PX4's
+/// `LOCAL_POSITION_NED.hpp` sends only while `xy_valid && v_xy_valid`; `GLOBAL_POSITION_INT.hpp` sends whenever
+/// `vehicle_global_position` is published, which EKF2 release 1.14 does only while `global_position_is_valid()`
+/// (the horizontal position valid, the origin set; `EKF2.cpp` `PublishGlobalPosition`). PX4's main branch publishes
+/// it throughout with a `lat_lon_valid` flag that GLOBAL_POSITION_INT has no field for, so its stream goes on with
+/// the dead-reckoned position; here it stops, as in 1.14, so that no message claims a position the vehicle does not
+/// have. Every other stream is sent as always.
+pub fn position_reported(stream: Stream, s: &Snapshot<'_>) -> bool {
+    let e = &s.estimator;
+    match stream {
+        Stream::LocalPositionNed => e.xy_valid && e.v_xy_valid,
+        Stream::GlobalPositionInt => e.global_valid,
+        _ => true,
+    }
+}
+
+/// The SYS_STATUS health bits the receiver and the estimator take away. PX4's `SYS_STATUS.hpp` fills each bit from
+/// the health report: GPS from the GNSS checks (`estimatorCheck.cpp`: no 3-D fix fails them) and
+/// XY_POSITION_CONTROL from the local position estimate. So GPS is unhealthy while the receiver is off or has no
+/// 3-D fix, XY_POSITION_CONTROL while the horizontal position is invalid. With ideal sensors neither.
+pub fn sys_status_unhealthy(s: &Snapshot<'_>) -> MavSysStatusSensor {
+    let mut bits = MavSysStatusSensor::empty();
+    if let Some(g) = s.gps
+        && (g.off || g.fix.is_none_or(|f| f.fix_type != FixType::Fix3d))
+    {
+        bits |= MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_GPS;
+    }
+    if !s.estimator.xy_valid {
+        bits |= MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL;
+    }
+    bits
+}
+
+/// ESTIMATOR_STATUS (230) as PX4's `ESTIMATOR_STATUS.hpp` fills it from `estimator_status`: the test ratios
+/// (√(innovation² / (gate² × innovation variance)), above 1 rejected; NaN for a source not in use, as EKF2
+/// reports them: `hagl_ratio` and `tas_ratio` always, there being no range finder or airspeed sensor), the 1σ
+/// position accuracies, and the solution flags as EKF2's `get_ekf_soln_status` (main branch, `ekf_helper.cpp`)
+/// sets them: ATTITUDE; VELOCITY_HORIZ, POS_HORIZ_REL and POS_HORIZ_ABS while the horizontal position is valid;
+/// VELOCITY_VERT while the vertical velocity or the height is; POS_VERT_ABS while a height source aids; CONST_POS_MODE
+/// while the fake position is fused or the vehicle rests on the ground; PRED_POS_HORIZ_REL and PRED_POS_HORIZ_ABS
+/// while GPS is in use; GPS_GLITCH when its last innovation failed the gate. POS_VERT_AGL (no terrain estimate) and
+/// ACCEL_ERROR (bad accelerometer data is not detected) are never set. `time_usec` is the time since boot.
+pub fn estimator_status(s: &Snapshot<'_>) -> MavMessage {
+    let e = &s.estimator;
+    let mut flags = EstimatorStatusFlags::empty();
+    for (on, flag) in [
+        (e.attitude_valid, EstimatorStatusFlags::ESTIMATOR_ATTITUDE),
+        (e.v_xy_valid, EstimatorStatusFlags::ESTIMATOR_VELOCITY_HORIZ),
+        (e.v_z_valid || e.z_valid, EstimatorStatusFlags::ESTIMATOR_VELOCITY_VERT),
+        (e.xy_valid, EstimatorStatusFlags::ESTIMATOR_POS_HORIZ_REL),
+        (e.global_valid, EstimatorStatusFlags::ESTIMATOR_POS_HORIZ_ABS),
+        (e.vertical_aiding, EstimatorStatusFlags::ESTIMATOR_POS_VERT_ABS),
+        (e.fake_position || e.at_rest, EstimatorStatusFlags::ESTIMATOR_CONST_POS_MODE),
+        (e.gps_aiding, EstimatorStatusFlags::ESTIMATOR_PRED_POS_HORIZ_REL),
+        (e.gps_aiding, EstimatorStatusFlags::ESTIMATOR_PRED_POS_HORIZ_ABS),
+        (e.gps_glitch, EstimatorStatusFlags::ESTIMATOR_GPS_GLITCH),
+    ] {
+        if on {
+            flags |= flag;
+        }
+    }
+    let ratio = |r: Option<f64>| r.map_or(f32::NAN, |v| v as f32);
+    MavMessage::ESTIMATOR_STATUS(ESTIMATOR_STATUS_DATA {
+        time_usec: s.tm.t_us,
+        vel_ratio: ratio(e.vel_test_ratio),
+        pos_horiz_ratio: ratio(e.pos_test_ratio),
+        pos_vert_ratio: ratio(e.hgt_test_ratio),
+        mag_ratio: ratio(e.hdg_test_ratio),
+        hagl_ratio: f32::NAN,
+        tas_ratio: f32::NAN,
+        pos_horiz_accuracy: e.pos_horiz_accuracy_m as f32,
+        pos_vert_accuracy: e.pos_vert_accuracy_m as f32,
+        flags,
+    })
 }

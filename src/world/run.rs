@@ -14,7 +14,7 @@ use super::measure::Readings;
 use super::sensors::{SensorFault, SensorKind, Sensors};
 use super::spec::WorldSpec;
 use super::wind::Wind;
-use crate::estimate::{Estimator, ImuNoise};
+use crate::estimate::{Estimator, EstimatorStatus, ImuNoise};
 
 /// Something the world did that a ground station should hear of.
 #[derive(Debug, Clone, PartialEq)]
@@ -294,6 +294,28 @@ impl World {
     /// known).
     pub fn since_gps_s(&self) -> f64 {
         self.estimator.as_ref().map_or(0.0, Estimator::since_gps_s)
+    }
+
+    /// What the estimate is valid for now ([`Estimator::status`]); with ideal sensors the truth, valid throughout.
+    pub fn estimator_status(&self) -> EstimatorStatus {
+        self.estimator.as_ref().map_or_else(EstimatorStatus::exact, Estimator::status)
+    }
+
+    /// Tells the estimator what the land detector says, once per tick ([`Estimator::set_landed`]).
+    pub fn set_landed(&mut self, landed: bool, at_rest: bool) {
+        if let Some(e) = self.estimator.as_mut() {
+            e.set_landed(landed, at_rest);
+        }
+    }
+
+    /// EKF2_NOAID_TOUT (s) and EKF2_NOAID_NOISE (m) set live: for the estimator flying now and any it is restarted
+    /// as.
+    pub fn set_estimator_noaid(&mut self, timeout_s: f64, noise_m: f64) {
+        self.spec.estimator.dead_reckoning_timeout_s = timeout_s;
+        self.spec.estimator.noaid_noise_m = noise_m;
+        if let Some(e) = self.estimator.as_mut() {
+            e.set_noaid(timeout_s, noise_m);
+        }
     }
 
     /// Sets the mean horizontal wind: the air's velocity towards north and east (m/s).
