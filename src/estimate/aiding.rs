@@ -34,9 +34,9 @@
 
 use nalgebra::{Vector2, Vector3};
 
-use super::EstimatorSpec;
 use super::eskf::{Estimator, N, P, V};
 use super::fuse::Scalar;
+use super::{EstimatorSpec, StdDev};
 
 /// A source aids while it has been fused within this time (s): EKF2's `no_aid_timeout_max` (1 s, `common.h`).
 pub(super) const AIDING_TIMEOUT_S: f64 = 1.0;
@@ -98,8 +98,9 @@ pub(super) struct Aiding {
     pub last_vertical_velocity_fuse_t: f64,
     pub last_imu_t: f64,
     fake: Option<FakePosition>,
-    /// Times the fake-position fusion started or restarted.
+    /// Times the fake-position fusion started or restarted, and GPS fusion started again with a reset.
     fake_starts: u64,
+    pub gps_starts: u64,
     /// Test ratios: GPS position and velocity per axis (NWU), barometer, heading, fake position (x, y).
     pub gps_position: [Ratio; 3],
     pub gps_velocity: [Ratio; 3],
@@ -124,6 +125,7 @@ impl Aiding {
             last_imu_t: t,
             fake: None,
             fake_starts: 0,
+            gps_starts: 0,
             gps_position: [Ratio::NONE; 3],
             gps_velocity: [Ratio::NONE; 3],
             baro: Ratio::NONE,
@@ -185,6 +187,12 @@ pub struct EstimatorStatus {
     pub pos_vert_accuracy_m: f64,
     /// Times the fake-position fusion started or restarted since the filter started.
     pub fake_position_starts: u64,
+    /// Resets of the horizontal position or velocity since the filter started: to GPS after rejected fixes, to the
+    /// first fix after GPS fusion stopped, to the last known position when the fake position (re)starts (the
+    /// counter ODOMETRY's `reset_counter` carries).
+    pub resets: u64,
+    /// 1σ of position, velocity and attitude per axis.
+    pub std_dev: StdDev,
 }
 
 impl EstimatorStatus {
@@ -210,6 +218,8 @@ impl EstimatorStatus {
             pos_horiz_accuracy_m: 0.0,
             pos_vert_accuracy_m: 0.0,
             fake_position_starts: 0,
+            resets: 0,
+            std_dev: StdDev { position: Vector3::zeros(), velocity: Vector3::zeros(), attitude: Vector3::zeros() },
         }
     }
 }
@@ -287,6 +297,8 @@ impl Estimator {
             pos_horiz_accuracy_m: eph,
             pos_vert_accuracy_m: c[P + 2][P + 2].max(0.0).sqrt(),
             fake_position_starts: a.fake_starts,
+            resets: self.gps_resets + a.gps_starts + a.fake_starts,
+            std_dev: self.std_dev(),
         }
     }
 

@@ -145,6 +145,7 @@ impl Estimator {
             self.set_uncorrelated(V + k, vel_var);
         }
         self.aid.gps = true;
+        self.aid.gps_starts += 1;
         self.gps_fused_at_reset();
     }
 

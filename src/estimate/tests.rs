@@ -253,5 +253,6 @@ fn the_spec_validates_and_refuses_unknown_keys() {
     assert!(toml::from_str::<EstimatorSpec>("gps_gate = 4.0").is_err());
 }
 
+mod aiding;
 mod flight;
 mod gps_loss;

@@ -51,11 +51,13 @@ pub enum Stream {
     BatteryStatus,
     /// ESTIMATOR_STATUS (#230): the estimator's solution flags, test ratios and accuracies.
     EstimatorStatus,
+    /// ODOMETRY (#331): the estimate with its variances, valid or not (off until requested).
+    Odometry,
 }
 
 impl Stream {
     /// Every stream, in the order they go out when due together.
-    pub const ALL: [Stream; 20] = [
+    pub const ALL: [Stream; 21] = [
         Stream::Heartbeat,
         Stream::SysStatus,
         Stream::ExtendedSysState,
@@ -76,6 +78,7 @@ impl Stream {
         Stream::SimState,
         Stream::BatteryStatus,
         Stream::EstimatorStatus,
+        Stream::Odometry,
     ];
 
     /// The MAVLink message id.
@@ -101,6 +104,7 @@ impl Stream {
             Stream::SimState => 108,
             Stream::BatteryStatus => 147,
             Stream::EstimatorStatus => 230,
+            Stream::Odometry => 331,
         }
     }
 
@@ -119,7 +123,8 @@ impl Stream {
             Stream::HomePosition | Stream::BatteryStatus | Stream::EstimatorStatus => Some(2_000_000),
             Stream::GpsRawInt => Some(200_000),
             Stream::VfrHud => Some(250_000),
-            Stream::ActuatorOutputStatus | Stream::NamedValueFloat | Stream::SimState => None,
+            // ODOMETRY: PX4's ONBOARD link streams it at 30 Hz, its NORMAL link not at all.
+            Stream::ActuatorOutputStatus | Stream::NamedValueFloat | Stream::SimState | Stream::Odometry => None,
             _ => Some(20_000),
         }
     }
@@ -515,6 +520,7 @@ pub fn build(stream: Stream, s: &Snapshot<'_>, out: &mut Vec<MavMessage>) {
         Stream::SimState => out.push(super::world_telemetry::sim_state(s)),
         Stream::BatteryStatus => super::world_telemetry::battery_status(s, out),
         Stream::EstimatorStatus => out.push(super::world_telemetry::estimator_status(s)),
+        Stream::Odometry => out.push(super::world_telemetry::odometry(s)),
         Stream::NamedValueFloat => {
             const NAMES: [&str; 10] =
                 ["s_x", "s_y", "s_z", "s_phi", "s_theta", "s_psi", "u_z", "u_phi", "u_theta", "u_psi"];

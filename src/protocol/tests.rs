@@ -8,6 +8,8 @@ use mavlink::dialects::common::*;
 
 use super::mission;
 
+#[path = "gps_loss_tests.rs"]
+mod gps_loss_tests;
 #[path = "plan_tests.rs"]
 mod plan_tests;
 #[path = "world_tests.rs"]

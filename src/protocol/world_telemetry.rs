@@ -250,3 +250,51 @@ pub fn estimator_status(s: &Snapshot<'_>) -> MavMessage {
         flags,
     })
 }
+
+/// ODOMETRY (331) as PX4's `ODOMETRY.hpp` fills it from EKF2's `vehicle_odometry`: the estimate whether or not it is
+/// valid (the variances say how far to trust it; ESTIMATOR_STATUS says whether it is), in MAV_FRAME_LOCAL_NED with
+/// the velocity in NED too (`child_frame_id` LOCAL_NED, EKF2's VELOCITY_FRAME_NED), the attitude quaternion (w, x,
+/// y, z, body FRD → NED) and body rates (FRD); of each covariance only the diagonal, the rest NaN as PX4 sends it:
+/// position and velocity variances per axis, and the attitude's as rotation-vector variances about north, east and
+/// down. `reset_counter` counts the position and velocity resets (wrapping at 256), `estimator_type` AUTOPILOT,
+/// `quality` 0 (unknown). With ideal sensors the variances are 0.
+pub fn odometry(s: &Snapshot<'_>) -> MavMessage {
+    let st = &s.tm.state;
+    let e = euler_to_ned(&st.euler);
+    let q = quaternion(e.x, e.y, e.z);
+    let p = nwu_to_ned(&st.position);
+    let v = nwu_to_ned(&st.velocity);
+    let w = rates_to_frd(&st.body_rates);
+    let sd = &s.estimator.std_dev;
+    let var = |x: f64| (x * x) as f32;
+    let mut pose_covariance = [f32::NAN; 21];
+    let mut velocity_covariance = [f32::NAN; 21];
+    // The diagonal of a 6×6 upper triangle stored by rows: entries 0, 6, 11, 15, 18, 20.
+    for (k, i) in [0, 6, 11].into_iter().enumerate() {
+        pose_covariance[i] = var(sd.position[k]);
+        velocity_covariance[i] = var(sd.velocity[k]);
+    }
+    for (k, i) in [15, 18, 20].into_iter().enumerate() {
+        pose_covariance[i] = var(sd.attitude[k]);
+    }
+    MavMessage::ODOMETRY(ODOMETRY_DATA {
+        time_usec: s.tm.t_us,
+        x: p.x as f32,
+        y: p.y as f32,
+        z: p.z as f32,
+        q: q.map(|c| c as f32),
+        vx: v.x as f32,
+        vy: v.y as f32,
+        vz: v.z as f32,
+        rollspeed: w.x as f32,
+        pitchspeed: w.y as f32,
+        yawspeed: w.z as f32,
+        pose_covariance,
+        velocity_covariance,
+        frame_id: MavFrame::MAV_FRAME_LOCAL_NED,
+        child_frame_id: MavFrame::MAV_FRAME_LOCAL_NED,
+        reset_counter: (s.estimator.resets % 256) as u8,
+        estimator_type: MavEstimatorType::MAV_ESTIMATOR_TYPE_AUTOPILOT,
+        quality: 0,
+    })
+}
