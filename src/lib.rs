@@ -14,7 +14,8 @@
 //!   their schedule, the battery — seeded from one generator per flight; `world = "ideal"` is the flight without it,
 //!   bit for bit.
 //! - [`estimate`]: the error-state Kalman filter turning IMU, GPS, barometer and magnetometer samples into the
-//!   state the controllers fly and the telemetry reports, with its covariance. Pure; reads no true state.
+//!   state the controllers fly and the telemetry reports, with its covariance, what it is valid for, and EKF2's
+//!   fake position once GPS is gone. Pure; reads no true state.
 //! - [`autopilot`]: arming, flight modes, take-off / hold / land / return (to home or a rally point), OFFBOARD
 //!   setpoints and their failsafe, the geofence failsafe, the parameter store, around one simulated vehicle. Pure:
 //!   it advances only when stepped.

@@ -10,7 +10,7 @@
 //! - [`modes`]: PX4's `custom_mode` / `base_mode` encoding.
 //! - [`telemetry`]: the streams, their default rates, the per-link schedule and the message builders;
 //!   `world_telemetry` builds the world's messages (SIM_STATE's ground truth, BATTERY_STATUS, GPS_RAW_INT from the
-//!   receiver model).
+//!   receiver model) and the estimator's (ESTIMATOR_STATUS, ODOMETRY, the position messages' validity).
 //! - [`setpoints`]: SET_POSITION_TARGET_* → [`crate::autopilot::Setpoint`].
 //! - [`params`]: PARAM_VALUE and PX4's bytewise INT32 encoding.
 //! - [`mission`]: the mission protocol (upload, download, clear, current item) and its wall-clock timeouts.
