@@ -151,7 +151,7 @@ impl Vehicle {
     /// True unless the mode needs a position and the estimate's horizontal position is invalid: arming would be
     /// refused (PX4 `modeCheck.cpp`, "No valid local position estimate").
     pub fn position_ok_for_arming(&self) -> bool {
-        !needs_position(self.mode) || self.world.estimator_status().xy_valid
+        !needs_position(self.mode) || self.world.position_valid()
     }
 
     fn battery_failsafe(&mut self) {
@@ -211,7 +211,7 @@ impl Vehicle {
     /// The horizontal position lost (the estimator's `xy_valid`, never with ideal sensors): a mode that needs it
     /// lands, once per loss.
     fn navigation_failsafe(&mut self) {
-        if self.world.estimator_status().xy_valid {
+        if self.world.position_valid() {
             self.failsafes.nav_lost = false;
             return;
         }

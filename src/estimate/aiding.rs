@@ -249,6 +249,11 @@ impl Estimator {
         self.t - self.aid.last_horizontal_fuse_t < AIDING_TIMEOUT_S
     }
 
+    /// The horizontal position is valid ([`EstimatorStatus::xy_valid`], without forming the rest of the status).
+    pub fn xy_valid(&self) -> bool {
+        self.t - self.aid.last_horizontal_fuse_t <= self.spec.dead_reckoning_timeout_s
+    }
+
     /// The spec in force (EKF2_NOAID_TOUT and EKF2_NOAID_NOISE as last set).
     pub fn spec(&self) -> &EstimatorSpec {
         &self.spec
@@ -259,7 +264,7 @@ impl Estimator {
         let a = &self.aid;
         let t = self.t;
         let timeout = self.spec.dead_reckoning_timeout_s;
-        let xy_valid = t - a.last_horizontal_fuse_t <= timeout;
+        let xy_valid = self.xy_valid();
         let z_valid = t - a.last_height_fuse_t <= timeout;
         let gps_ratio = |r: &[Ratio]| -> Option<f64> {
             if !a.gps {

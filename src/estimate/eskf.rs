@@ -414,7 +414,7 @@ impl Estimator {
     /// True when nothing has aided the horizontal position for longer than the spec's dead-reckoning timeout: the
     /// horizontal position is invalid ([`Estimator::status`]).
     pub fn dead_reckoning(&self) -> bool {
-        !self.status().xy_valid
+        !self.xy_valid()
     }
 
     /// Innovations rejected by a gate since the start: a GPS position or velocity triple counts once, a

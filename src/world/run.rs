@@ -301,6 +301,11 @@ impl World {
         self.estimator.as_ref().map_or_else(EstimatorStatus::exact, Estimator::status)
     }
 
+    /// The estimate's horizontal position is valid ([`Estimator::xy_valid`]); always with ideal sensors.
+    pub fn position_valid(&self) -> bool {
+        self.estimator.as_ref().is_none_or(Estimator::xy_valid)
+    }
+
     /// Tells the estimator what the land detector says, once per tick ([`Estimator::set_landed`]).
     pub fn set_landed(&mut self, landed: bool, at_rest: bool) {
         if let Some(e) = self.estimator.as_mut() {
