@@ -188,3 +188,32 @@ fn with_ideal_sensors_estimator_status_reports_the_exact_state() {
     assert!((5..=6).contains(&sim.count(0, 230)), "{}", sim.count(0, 230));
     assert_eq!(sim.count(0, 331), 0, "ODOMETRY is off until requested");
 }
+
+#[test]
+fn sixty_seconds_without_gps_from_a_10_m_hover_the_estimate_stays_with_the_vehicle() {
+    // The autopilot's whole answer: the failsafe lands the vehicle 5 s after the loss, from 10 m at MPC_LAND_SPEED,
+    // it disarms, and for the rest of the minute the estimate stays where the vehicle is; no position is claimed.
+    let mut sim = Sim::with_world(1, crate::world::WorldSpec::realistic());
+    assert!(set(&mut sim, "SYS_FAILURE_EN", 1.0).is_empty());
+    sim.arm();
+    let r = sim.send(0, cmd(MavCmd::MAV_CMD_NAV_TAKEOFF, [0.0, 0.0, 0.0, f32::NAN, f32::NAN, f32::NAN, 498.0]));
+    assert_eq!(ack(&r).unwrap().1, MavResult::MAV_RESULT_ACCEPTED);
+    sim.fly(25.0, None);
+    assert!((sim.vehicle.telemetry().truth.position.z - 10.0).abs() < 0.3);
+    gps(&mut sim, 1.0);
+    let (mut worst, mut claimed) = (0.0f64, 0);
+    for second in 0..60 {
+        sim.fly(1.0, None);
+        let tm = sim.vehicle.telemetry();
+        worst = worst.max((tm.state.position.xy() - tm.truth.position.xy()).norm());
+        if second >= 5 {
+            claimed += sim.count(0, 32) + sim.count(0, 33);
+        }
+    }
+    let tm = sim.vehicle.telemetry();
+    println!("60 s without GPS from 10 m: the estimate at most {worst:.2} m from the vehicle; {:?}", tm.landed);
+    assert_eq!(claimed, 0, "no position message after EKF2_NOAID_TOUT");
+    assert!(worst < 3.0, "the estimate {worst} m from the vehicle");
+    assert!(!tm.armed && tm.landed == crate::autopilot::LandedState::OnGround && tm.truth.position.z < 0.05);
+    assert!(!sim.vehicle.world().estimator_status().xy_valid);
+}
