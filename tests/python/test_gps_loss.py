@@ -34,7 +34,8 @@ def north_east(lat_e7, lon_e7, home):
     """A position (degE7) north and east of `home` (HOME_POSITION), metres, in the local frame (small distances)."""
     d_lat = math.radians((lat_e7 - home.latitude) * 1e-7)
     d_lon = math.radians((lon_e7 - home.longitude) * 1e-7)
-    return home.x + EARTH_RADIUS_M * d_lat, home.y + EARTH_RADIUS_M * d_lon * math.cos(math.radians(home.latitude * 1e-7))
+    east = EARTH_RADIUS_M * d_lon * math.cos(math.radians(home.latitude * 1e-7))
+    return home.x + EARTH_RADIUS_M * d_lat, home.y + east
 
 
 class Record:
