@@ -28,6 +28,8 @@
 //!   which has no counterpart here). PX4's main branch since fuses the fake position in the air only while the tilt
 //!   is uncertain and fuses the accelerometer as a gravity vector instead; release 1.14's unconditional fusion
 //!   bounds the drift, which is what a ground station needs to see, so that is the one followed.
+//! - **Unaided fusion** (`fuse.rs`, not EKF2's): while dead-reckoning, the barometer corrects only the height and
+//!   the heading only the heading and gyro bias; see `UNAIDED_BARO_FROZEN` for why.
 //! - **Status** ([`EstimatorStatus`], PX4's `estimator_status`, streamed as ESTIMATOR_STATUS): the validity
 //!   above, the control flags, each source's innovation test ratio (innovation² / (gate² × innovation variance);
 //!   above 1 the measurement was rejected) and the 1σ accuracies (`get_ekf_lpos_accuracy`).
@@ -157,13 +159,13 @@ pub struct EstimatorStatus {
     /// Latitude and longitude valid (`vehicle_global_position.lat_lon_valid`): the horizontal position, the origin
     /// being always known.
     pub global_valid: bool,
-    /// The attitude is propagated from IMU samples (none missing for [`AIDING_TIMEOUT_S`]).
+    /// The attitude is propagated from IMU samples (none missing for 1 s, EKF2's `no_aid_timeout_max`).
     pub attitude_valid: bool,
     /// GPS fusion is running (`control_status.gps`): a source that can aid the horizontal position.
     pub gps_aiding: bool,
-    /// The height is aided now (barometer or GPS height fused within [`AIDING_TIMEOUT_S`]).
+    /// The height is aided now (barometer or GPS height fused within 1 s, `no_aid_timeout_max`).
     pub vertical_aiding: bool,
-    /// Nothing has aided the horizontal position or velocity for [`AIDING_TIMEOUT_S`]
+    /// Nothing has aided the horizontal position or velocity for 1 s, `no_aid_timeout_max`
     /// (`control_status.inertial_dead_reckoning`).
     pub inertial_dead_reckoning: bool,
     /// The fake position is being fused (`control_status.fake_pos`).
