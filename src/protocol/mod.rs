@@ -9,9 +9,10 @@
 //! - [`frames`]: NWU ⇄ NED, Euler angles, quaternions.
 //! - [`modes`]: PX4's `custom_mode` / `base_mode` encoding.
 //! - [`telemetry`]: the streams, the per-link schedule and the message builders; `world_telemetry` builds the
-//!   world's messages (SIM_STATE's ground truth, BATTERY_STATUS, GPS_RAW_INT from the receiver model),
-//!   `sensor_telemetry` the sensors' (HIGHRES_IMU, SCALED_PRESSURE, ALTITUDE), `global_telemetry` the reference
-//!   and the origin on the planet (POSITION_TARGET_GLOBAL_INT, GPS_GLOBAL_ORIGIN).
+//!   world's messages (SIM_STATE's ground truth, BATTERY_STATUS, GPS_RAW_INT from the receiver model) and the
+//!   estimator's (ESTIMATOR_STATUS, ODOMETRY, the position messages' validity), `sensor_telemetry` the sensors'
+//!   (HIGHRES_IMU, SCALED_PRESSURE, ALTITUDE), `global_telemetry` the reference and the origin on the planet
+//!   (POSITION_TARGET_GLOBAL_INT, GPS_GLOBAL_ORIGIN).
 //! - [`stream_sets`]: the streams each link starts with, PX4's `normal` and `onboard` sets and the contract's
 //!   table, at their rates.
 //! - [`setpoints`]: SET_POSITION_TARGET_* → [`crate::autopilot::Setpoint`].
@@ -556,7 +557,8 @@ fn snapshot<'a>(
                 gyro_bias: est.map_or_else(nalgebra::Vector3::zeros, |e| e.gyro_bias()),
             }
         }),
-        armable: vehicle.armable(),
+        estimator: vehicle.world().estimator_status(),
+        armable: vehicle.armable() && vehicle.position_ok_for_arming(),
         failsafe,
         mission_current: vehicle.mission_current(),
         mission_total: vehicle.mission().len() as u16,

@@ -48,6 +48,11 @@ impl StreamSet {
             (_, Heartbeat | MissionCurrent) => hz(1.0),
             (_, NamedValueFloat | SimState | ActuatorOutputStatus) => None,
             (_, HomePosition | BatteryStatus) => hz(0.5),
+            // PX4's normal link: ESTIMATOR_STATUS at 0.5 Hz, its onboard link at 1 Hz and ODOMETRY at 30 Hz.
+            (Onboard, EstimatorStatus) => hz(1.0),
+            (_, EstimatorStatus) => hz(0.5),
+            (Onboard, Odometry) => hz(30.0),
+            (_, Odometry) => None,
             // Sent only while in ORBIT.
             (Onboard, OrbitExecutionStatus) => hz(5.0),
             (_, OrbitExecutionStatus) => hz(2.0),

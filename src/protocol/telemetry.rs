@@ -62,6 +62,10 @@ pub enum Stream {
     GpsGlobalOrigin,
     /// ORBIT_EXECUTION_STATUS (#360): the orbit flown, only while in ORBIT.
     OrbitExecutionStatus,
+    /// ESTIMATOR_STATUS (#230): the estimator's solution flags, test ratios and accuracies.
+    EstimatorStatus,
+    /// ODOMETRY (#331): the estimate with its variances, valid or not (off until requested).
+    Odometry,
 }
 
 impl Stream {
@@ -92,6 +96,8 @@ impl Stream {
         Stream::PositionTargetGlobalInt,
         Stream::GpsGlobalOrigin,
         Stream::OrbitExecutionStatus,
+        Stream::EstimatorStatus,
+        Stream::Odometry,
     ];
 
     /// The MAVLink message id.
@@ -122,6 +128,8 @@ impl Stream {
             Stream::PositionTargetGlobalInt => 87,
             Stream::GpsGlobalOrigin => 49,
             Stream::OrbitExecutionStatus => 360,
+            Stream::EstimatorStatus => 230,
+            Stream::Odometry => 331,
         }
     }
 
@@ -288,6 +296,8 @@ pub struct Snapshot<'a> {
     pub gps: Option<super::world_telemetry::GpsView>,
     /// The last sensor samples, when the world models the sensors.
     pub sensors: Option<super::sensor_telemetry::SensorsView>,
+    /// What the estimate is valid for ([`crate::estimate::EstimatorStatus::exact`] with ideal sensors).
+    pub estimator: crate::estimate::EstimatorStatus,
     /// An arming request would be accepted now.
     pub armable: bool,
     /// A failsafe is acting (HEARTBEAT says CRITICAL).
@@ -349,6 +359,7 @@ pub fn build(stream: Stream, s: &Snapshot<'_>, out: &mut Vec<MavMessage>) {
             if !battery_healthy {
                 health.remove(MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_BATTERY);
             }
+            health.remove(super::world_telemetry::sys_status_unhealthy(s));
             if s.armable || tm.armed {
                 health |= MavSysStatusSensor::MAV_SYS_STATUS_PREARM_CHECK;
             }
@@ -438,6 +449,9 @@ pub fn build(stream: Stream, s: &Snapshot<'_>, out: &mut Vec<MavMessage>) {
                 repr_offset_q: [0.0; 4],
             }));
         }
+        // PX4 sends no position it does not have (`LOCAL_POSITION_NED.hpp`, `GLOBAL_POSITION_INT.hpp`).
+        Stream::LocalPositionNed | Stream::GlobalPositionInt
+            if !super::world_telemetry::position_reported(stream, s) => {}
         Stream::LocalPositionNed => {
             let p = nwu_to_ned(&st.position);
             let v = nwu_to_ned(&st.velocity);
@@ -549,6 +563,8 @@ pub fn build(stream: Stream, s: &Snapshot<'_>, out: &mut Vec<MavMessage>) {
         Stream::GpsGlobalOrigin => super::global_telemetry::gps_global_origin(s, &mut None, true, out),
         Stream::BatteryStatus => super::world_telemetry::battery_status(s, out),
         Stream::OrbitExecutionStatus => out.extend(s.orbit.map(|o| super::guided::orbit_execution_status(s, &o))),
+        Stream::EstimatorStatus => out.push(super::world_telemetry::estimator_status(s)),
+        Stream::Odometry => out.push(super::world_telemetry::odometry(s)),
         Stream::NamedValueFloat => {
             const NAMES: [&str; 10] =
                 ["s_x", "s_y", "s_z", "s_phi", "s_theta", "s_psi", "u_z", "u_phi", "u_theta", "u_psi"];

@@ -8,6 +8,8 @@ use mavlink::dialects::common::*;
 
 use super::mission;
 
+#[path = "gps_loss_tests.rs"]
+mod gps_loss_tests;
 #[path = "guided_tests.rs"]
 mod guided_tests;
 #[path = "plan_tests.rs"]

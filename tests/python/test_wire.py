@@ -76,6 +76,7 @@ REQUESTABLE = {
     108: ("SIM_STATE", True),
     141: ("ALTITUDE", True),
     147: ("BATTERY_STATUS", True),
+    230: ("ESTIMATOR_STATUS", True),
     148: ("AUTOPILOT_VERSION", False),
     242: ("HOME_POSITION", True),
     245: ("EXTENDED_SYS_STATE", True),
@@ -83,6 +84,7 @@ REQUESTABLE = {
     291: ("ESC_STATUS", True),
     360: ("ORBIT_EXECUTION_STATUS", True),
     300: ("PROTOCOL_VERSION", False),
+    331: ("ODOMETRY", True),
     375: ("ACTUATOR_OUTPUT_STATUS", True),
 }
 
