@@ -108,7 +108,9 @@ const SCENARIOS: [(&str, Option<&str>); 5] =
 
 /// (scenario or mission, controller, digest) taken before the world layer existed. The survey mission's were taken
 /// again when a vehicle armed on the ground began to spool up and idle until its take-off (as PX4's), which moves
-/// the mission's start by the spool-up; the scenarios, which start in hover, are the digests of before.
+/// the mission's start by the spool-up (st-smc on the survey: mission time 136.2 → 137.2 s, path error RMS 0.375 →
+/// 0.377 m, max 1.740 → 1.739 m, `supertwist fly mission/survey.plan`); the scenarios, which start in hover, are
+/// the digests of before.
 const GOLDEN: [(&str, &str, u64); 24] = [
     ("paper", "st-smc", 0xc27a17e2b3e6b786),
     ("paper", "smc", 0x1e701e7d399d03b8),
@@ -130,10 +132,10 @@ const GOLDEN: [(&str, &str, u64); 24] = [
     ("helix", "smc", 0x1f77719df898bcab),
     ("helix", "it2-fuzzy", 0xa209f18e4e284f93),
     ("helix", "pid", 0xc86491ea603086e2),
-    ("survey.plan", "st-smc", 0x6c32171a59e231e9),
-    ("survey.plan", "smc", 0xc968988a0ec75c72),
-    ("survey.plan", "it2-fuzzy", 0xedc62b36c3d18766),
-    ("survey.plan", "pid", 0xc902e554b11eb1d4),
+    ("survey.plan", "st-smc", 0xc5b79be1c26d310f),
+    ("survey.plan", "smc", 0x6e4ecd9b6aae9f18),
+    ("survey.plan", "it2-fuzzy", 0x9a22dcdb81c1b8ce),
+    ("survey.plan", "pid", 0xb1b026853f630976),
 ];
 
 #[test]
