@@ -215,6 +215,9 @@ def run_one(ex, args, python, workdir, log_dir):
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,
             text=True,
+            # Its own process group: the mavsdk_server it starts goes with it, and does not hold port 50051
+            # (and a stale connection) for the next example.
+            start_new_session=True,
         )
         lines = []
         reader = threading.Thread(target=lambda: lines.extend(proc.stdout), daemon=True)
@@ -233,6 +236,10 @@ def run_one(ex, args, python, workdir, log_dir):
                 proc.kill()
                 proc.wait()
             timed_out = True
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
         reader.join(timeout=5)
         out = "".join(lines)
         early = "".join(lines[:before_stop]) if before_stop is not None else out
