@@ -118,7 +118,7 @@ impl Sim {
     }
 }
 
-fn cmd(command: MavCmd, p: [f32; 7]) -> MavMessage {
+pub(super) fn cmd(command: MavCmd, p: [f32; 7]) -> MavMessage {
     MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
         param1: p[0],
         param2: p[1],

@@ -338,19 +338,7 @@ fn log_erase_removes_the_logs_but_the_one_being_written() {
 // -- component metadata --------------------------------------------------------------------------------------
 
 fn request_message(id: f32) -> MavMessage {
-    MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
-        param1: id,
-        param2: 0.0,
-        param3: 0.0,
-        param4: 0.0,
-        param5: 0.0,
-        param6: 0.0,
-        param7: 0.0,
-        command: MavCmd::MAV_CMD_REQUEST_MESSAGE,
-        target_system: 1,
-        target_component: 1,
-        confirmation: 0,
-    })
+    super::tests::cmd(MavCmd::MAV_CMD_REQUEST_MESSAGE, [id, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
 }
 
 #[test]
