@@ -198,6 +198,12 @@ def test_pymavlink_gets_the_component_metadata_within_a_second_and_its_files_ove
     assert sorted((e.name, e.is_dir) for e in ftp.list_result) == [("etc", True), ("log", True)]
     assert ftp.cmd_list(["@MAV_LOG"]).error_code == 0
     assert {"flight.ulg", "flight.csv", "mavlink.tlog"} <= {e.name for e in ftp.list_result}
+    # The log being written is served at its size when opened: wait until the daemon has flushed 100 000 bytes of it,
+    # which takes a varying few seconds of wall time.
+    deadline = time.monotonic() + 30
+    while (sitl.log_dir / "flight.ulg").stat().st_size < 100_000:
+        assert time.monotonic() < deadline, "flight.ulg never reached 100 000 bytes"
+        time.sleep(0.1)
     current = ftp.read("/log/flight.ulg", 100_000)
     assert current is not None and len(current) == 100_000 and current == current_log_prefix(sitl, len(current))
 
