@@ -3,9 +3,15 @@
 //! replace each other (one slot per file), so a burst of PARAM_SETs costs one write after the one in progress,
 //! and the file always ends with the last state handed over. [`Writer::finish`] writes what is pending and stops.
 //!
+//! One thread may serve several data directories ([`Writer::spawn_many`], one per vehicle when hundreds fly in one
+//! process): each directory keeps its own slots, so a burst on one vehicle folds only its own files, and the thread
+//! takes the directories with something pending in turn, so a busy vehicle never holds the others' writes back by
+//! more than one write each. [`Writer::spawn`] is the one-directory case.
+//!
 //! The simulation thread takes the slots' mutex only to put a value in; the writer holds it only to take one out,
 //! never during I/O, so a slow fsync never delays a tick.
 
+use std::collections::VecDeque;
 use std::io;
 use std::path::PathBuf;
 use std::sync::{Arc, Condvar, Mutex};
@@ -51,19 +57,75 @@ impl Snapshot {
     }
 }
 
-/// The slots between the threads: per file, the latest snapshot not yet taken and when the oldest change it
-/// carries was handed over.
+/// One directory's slots: per file, the latest snapshot not yet taken and when the oldest change it carries was
+/// handed over.
 #[derive(Default)]
-struct Slots {
+struct DirSlots {
     pending: [Option<(Snapshot, Instant)>; 5],
-    closed: bool,
     /// Snapshots replaced before they were taken.
     coalesced: u64,
+    /// In [`Slots::ready`] (exactly when something is pending).
+    queued: bool,
+}
+
+/// The slots between the threads, one set per directory, and the directories with something pending, in the order
+/// the writer takes them.
+struct Slots {
+    dirs: Vec<DirSlots>,
+    /// Directories with a pending snapshot, each once: the writer takes one file from the front and puts the
+    /// directory back at the end if it has more, so directories are served in turn.
+    ready: VecDeque<usize>,
+    closed: bool,
+}
+
+impl Slots {
+    fn new(dirs: usize) -> Slots {
+        Slots {
+            dirs: (0..dirs).map(|_| DirSlots::default()).collect(),
+            ready: VecDeque::with_capacity(dirs),
+            closed: false,
+        }
+    }
+
+    /// Puts `snapshot` in directory `index`'s slot for its file, replacing one not yet taken.
+    fn put(&mut self, index: usize, snapshot: Snapshot) {
+        let dir = &mut self.dirs[index];
+        let at = snapshot.slot();
+        let since = match dir.pending[at].take() {
+            Some((_, since)) => {
+                dir.coalesced += 1;
+                since
+            }
+            None => Instant::now(),
+        };
+        dir.pending[at] = Some((snapshot, since));
+        if !dir.queued {
+            dir.queued = true;
+            self.ready.push_back(index);
+        }
+    }
+
+    /// The next snapshot to write and its directory: the first pending file of the directory whose turn it is.
+    fn take(&mut self) -> Option<(usize, Snapshot, Instant)> {
+        while let Some(index) = self.ready.pop_front() {
+            let dir = &mut self.dirs[index];
+            let taken = dir.pending.iter_mut().find_map(Option::take);
+            dir.queued = dir.pending.iter().any(Option::is_some);
+            if dir.queued {
+                self.ready.push_back(index);
+            }
+            if let Some((snapshot, since)) = taken {
+                return Some((index, snapshot, since));
+            }
+        }
+        None
+    }
 }
 
 type Shared = Arc<(Mutex<Slots>, Condvar)>;
 
-/// What the writer did, handed back by [`Writer::finish`].
+/// What the writer did for one directory, handed back by [`Writer::finish_many`] ([`Writer::finish`]: all its
+/// directories together).
 #[derive(Debug, Default)]
 pub struct WriterReport {
     /// Files written (or removed).
@@ -88,12 +150,23 @@ impl WriterReport {
         let rank = ((q.clamp(0.0, 1.0) * v.len() as f64).ceil() as usize).clamp(1, v.len());
         v[rank - 1]
     }
+
+    /// Adds `other` to this report: counts summed, durations and errors appended.
+    fn merge(&mut self, other: WriterReport) {
+        self.writes += other.writes;
+        self.coalesced += other.coalesced;
+        self.durable_after.extend(other.durable_after);
+        self.errors.extend(other.errors);
+    }
 }
 
-/// Hands snapshots to the writer thread without waiting. Cloneable; every clone feeds the same writer.
+/// Hands snapshots for one data directory to the writer thread without waiting. Cloneable; every clone feeds the
+/// same directory of the same writer.
 #[derive(Clone)]
 pub struct Submitter {
     shared: Shared,
+    /// The directory, as an index into the writer's.
+    index: usize,
 }
 
 /// The signing key and timestamp go to the data directory like every other state: queued for the writer thread,
@@ -109,18 +182,7 @@ impl Submitter {
     /// Puts `snapshot` in its file's slot, replacing one not yet written.
     pub fn submit(&self, snapshot: Snapshot) {
         let (lock, ready) = &*self.shared;
-        let mut slots = lock.lock().unwrap_or_else(|p| p.into_inner());
-        let at = snapshot.slot();
-        let replaced = slots.pending[at].take();
-        let since = match replaced {
-            Some((_, since)) => {
-                slots.coalesced += 1;
-                since
-            }
-            None => Instant::now(),
-        };
-        slots.pending[at] = Some((snapshot, since));
-        drop(slots);
+        lock.lock().unwrap_or_else(|p| p.into_inner()).put(self.index, snapshot);
         ready.notify_one();
     }
 }
@@ -128,53 +190,95 @@ impl Submitter {
 /// The writer thread.
 pub struct Writer {
     shared: Shared,
-    thread: JoinHandle<WriterReport>,
+    /// The directories served, in index order (to name them if the thread panicked).
+    paths: Vec<PathBuf>,
+    thread: JoinHandle<Vec<WriterReport>>,
 }
 
 impl Writer {
-    /// Starts the writer for `dir`.
+    /// Starts the writer for `dir`: [`Writer::spawn_many`] with that one directory.
     ///
     /// # Errors
     ///
     /// The thread cannot be started.
     pub fn spawn(dir: Arc<DataDir>) -> io::Result<Writer> {
-        let shared: Shared = Arc::default();
+        Writer::spawn_many(vec![dir])
+    }
+
+    /// Starts one writer thread for all of `dirs`; [`Writer::submitter_for`] `(i)` feeds `dirs[i]`. Each directory
+    /// keeps its own slots; directories with something pending are written in turn.
+    ///
+    /// # Errors
+    ///
+    /// `dirs` is empty ([`io::ErrorKind::InvalidInput`]), or the thread cannot be started.
+    pub fn spawn_many(dirs: Vec<Arc<DataDir>>) -> io::Result<Writer> {
+        if dirs.is_empty() {
+            return Err(io::Error::new(io::ErrorKind::InvalidInput, "a persistence writer needs a data directory"));
+        }
+        let paths = dirs.iter().map(|d| d.path().to_path_buf()).collect();
+        let shared: Shared = Arc::new((Mutex::new(Slots::new(dirs.len())), Condvar::new()));
         let theirs = Arc::clone(&shared);
-        let thread = std::thread::Builder::new().name("persist".into()).spawn(move || write_loop(&dir, &theirs))?;
-        Ok(Writer { shared, thread })
+        let thread = std::thread::Builder::new().name("persist".into()).spawn(move || write_loop(&dirs, &theirs))?;
+        Ok(Writer { shared, paths, thread })
     }
 
-    /// A handle to hand snapshots over.
+    /// A handle to hand snapshots over for the first (with [`Writer::spawn`], the only) directory.
     pub fn submitter(&self) -> Submitter {
-        Submitter { shared: Arc::clone(&self.shared) }
+        self.submitter_for(0)
     }
 
-    /// Writes what is pending, stops the thread and says what it did.
+    /// A handle to hand snapshots over for directory `index` (its place in [`Writer::spawn_many`]'s `dirs`).
+    ///
+    /// # Panics
+    ///
+    /// `index` is not below the number of directories.
+    pub fn submitter_for(&self, index: usize) -> Submitter {
+        assert!(index < self.paths.len(), "no data directory {index}: the writer serves {}", self.paths.len());
+        Submitter { shared: Arc::clone(&self.shared), index }
+    }
+
+    /// Writes what is pending in every directory, stops the thread and says what it did, all directories together
+    /// (counts summed, durations and errors in directory order).
     pub fn finish(self) -> WriterReport {
-        let coalesced = {
+        let mut all = WriterReport::default();
+        for report in self.finish_many() {
+            all.merge(report);
+        }
+        all
+    }
+
+    /// Writes what is pending in every directory, stops the thread and says what it did, one report per directory in
+    /// index order.
+    pub fn finish_many(self) -> Vec<WriterReport> {
+        let coalesced: Vec<u64> = {
             let (lock, ready) = &*self.shared;
             let mut slots = lock.lock().unwrap_or_else(|p| p.into_inner());
             slots.closed = true;
             ready.notify_one();
-            slots.coalesced
+            slots.dirs.iter().map(|d| d.coalesced).collect()
         };
-        let mut report = self.thread.join().unwrap_or_else(|_| WriterReport {
-            errors: vec![(PathBuf::new(), io::Error::other("the persistence thread panicked"))],
-            ..WriterReport::default()
+        let mut reports = self.thread.join().unwrap_or_else(|_| {
+            let panicked = |path: &PathBuf| WriterReport {
+                errors: vec![(path.clone(), io::Error::other("the persistence thread panicked"))],
+                ..WriterReport::default()
+            };
+            self.paths.iter().map(panicked).collect()
         });
-        report.coalesced = coalesced;
-        report
+        for (report, coalesced) in reports.iter_mut().zip(coalesced) {
+            report.coalesced = coalesced;
+        }
+        reports
     }
 }
 
-fn write_loop(dir: &DataDir, shared: &Shared) -> WriterReport {
+fn write_loop(dirs: &[Arc<DataDir>], shared: &Shared) -> Vec<WriterReport> {
     let (lock, ready) = &**shared;
-    let mut report = WriterReport::default();
+    let mut reports: Vec<WriterReport> = dirs.iter().map(|_| WriterReport::default()).collect();
     loop {
         let next = {
             let mut slots = lock.lock().unwrap_or_else(|p| p.into_inner());
             loop {
-                if let Some(s) = slots.pending.iter_mut().find_map(Option::take) {
+                if let Some(s) = slots.take() {
                     break Some(s);
                 }
                 if slots.closed {
@@ -183,26 +287,31 @@ fn write_loop(dir: &DataDir, shared: &Shared) -> WriterReport {
                 slots = ready.wait(slots).unwrap_or_else(|p| p.into_inner());
             }
         };
-        let Some((snapshot, since)) = next else {
-            return report;
+        let Some((index, snapshot, since)) = next else {
+            return reports;
         };
-        let kind = snapshot.kind();
-        let result = match &snapshot {
-            Snapshot::Params(p) => dir.write(kind, &state::encode_params(p.iter().map(|(n, v)| (n.as_str(), *v)))),
-            Snapshot::Mission(items) | Snapshot::Fence(items) | Snapshot::Rally(items) => {
-                dir.write(kind, &state::encode_items(items))
-            }
-            Snapshot::Signing(key, timestamp) => dir.save_signing(key.as_ref(), *timestamp),
-        };
-        match result {
-            Ok(()) => {
-                report.writes += 1;
-                report.durable_after.push(since.elapsed());
-            }
-            Err(e) => {
-                tracing::error!("{}: not saved: {e}; the previous file stays in place", dir.file(kind).display());
-                report.errors.push((dir.file(kind), e));
-            }
+        write_one(&dirs[index], &snapshot, since, &mut reports[index]);
+    }
+}
+
+/// Writes `snapshot` to `dir` (the mutex not held) and notes it in `report`.
+fn write_one(dir: &DataDir, snapshot: &Snapshot, since: Instant, report: &mut WriterReport) {
+    let kind = snapshot.kind();
+    let result = match snapshot {
+        Snapshot::Params(p) => dir.write(kind, &state::encode_params(p.iter().map(|(n, v)| (n.as_str(), *v)))),
+        Snapshot::Mission(items) | Snapshot::Fence(items) | Snapshot::Rally(items) => {
+            dir.write(kind, &state::encode_items(items))
+        }
+        Snapshot::Signing(key, timestamp) => dir.save_signing(key.as_ref(), *timestamp),
+    };
+    match result {
+        Ok(()) => {
+            report.writes += 1;
+            report.durable_after.push(since.elapsed());
+        }
+        Err(e) => {
+            tracing::error!("{}: not saved: {e}; the previous file stays in place", dir.file(kind).display());
+            report.errors.push((dir.file(kind), e));
         }
     }
 }
@@ -305,6 +414,116 @@ mod tests {
         assert_eq!(dir.load().unwrap().params, Some(vec![("MPC_XY_VEL_MAX".to_string(), 199.0)]));
         assert_eq!(dir.load_signing().unwrap(), Some(([1; 32], 9)));
         assert_eq!(report.durable_after.len() as u64, report.writes);
+    }
+
+    fn data_dir(path: &std::path::Path) -> Arc<DataDir> {
+        let id = AirframeId { name: "x500".into(), sha256: crate::persist::format::sha256_hex(b"x") };
+        Arc::new(DataDir::open(path, id).unwrap())
+    }
+
+    fn waypoint(lat: f64) -> MissionItem {
+        MissionItem {
+            command: crate::mission::cmd::NAV_WAYPOINT,
+            frame: crate::mission::frame::GLOBAL_RELATIVE_ALT_INT,
+            params: [0.0, 2.0, 0.0, 0.0],
+            x: lat,
+            y: 8.5,
+            z: 10.0,
+            autocontinue: true,
+        }
+    }
+
+    #[test]
+    fn one_thread_serves_two_directories_each_with_only_its_own_files() {
+        let (tmp_a, tmp_b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+        let (a, b) = (data_dir(tmp_a.path()), data_dir(tmp_b.path()));
+        let writer = Writer::spawn_many(vec![Arc::clone(&a), Arc::clone(&b)]).unwrap();
+        let (to_a, to_b) = (writer.submitter_for(0), writer.submitter_for(1));
+        // A burst on `a` interleaved with a few changes to `b`.
+        for i in 0..200 {
+            to_a.submit(Snapshot::Params(vec![("MPC_XY_VEL_MAX".into(), i as f32)]));
+            if i % 50 == 0 {
+                to_b.submit(Snapshot::Params(vec![("MPC_Z_VEL_MAX_UP".into(), 1000.0 + i as f32)]));
+            }
+        }
+        to_a.submit(Snapshot::Mission(vec![waypoint(47.0)]));
+        to_b.submit(Snapshot::Mission(vec![waypoint(46.0), waypoint(46.1)]));
+        to_b.submit(Snapshot::Mission(vec![waypoint(46.2)]));
+        to_b.submit(Snapshot::Signing(Some([2; 32]), 7));
+        let reports = writer.finish_many();
+        assert_eq!(reports.len(), 2);
+        for (r, submitted) in reports.iter().zip([201, 7]) {
+            assert!(r.errors.is_empty(), "{:?}", r.errors);
+            // Every snapshot was either written or replaced by a newer one of the same directory.
+            assert_eq!(r.writes + r.coalesced, submitted);
+            assert_eq!(r.durable_after.len() as u64, r.writes);
+        }
+
+        let stored_a = a.load().unwrap();
+        assert_eq!(stored_a.params, Some(vec![("MPC_XY_VEL_MAX".to_string(), 199.0)]));
+        assert_eq!(stored_a.mission, Some(vec![waypoint(47.0)]));
+        assert_eq!((stored_a.fence, stored_a.rally), (None, None));
+        assert_eq!(a.load_signing().unwrap(), None);
+
+        let stored_b = b.load().unwrap();
+        assert_eq!(stored_b.params, Some(vec![("MPC_Z_VEL_MAX_UP".to_string(), 1150.0)]));
+        assert_eq!(stored_b.mission, Some(vec![waypoint(46.2)]));
+        assert_eq!((stored_b.fence, stored_b.rally), (None, None));
+        assert_eq!(b.load_signing().unwrap(), Some(([2; 32], 7)));
+    }
+
+    #[test]
+    fn finish_merges_the_directories_reports() {
+        let (tmp_a, tmp_b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+        let (a, b) = (data_dir(tmp_a.path()), data_dir(tmp_b.path()));
+        let writer = Writer::spawn_many(vec![Arc::clone(&a), Arc::clone(&b)]).unwrap();
+        for i in 0..50 {
+            writer.submitter_for(i % 2).submit(Snapshot::Rally(vec![waypoint(40.0 + i as f64)]));
+        }
+        // `submitter` is directory 0's.
+        writer.submitter().submit(Snapshot::Fence(vec![waypoint(1.0)]));
+        let r = writer.finish();
+        assert!(r.errors.is_empty(), "{:?}", r.errors);
+        assert_eq!(r.writes + r.coalesced, 51);
+        assert_eq!(r.durable_after.len() as u64, r.writes);
+        assert_eq!(a.load().unwrap().rally, Some(vec![waypoint(88.0)]));
+        assert_eq!(a.load().unwrap().fence, Some(vec![waypoint(1.0)]));
+        assert_eq!(b.load().unwrap().rally, Some(vec![waypoint(89.0)]));
+        assert_eq!(b.load().unwrap().fence, None);
+    }
+
+    #[test]
+    fn directories_with_pending_files_are_taken_in_turn() {
+        let mut slots = Slots::new(3);
+        slots.put(0, Snapshot::Params(vec![]));
+        slots.put(0, Snapshot::Mission(vec![]));
+        slots.put(0, Snapshot::Fence(vec![]));
+        slots.put(1, Snapshot::Params(vec![("A".into(), 1.0)]));
+        slots.put(2, Snapshot::Rally(vec![]));
+        slots.put(0, Snapshot::Params(vec![("B".into(), 2.0)]));
+        let mut order = Vec::new();
+        while let Some((index, snapshot, _)) = slots.take() {
+            order.push((index, snapshot.kind()));
+            if order.len() == 2 {
+                // Directory 1 gets a new change after its turn: it queues behind the others.
+                slots.put(1, Snapshot::Signing(None, 3));
+            }
+        }
+        use FileKind::{Fence, Mission, Params, Rally, Signing};
+        assert_eq!(order, [(0, Params), (1, Params), (2, Rally), (0, Mission), (1, Signing), (0, Fence)]);
+        assert_eq!([slots.dirs[0].coalesced, slots.dirs[1].coalesced, slots.dirs[2].coalesced], [1, 0, 0]);
+        assert!(slots.ready.is_empty() && slots.dirs.iter().all(|d| !d.queued));
+    }
+
+    #[test]
+    fn a_writer_needs_a_directory_and_a_submitter_one_it_serves() {
+        let err = Writer::spawn_many(Vec::new()).err().unwrap();
+        assert_eq!(err.kind(), io::ErrorKind::InvalidInput);
+        let tmp = tempfile::tempdir().unwrap();
+        let writer = Writer::spawn(data_dir(tmp.path())).unwrap();
+        let beyond = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| writer.submitter_for(1)));
+        assert!(beyond.is_err());
+        assert_eq!(writer.finish_many().len(), 1);
     }
 
     #[test]
