@@ -95,6 +95,27 @@ pub struct Mission {
     pub items: Vec<MissionItem>,
 }
 
+/// `items` as flown from home `to` instead of `from`: each item in a global frame keeps its position relative to
+/// the home (its local north/east offset, by PX4's projection), so that a swarm flying one plan from many homes
+/// flies it side by side rather than to the same points. Altitudes are kept as they are; items without a position
+/// are unchanged.
+pub fn moved(items: &[MissionItem], from: &crate::geo::GeoHome, to: &crate::geo::GeoHome) -> Vec<MissionItem> {
+    items
+        .iter()
+        .map(|it| {
+            let global = matches!(
+                it.frame,
+                frame::GLOBAL | frame::GLOBAL_RELATIVE_ALT | frame::GLOBAL_INT | frame::GLOBAL_RELATIVE_ALT_INT
+            );
+            if !global || !it.x.is_finite() || !it.y.is_finite() {
+                return *it;
+            }
+            let (x, y) = to.to_geo(&from.to_local(it.x, it.y));
+            MissionItem { x, y, ..*it }
+        })
+        .collect()
+}
+
 /// The commands flown here, decoded from [`MissionItem::command`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum NavCommand {

@@ -17,5 +17,5 @@ pub use rally::Rally;
 pub use file::{Format, MissionFile, MissionFileError, ParseError, PlannedHome, load, parse, save, to_string};
 pub use item::{
     ACCEPTANCE_RADIUS_DEFAULT_M, Field, MAX_ITEMS, Mission, MissionError, MissionItem, NavCommand, Problem,
-    SPEED_MAX_M_S, cmd, frame,
+    SPEED_MAX_M_S, cmd, frame, moved,
 };

@@ -27,6 +27,10 @@ pub struct MissionMetrics {
     pub path_rms_error_m: f64,
     /// Largest distance from the vehicle to the planned path while in the air (m).
     pub path_max_error_m: f64,
+    /// Live runs (`sitl`): simulated seconds per wall-clock second over the run, the same for every vehicle of a
+    /// swarm (they are stepped in lockstep); absent from headless flights.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub real_time_factor: Option<f64>,
 }
 
 /// Accumulates [`MissionMetrics`] tick by tick.
@@ -105,6 +109,7 @@ impl MissionAccumulator {
             mission_time_s: self.ended_at.zip(self.armed_at).map(|(e, a)| e - a),
             path_rms_error_m: if self.n > 0 { (self.sum2 / self.n as f64).sqrt() } else { 0.0 },
             path_max_error_m: self.max,
+            real_time_factor: None,
         }
     }
 }

@@ -7,6 +7,7 @@
 //! a file.
 
 mod lift_off;
+pub mod separation;
 #[cfg(test)]
 mod tests;
 mod tick;

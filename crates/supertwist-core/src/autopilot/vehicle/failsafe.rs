@@ -270,6 +270,15 @@ impl Vehicle {
         }
     }
 
+    /// A collision with the vehicle of system id `other` (a swarm's vehicles whose rotor discs overlapped): a
+    /// critical failure, said as one, unless the vehicle has crashed already.
+    pub fn collide(&mut self, other: u8) {
+        if !self.failsafes.crashed {
+            let t = self.sim.time_s();
+            self.crash(t, format!("collision with vehicle {other}"));
+        }
+    }
+
     /// A critical failure: the motors are cut (the world's body falls) and the vehicle disarms.
     fn crash(&mut self, t: f64, why: String) {
         self.failsafes.crashed = true;

@@ -295,6 +295,11 @@ impl Vehicle {
         }
     }
 
+    /// The land detector's state.
+    pub fn landed(&self) -> LandedState {
+        self.landed
+    }
+
     /// True when an arming request would be accepted now.
     pub fn armable(&self) -> bool {
         !self.armed && self.landed == LandedState::OnGround
