@@ -1,6 +1,6 @@
 //! End-to-end tests of the SITL daemon: started in-process on `127.0.0.1:0` at high speed through
 //! [`daemon::run`] with a shutdown future, driven over a real UDP socket with the mavlink crate; the link layer's
-//! peer table through [`link::serve`]; and the `sitl` command itself (exit statuses, SIGTERM, records). No test
+//! peer table and a shared link's routing through [`link::Hub`]; and the `sitl` command itself (exit statuses, SIGTERM, records). No test
 //! sleeps for a result: each loops receiving (or polling a counter) until the condition holds or a deadline passes.
 
 use std::net::SocketAddr;
@@ -25,7 +25,7 @@ use tokio::time::{Instant, timeout};
 mod common;
 
 use common::{SYSTEM_ID, command_long, position_setpoint};
-use supertwist::link::{self, BoundLink, LinkCounters, LinkError, LinkSpec, LinkStats};
+use supertwist::link::{self, BoundLink, Endpoint, Hub, LinkCounters, LinkError, LinkSpec, LinkStats, PortSpec};
 use supertwist::sitl::{self, SitlConfig, SitlError, Speed, Summary, VehicleSpec};
 
 const BIN: &str = env!("CARGO_BIN_EXE_supertwist");
@@ -291,10 +291,13 @@ async fn links_send_to_every_peer() {
     let out_link = BoundLink::bind(LinkSpec::parse(&format!("udpout:{}", c.local_addr().unwrap())).unwrap()).unwrap();
     let counters = listen.counters();
     let (in_tx, mut in_rx) = mpsc::channel(16);
-    let (out_tx, out_rx) = mpsc::channel(16);
-    let (out2_tx, out2_rx) = mpsc::channel(16);
-    let serve = tokio::spawn(link::serve(listen, 0, SYSTEM_ID, in_tx.clone(), out_rx, None));
-    let serve2 = tokio::spawn(link::serve(out_link, 1, SYSTEM_ID, in_tx, out2_rx, None));
+    let port = |link, inbound| PortSpec { system_id: SYSTEM_ID, link, signing: None, tlog: None, inbound };
+    let endpoints = vec![
+        Endpoint { link: listen, ports: vec![port(0, in_tx.clone())] },
+        Endpoint { link: out_link, ports: vec![port(1, in_tx)] },
+    ];
+    let (hub, sender) = Hub::start(endpoints).unwrap();
+    let (p0, p1) = (hub.port(0, 0).unwrap(), hub.port(1, 0).unwrap());
 
     a.send_to(&frame(&gcs_heartbeat(), 0), addr).await.unwrap();
     b.send_to(&frame(&gcs_heartbeat(), 0), addr).await.unwrap();
@@ -309,9 +312,7 @@ async fn links_send_to_every_peer() {
         id: 0,
         chunk_seq: 0,
     });
-    out_tx.send(text.clone()).await.unwrap();
-    out_tx.send(text.clone()).await.unwrap();
-    out2_tx.send(text).await.unwrap();
+    sender.send(vec![(p0, text.clone()), (p0, text.clone()), (p1, text)], |p| panic!("port {p} dropped"));
     let mut buf = vec![0u8; 2048];
     for (name, sock, expect) in [("a", &a, 2), ("b", &b, 2), ("c", &c, 1)] {
         let mut seqs = Vec::new();
@@ -331,13 +332,84 @@ async fn links_send_to_every_peer() {
             assert_eq!(seqs[1], seqs[0].wrapping_add(1), "sequence per link");
         }
     }
-    drop((out_tx, out2_tx));
-    let stats = timeout(PATIENCE, serve).await.unwrap().unwrap().unwrap();
-    assert_eq!(stats.messages_out, 2);
-    assert_eq!(stats.datagrams_out, 4);
-    assert_eq!(stats.peers, 2);
-    assert_eq!(counters.snapshot(), stats);
-    timeout(PATIENCE, serve2).await.unwrap().unwrap().unwrap();
+    drop(sender);
+    let stats = tokio::task::spawn_blocking(move || hub.finish()).await.unwrap();
+    assert_eq!(stats[0].messages_out, 2);
+    assert_eq!(stats[0].datagrams_out, 4);
+    assert_eq!(stats[0].peers, 2);
+    assert_eq!(counters.snapshot(), stats[0]);
+    assert_eq!(stats[1].messages_out, 1);
+}
+
+/// A link shared by two vehicles (`--layout shared`): a message goes to the vehicle its target_system names, a
+/// broadcast to both, one for no vehicle there to none (counted); each vehicle's frames carry its own system id
+/// and its own sequence, to every peer of the link.
+#[tokio::test]
+async fn a_shared_link_routes_by_target_system() {
+    let listen = BoundLink::bind(LinkSpec::parse("udpin:127.0.0.1:0").unwrap()).unwrap();
+    let addr = listen.local_addr();
+    let gcs = client().await;
+    let (tx1, mut rx1) = mpsc::channel(16);
+    let (tx2, mut rx2) = mpsc::channel(16);
+    let port = |system_id, inbound| PortSpec { system_id, link: 0, signing: None, tlog: None, inbound };
+    let (hub, sender) = Hub::start(vec![Endpoint { link: listen, ports: vec![port(1, tx1), port(2, tx2)] }]).unwrap();
+    // A broadcast (a HEARTBEAT has no target), then a command for vehicle 2, then one for vehicle 7 (not here).
+    gcs.send_to(&frame(&gcs_heartbeat(), 0), addr).await.unwrap();
+    gcs.send_to(&command_frame(2, 1), addr).await.unwrap();
+    gcs.send_to(&command_frame(7, 2), addr).await.unwrap();
+    let got1 = timeout(PATIENCE, rx1.recv()).await.unwrap().unwrap();
+    assert!(matches!(got1.message, link::Received::Message(MavMessage::HEARTBEAT(_))));
+    let got2 = timeout(PATIENCE, rx2.recv()).await.unwrap().unwrap();
+    assert!(matches!(got2.message, link::Received::Message(MavMessage::HEARTBEAT(_))));
+    let got2 = timeout(PATIENCE, rx2.recv()).await.unwrap().unwrap();
+    assert!(matches!(got2.message, link::Received::Message(MavMessage::COMMAND_LONG(ref c)) if c.target_system == 2));
+    let counters = hub_counters_when(&hub, |s| s.not_routed == 1).await;
+    assert_eq!(counters.messages_in, 3);
+    assert!(rx1.try_recv().is_err(), "vehicle 1 got only the broadcast");
+
+    let text = |s: &str| {
+        MavMessage::STATUSTEXT(STATUSTEXT_DATA {
+            severity: MavSeverity::MAV_SEVERITY_INFO,
+            text: s.into(),
+            id: 0,
+            chunk_seq: 0,
+        })
+    };
+    let (p1, p2) = (hub.port(0, 0).unwrap(), hub.port(0, 1).unwrap());
+    sender.send(vec![(p1, text("one")), (p2, text("two")), (p2, text("two again"))], |p| panic!("{p} dropped"));
+    let mut buf = vec![0u8; 2048];
+    let mut seen = Vec::new();
+    while seen.len() < 3 {
+        let (n, _) = timeout(PATIENCE, gcs.recv_from(&mut buf)).await.unwrap().unwrap();
+        for (h, _) in decode(&buf[..n]) {
+            seen.push((h.system_id, h.sequence));
+        }
+    }
+    assert_eq!(seen, [(1, 0), (2, 0), (2, 1)], "each vehicle's own system id and sequence");
+    drop(sender);
+    let stats = tokio::task::spawn_blocking(move || hub.finish()).await.unwrap();
+    assert_eq!(stats[0].messages_out, 3);
+}
+
+/// A COMMAND_LONG (a request for AUTOPILOT_VERSION) for `target`, from the ground station.
+fn command_frame(target: u8, sequence: u8) -> Vec<u8> {
+    let mut c = command_long(MavCmd::MAV_CMD_REQUEST_MESSAGE, [148.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+    if let MavMessage::COMMAND_LONG(d) = &mut c {
+        d.target_system = target;
+    }
+    frame(&c, sequence)
+}
+
+/// The hub's first link's counters once `cond` holds (or after [`PATIENCE`]).
+async fn hub_counters_when(hub: &Hub, cond: impl Fn(&LinkStats) -> bool) -> LinkStats {
+    let deadline = Instant::now() + PATIENCE;
+    loop {
+        let s = hub.counters(0).expect("the hub has a first link");
+        if cond(&s) || Instant::now() > deadline {
+            return s;
+        }
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
 }
 
 /// The real command: prints how to connect, runs until SIGTERM, exits 0 and leaves its records flushed.

@@ -83,6 +83,7 @@ pub fn vehicle_spec() -> supertwist::sitl::VehicleSpec {
         },
         system_id: SYSTEM_ID,
         home: supertwist::geo::GeoHome::default(),
+        offset_ne_m: [0.0, 0.0],
         log_dir: None,
         mission: None,
         fence: supertwist::mission::Fence::default(),

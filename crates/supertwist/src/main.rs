@@ -12,7 +12,9 @@ use supertwist::geo::GeoHome;
 use supertwist::link::{BoundLink, LinkSpec};
 use supertwist::run::{self, FlyOptions};
 use supertwist::sim::Rates;
-use supertwist::sitl::{self, SitlConfig, Speed, VehicleSpec};
+use supertwist::sitl::launch::{Layout, SwarmArgs};
+use supertwist::sitl::swarm::{Defaults, VehiclesArg};
+use supertwist::sitl::{self, Links, SitlConfig, Speed, Summary, VehicleSpec};
 use supertwist::world::WorldSpec;
 
 /// Exit status for a configuration file that cannot be used.
@@ -167,9 +169,21 @@ enum Command {
         /// Simulated seconds per wall-clock second, or `max` (unpaced).
         #[arg(long, default_value = "1")]
         speed: Speed,
-        /// Instance: system id 1+N and PX4's ports offset by N.
+        /// Instance: system id 1+N and PX4's ports offset by N (with --vehicles: the first vehicle's).
         #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u16).range(0..=253))]
         instance: u16,
+        /// Vehicles in this one process, stepped in lockstep: a number (1-1000; system ids repeat past 254, for load
+        /// tests), or a swarm file (TOML) giving groups of them their own airframe, controller, world, seed, home
+        /// or offset and mission. Records and data go to vehicle-NNN/ under --log-dir and --data-dir.
+        #[arg(long, default_value = "1", value_name = "N|FILE")]
+        vehicles: VehiclesArg,
+        /// How a swarm's links are laid out: px4 (vehicle i binds 18570+i and 14580+i, as PX4's multi-instance
+        /// SITL) or shared (every vehicle on one set of links, told apart by system id).
+        #[arg(long, default_value = "px4", value_name = "px4|shared")]
+        layout: Layout,
+        /// Open the GCS link only (no API link).
+        #[arg(long)]
+        no_api: bool,
         /// MAVLink link, repeatable, replacing PX4's defaults: udpin:HOST:PORT (listen, answer every peer) or
         /// udpout:HOST:PORT (send there).
         #[arg(long = "mavlink", value_name = "URL")]
@@ -268,6 +282,9 @@ fn main() -> ExitCode {
             controller,
             speed,
             instance,
+            vehicles,
+            layout,
+            no_api,
             mavlink,
             home,
             log_dir,
@@ -304,6 +321,32 @@ fn main() -> ExitCode {
                 }
             };
             let home = home.or(mission.as_ref().and_then(|m| m.home)).unwrap_or_default();
+            raise_file_limit();
+            if vehicles != VehiclesArg::Count(1) || layout == Layout::Shared {
+                let args = SwarmArgs {
+                    vehicles,
+                    layout,
+                    no_api,
+                    instance,
+                    mavlink,
+                    log_dir: log_dir.clone(),
+                    data_dir,
+                    signing_key,
+                    auto_start,
+                    exit_on_land,
+                    speed,
+                    rates: SITL_RATES,
+                    defaults: Defaults { airframe, controller, world: world.clone(), home, mission, seed: world.seed },
+                };
+                let launch = match sitl::launch::launch(args) {
+                    Ok(l) => l,
+                    Err(e) => {
+                        eprintln!("error: {e}");
+                        return ExitCode::from(EXIT_CONFIG);
+                    }
+                };
+                return sitl(launch.config, launch.links, &format!("{banner}\n{}", launch.help), log_dir.as_deref());
+            }
             // A plan the vehicle would refuse (an item out of range, a fence without home, a mission leaving its
             // fence) stops start-up, as `fly` does, instead of the daemon flying without it.
             if let (Some(path), Some(m)) = (&mission_path, &mission) {
@@ -330,7 +373,10 @@ fn main() -> ExitCode {
                 timestamp: stored_signing.map_or(0, |(_, t)| t),
                 store: None,
             };
-            let specs = if mavlink.is_empty() { LinkSpec::defaults(instance) } else { mavlink };
+            let mut specs = if mavlink.is_empty() { LinkSpec::defaults(instance) } else { mavlink };
+            if no_api {
+                specs.retain(|s| s.role != supertwist::link::LinkRole::Api);
+            }
             let links = match BoundLink::bind_all(specs) {
                 Ok(l) => l,
                 Err(e) => {
@@ -343,6 +389,7 @@ fn main() -> ExitCode {
                 vehicle,
                 system_id,
                 home,
+                offset_ne_m: [0.0, 0.0],
                 log_dir,
                 fence: mission.as_ref().map(|m| m.fence.clone()).unwrap_or_default(),
                 rally: mission.as_ref().map(|m| m.rally.clone()).unwrap_or_default(),
@@ -352,7 +399,13 @@ fn main() -> ExitCode {
                 data,
                 signing,
             };
-            sitl(SitlConfig { speed, vehicles: vec![spec] }, links, &banner)
+            let help = supertwist::link::connect_help(system_id, &links);
+            sitl(
+                SitlConfig { speed, vehicles: vec![spec] },
+                Links::PerVehicle(vec![links]),
+                &format!("{banner}\n{help}"),
+                None,
+            )
         }
         Command::Fly { scenario, controller, airframe, out, no_figures, world, .. } if is_mission_file(&scenario) => {
             let world = match world.resolve(WorldSpec::ideal()) {
@@ -473,7 +526,7 @@ fn fly_mission(
 
 /// Runs the daemon on a current-thread runtime (the links need little; the simulation has its own thread) until
 /// SIGINT or SIGTERM.
-fn sitl(config: SitlConfig, links: Vec<BoundLink>, banner: &str) -> ExitCode {
+fn sitl(config: SitlConfig, links: Links, banner: &str, swarm_log_dir: Option<&std::path::Path>) -> ExitCode {
     let rt = match tokio::runtime::Builder::new_current_thread().enable_all().build() {
         Ok(rt) => rt,
         Err(e) => {
@@ -481,18 +534,17 @@ fn sitl(config: SitlConfig, links: Vec<BoundLink>, banner: &str) -> ExitCode {
             return ExitCode::FAILURE;
         }
     };
+    let swarm = config.vehicles.len() > 1;
     let result = rt.block_on(async {
         let shutdown = match shutdown_signal() {
             Ok(s) => s,
             Err(e) => return Err(format!("cannot listen for signals: {e}")),
         };
-        println!("{banner}");
-        for v in &config.vehicles {
-            print!("{}", supertwist::link::connect_help(v.system_id, &links));
-        }
-        sitl::run(config, vec![links], shutdown).await.map_err(|e| e.to_string())
+        print!("{banner}");
+        sitl::run_links(config, links, shutdown).await.map_err(|e| e.to_string())
     });
     match result {
+        Ok(summary) if swarm => swarm_exit(&summary, swarm_log_dir),
         Ok(summary) => match summary.vehicles.first().and_then(|v| v.mission.as_ref()) {
             Some(m) => {
                 println!(
@@ -512,6 +564,63 @@ fn sitl(config: SitlConfig, links: Vec<BoundLink>, banner: &str) -> ExitCode {
             eprintln!("error: {e}");
             ExitCode::FAILURE
         }
+    }
+}
+
+/// A swarm's end: a line for the fleet, the swarm's `metrics.json` in the log directory, and status 0 only if
+/// every vehicle that flew a mission with `--exit-on-land` completed it.
+fn swarm_exit(summary: &Summary, log_dir: Option<&std::path::Path>) -> ExitCode {
+    let n = summary.vehicles.len();
+    let judged: Vec<_> = summary.vehicles.iter().filter_map(|v| v.mission.as_ref().map(|m| (v.system_id, m))).collect();
+    let completed = judged.iter().filter(|(_, m)| m.completed).count();
+    let sep = summary.separation;
+    println!(
+        "swarm: {n} vehicles, {:.2}x real time, {} collisions, minimum separation {}{}",
+        summary.real_time_factor(),
+        sep.collisions,
+        sep.min_separation_m.map_or("-".into(), |d| format!("{d:.2} m")),
+        if judged.is_empty() {
+            String::new()
+        } else {
+            format!("; missions completed: {completed} of {}", judged.len())
+        }
+    );
+    if let Some(dir) = log_dir {
+        let metrics = serde_json::json!({
+            "vehicles": n,
+            "missions": judged.len(),
+            "completed": completed,
+            "incomplete": judged.iter().filter(|(_, m)| !m.completed).map(|(id, _)| id).collect::<Vec<_>>(),
+            "collided": summary.vehicles.iter().filter(|v| v.collided).map(|v| v.system_id).collect::<Vec<_>>(),
+            "collisions": sep.collisions,
+            "min_separation_m": sep.min_separation_m,
+            "min_separation_pair": sep.min_separation_pair,
+            "real_time_factor": summary.real_time_factor(),
+            "sim_time_s": summary.sim_time_s,
+            "wall_time_s": summary.wall_s,
+            "ticks": summary.ticks,
+            "late_ticks": summary.late_ticks,
+            "max_late_s": summary.max_late_s,
+        });
+        if let Err(e) = std::fs::create_dir_all(dir)
+            .map_err(|e| e.to_string())
+            .and_then(|()| sitl::write_json(&dir.join("metrics.json"), &metrics).map_err(|e| e.to_string()))
+        {
+            eprintln!("error: {e}");
+            return ExitCode::FAILURE;
+        }
+    }
+    if completed == judged.len() { ExitCode::SUCCESS } else { ExitCode::from(EXIT_INCOMPLETE) }
+}
+
+/// Raises the soft limit on open files to the hard one: a swarm binds a socket or two per vehicle.
+fn raise_file_limit() {
+    use nix::sys::resource::{Resource, getrlimit, setrlimit};
+    if let Ok((soft, hard)) = getrlimit(Resource::RLIMIT_NOFILE)
+        && soft < hard
+        && let Err(e) = setrlimit(Resource::RLIMIT_NOFILE, hard, hard)
+    {
+        tracing::debug!("cannot raise the open-file limit from {soft} to {hard}: {e}");
     }
 }
 

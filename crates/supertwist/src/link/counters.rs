@@ -29,6 +29,8 @@ pub struct LinkStats<N = u64> {
     pub datagrams_without_message: N,
     /// Messages decoded but dropped because the simulation's inbound queue was full.
     pub inbound_dropped: N,
+    /// Messages on a link shared by several vehicles whose `target_system` names none of them.
+    pub not_routed: N,
     /// Datagrams dropped unread: their source had used up its rate ([`super::fairness::PEER_LIMIT`]).
     pub rate_limited: N,
     /// Peers removed from the full peer table to make room for a newcomer ([`super::fairness::Heard::Evicted`]).
@@ -52,7 +54,7 @@ pub type LinkCounters = LinkStats<AtomicU64>;
 
 impl<N> LinkStats<N> {
     /// Every count, in the order of the fields.
-    fn each(&self) -> [&N; 18] {
+    fn each(&self) -> [&N; 19] {
         [
             &self.datagrams_in,
             &self.messages_in,
@@ -64,6 +66,7 @@ impl<N> LinkStats<N> {
             &self.bytes_dropped,
             &self.datagrams_without_message,
             &self.inbound_dropped,
+            &self.not_routed,
             &self.rate_limited,
             &self.peers_evicted,
             &self.peers_refused,
@@ -91,6 +94,7 @@ impl LinkCounters {
             bytes_dropped: g(&self.bytes_dropped),
             datagrams_without_message: g(&self.datagrams_without_message),
             inbound_dropped: g(&self.inbound_dropped),
+            not_routed: g(&self.not_routed),
             rate_limited: g(&self.rate_limited),
             peers_evicted: g(&self.peers_evicted),
             peers_refused: g(&self.peers_refused),
@@ -129,7 +133,8 @@ impl fmt::Display for LinkStats {
         write!(
             f,
             "in: {} datagrams, {} messages; dropped: {} garbage, {} truncated, {} bad CRC, {} unknown id, {} \
-             undecodable ({} bytes, {} datagrams with no message), {} inbound queue full, {} rate-limited; peer \
+             undecodable ({} bytes, {} datagrams with no message), {} inbound queue full, {} for no vehicle here, {} \
+             rate-limited; peer \
              table: {} evicted, {} refused; out: {} messages, {} datagrams, {} with no peer, {} send errors; {} peers",
             self.datagrams_in,
             self.messages_in,
@@ -141,6 +146,7 @@ impl fmt::Display for LinkStats {
             self.bytes_dropped,
             self.datagrams_without_message,
             self.inbound_dropped,
+            self.not_routed,
             self.rate_limited,
             self.peers_evicted,
             self.peers_refused,

@@ -4,7 +4,7 @@
 //! and the `.tlog` recording of every packet in and out. It decides nothing: what to answer is [`crate::protocol`]'s.
 //!
 //! The pure pieces ([`LinkSpec::parse`], [`decode_datagram`], [`encode`], [`Peers`], [`read_tlog`]) take their
-//! inputs as arguments; only [`BoundLink::bind`] and [`serve`] touch sockets.
+//! inputs as arguments; only [`BoundLink::bind`] and the [`Hub`] touch sockets.
 //!
 //! # Layout
 //!
@@ -13,7 +13,8 @@
 //! - `decode`: datagrams → frames → messages, every dropped byte counted; [`encode`] back.
 //! - `tlog`: the `.tlog` recording and its reader.
 //! - [`fairness`]: the bounded peer table and the per-source rate limits.
-//! - `serve`: one bound link served: its reader thread and its sending task.
+//! - `hub`: every bound link of a run served by one reader thread and one writer thread ([`Hub`]), each link
+//!   carrying one vehicle or several told apart by system id.
 //!
 //! Here: the bound socket ([`BoundLink`]), what a link hands the simulation ([`Inbound`]), its errors and clock.
 
@@ -31,14 +32,14 @@ use crate::signing::SharedSigning;
 mod counters;
 mod decode;
 pub mod fairness;
-mod serve;
+mod hub;
 mod spec;
 mod tlog;
 
 pub use counters::{LinkCounters, LinkStats};
 pub use decode::{Decoded, Undecodable, decode_datagram, encode};
 pub use fairness::{Heard, Peers};
-pub use serve::serve;
+pub use hub::{Batch, Endpoint, Hub, HubSender, OUTBOUND_QUEUE, PortSpec};
 pub use spec::{API_BIND_PORT, API_REMOTE_PORT, GCS_BIND_PORT, GCS_REMOTE_PORT, LinkRole, LinkSpec, connect_help};
 pub use tlog::{SharedTlog, Tlog, read_tlog};
 

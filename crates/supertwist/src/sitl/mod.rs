@@ -1,34 +1,41 @@
 //! The SITL shell: nodes ([`Node`], one MAVLink vehicle each) stepped by one simulation thread at the fixed
-//! control rate, paced by one [`Pacer`] against absolute wall-clock deadlines × speed, so that every node is in
-//! lockstep, and one tokio task per link, with channels between. Each node has links of its own.
+//! control rate, paced by one [`Pacer`] against wall-clock deadlines × speed, so that every node is in lockstep;
+//! every link of the run served by one [`Hub`] (one thread reading every socket, one writing), with channels
+//! between. One vehicle or hundreds (`--vehicles N`): the threads are the same.
 //!
 //! Threads and channels:
 //!
 //! ```text
-//!   link task 0 ─┐  Inbound per link (bounded, try_send) ┌─ sim thread, each tick, for each node: drain its
-//!   link task 1 ─┼───────────────────────────────────────▶│  links' inbound → node.handle, node.tick (vehicle
-//!       ...      │  MavMessage per link (bounded, try_send)│  step, logs, protocol.tick) → its links' queues
-//!                ◀────────────────────────────────────────┘
+//!   hub reader ──── Inbound per (vehicle, link) (bounded, try_send) ──▶ sim thread, each tick, for each node:
+//!   (every socket)                                                      drain its links' inbound → node.handle,
+//!                                                                       node.tick (vehicle step, logs, protocol)
+//!   hub writer ◀─── one batch of the tick's messages (per port bound) ── ; then the swarm's separation check
 //! ```
 //!
 //! The simulation thread never blocks on the network: a full queue drops the message and counts it. Pacing is the
-//! [`Pacer`]'s (`pacer.rs`): tick `k` starts no earlier than `start + k × control_dt / speed`, and simulated time is
-//! always `k × control_dt`. `--speed max` runs unpaced.
+//! [`Pacer`]'s (`pacer.rs`): tick `k` starts no earlier than its deadline, `k × control_dt / speed` after the
+//! start, and simulated time is always `k × control_dt`; a machine that cannot keep up slows simulated time for
+//! every vehicle at once. `--speed max` runs unpaced.
+//!
+//! Links come in two layouts ([`Links`]): each vehicle with sockets of its own (PX4's multi-instance ports), or
+//! every vehicle on the same sockets, told apart by system id (`--layout shared`).
 //!
 //! With a log directory the simulation thread also writes `flight.ulg` ([`crate::report::ulog_topics`]) itself,
 //! encoding at PX4-like rates into 64 kB blocks: the parameters in force at the start, a `P` message for each
 //! parameter a message changed, and each STATUSTEXT the tick produced as a logged string, once however many links
-//! it went to.
+//! it went to. A lone vehicle's `flight.csv` is formatted on a thread of its own; a swarm's on the simulation
+//! thread, so that no vehicle owns a thread.
 //!
 //! The log directory is also served, read-only, to log download and MAVLink FTP ([`crate::log_dir`]); the
 //! component metadata is made from the parameters as they are before anything stored or sent changes them.
 //!
 //! With a data directory ([`crate::persist`]) the stored state is applied before the first tick, and after each
-//! tick's messages the simulation thread hands what changed to the persistence thread, which writes it.
+//! tick's messages the simulation thread hands what changed to the persistence thread (one for the whole run),
+//! which writes it.
 //!
 //! Shutdown: when the `shutdown` future completes the simulation thread is told to stop; it finishes its tick,
-//! flushes `flight.csv` and `flight.ulg` and drops its senders; the persistence thread writes what is pending;
-//! each link task then sends what is still queued and ends; the `.tlog` is flushed last.
+//! flushes `flight.csv` and `flight.ulg` and drops its sender; the persistence thread writes what is pending; the
+//! hub's writer sends what is still queued and ends, and its reader with it; the `.tlog`s are flushed last.
 
 use std::fmt;
 use std::fs;
@@ -38,36 +45,42 @@ use std::path::{Path, PathBuf};
 use std::str::FromStr;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
+use std::time::Instant;
 
 use mavlink::dialects::common::MavMessage;
+use nalgebra::Vector3;
 use tokio::sync::{mpsc, oneshot};
 
-use crate::autopilot::VehicleConfig;
+use crate::autopilot::{LandedState, VehicleConfig};
 use crate::geo::GeoHome;
-use crate::link::{self, BoundLink, Inbound, LinkRole, LinkStats, Tlog};
+use crate::link::{self, Batch, BoundLink, Endpoint, Hub, HubSender, Inbound, LinkRole, LinkStats, PortSpec, Tlog};
 use crate::mission::{Fence, Mission, Rally};
 use crate::persist::{self, Persisted};
 use crate::protocol::telemetry::StreamSet;
 use crate::protocol::{self, LinkId};
-use crate::report::csv::CsvLogger;
+use crate::report::csv::{CsvLogger, CsvWriter};
 use crate::score::mission::MissionMetrics;
 use crate::signing::{self, SharedSigning, SigningCounters, SigningSetup, SigningState, SimSigning};
+use crate::sim::separation::{Body, Separation};
 
+pub mod launch;
 mod node;
 mod pacer;
+pub mod swarm;
 
-pub use node::{Node, NodeLogs, NodeReport, Now};
-pub use pacer::{BEHIND_WARN, Pacer};
+pub use node::{CsvSink, Node, NodeLogs, NodeReport, Now};
+pub use pacer::{BEHIND_WARN, MAX_DEBT, Pacer};
 
-/// Messages queued from each link to the simulation thread before new ones are dropped: one queue per link, so
-/// that a flood on one link cannot fill another's (the sim thread takes the queues in turn). Four times the burst a
-/// single source is admitted ([`crate::link::fairness::PEER_LIMIT`], 1 000), so that a source's whole burst fits with
-/// room for everyone else's traffic while the simulation thread is late: at 1 024 the margin was 24 messages, and
-/// a thread held up for some 50 ms on a loaded 2-core machine during a flood's burst dropped an honest peer's
-/// messages. The queue's memory is taken as it fills, not reserved.
+/// Messages queued from each link to the simulation thread before new ones are dropped: one queue per vehicle and
+/// link, so that a flood on one link cannot fill another's (the sim thread takes the queues in turn). Four times the
+/// burst a single source is admitted ([`crate::link::fairness::PEER_LIMIT`], 1 000), so that a source's whole burst
+/// fits with room for everyone else's traffic while the simulation thread is late: at 1 024 the margin was 24
+/// messages, and a thread held up for some 50 ms on a loaded 2-core machine during a flood's burst dropped an honest
+/// peer's messages. The queue's memory is taken as it fills, not reserved.
 const INBOUND_QUEUE: usize = 4096;
-/// Messages queued from the simulation thread to each link before new ones are dropped.
-const OUTBOUND_QUEUE: usize = 4096;
+
+/// How often a swarm says how fast it runs (wall time).
+pub const RATE_REPORT: std::time::Duration = std::time::Duration::from_secs(5);
 
 /// How fast simulated time runs against the wall clock.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -114,6 +127,9 @@ pub struct VehicleSpec {
     pub system_id: u8,
     /// The local frame's origin on the planet.
     pub home: GeoHome,
+    /// Where the home lies in the swarm's shared frame: metres north and east of the swarm's origin (zero for a
+    /// lone vehicle). Collisions and separations are measured in that frame.
+    pub offset_ne_m: [f64; 2],
     /// Where to write `flight.csv`, `flight.ulg` and `mavlink.tlog` (none: no records).
     pub log_dir: Option<PathBuf>,
     /// A mission to load before the first tick (`--mission`).
@@ -133,6 +149,14 @@ pub struct VehicleSpec {
     pub signing: SigningSetup,
 }
 
+impl VehicleSpec {
+    /// The radius of the vehicle's rotor disc, centre to the tip of the farthest propeller (m): the arm plus half
+    /// a propeller as long as the arm (the x500's 10-inch, 0.254 m propellers on its 0.246 m arms).
+    pub fn disc_radius_m(&self) -> f64 {
+        1.5 * self.vehicle.airframe.airframe.arm_m
+    }
+}
+
 /// What a run flies and how: its vehicles, and the one pace they all share.
 #[derive(Debug, Clone)]
 pub struct SitlConfig {
@@ -140,6 +164,17 @@ pub struct SitlConfig {
     pub speed: Speed,
     /// The vehicles, each with links of its own.
     pub vehicles: Vec<VehicleSpec>,
+}
+
+/// A run's sockets, bound: each vehicle's own, or one set every vehicle shares.
+#[derive(Debug)]
+pub enum Links {
+    /// One set per vehicle, in the vehicles' order (PX4's multi-instance ports: vehicle i on 18570+i and
+    /// 14580+i).
+    PerVehicle(Vec<Vec<BoundLink>>),
+    /// One set for every vehicle: each socket carries every vehicle's frames, and a message goes to the vehicle its
+    /// `target_system` names (to all for a broadcast).
+    Shared(Vec<BoundLink>),
 }
 
 /// Why the daemon could not run or did not end cleanly.
@@ -153,14 +188,9 @@ pub enum SitlError {
         /// The error.
         source: io::Error,
     },
-    /// A socket could not be handed to tokio.
-    #[error("link {name}: {source}")]
-    Link {
-        /// The link's name.
-        name: String,
-        /// The error.
-        source: io::Error,
-    },
+    /// The sockets could not be set up for the hub.
+    #[error("links: {0}")]
+    Link(io::Error),
     /// The simulation thread could not be started.
     #[error("cannot start the simulation thread: {0}")]
     Thread(io::Error),
@@ -174,6 +204,16 @@ pub enum SitlError {
         vehicles: usize,
         /// Link sets given.
         links: usize,
+    },
+    /// Two vehicles on shared links with one system id: their messages could not be told apart.
+    #[error("vehicles {first} and {second} share the links and system id {system_id}")]
+    SameSystem {
+        /// The first vehicle's index.
+        first: usize,
+        /// The second's.
+        second: usize,
+        /// The system id.
+        system_id: u8,
     },
     /// Vehicles of one run fly at different control rates: one pacer cannot step them in lockstep.
     #[error("vehicle {index} flies at {hz} Hz, the first at {first_hz} Hz: one run steps every vehicle at one rate")]
@@ -192,7 +232,8 @@ pub enum SitlError {
 pub struct VehicleSummary {
     /// Its system id.
     pub system_id: u8,
-    /// Per link (in the order given): name and counters.
+    /// Per link (in the order given): name and counters. On shared links the counters are the socket's, for every
+    /// vehicle on it.
     pub links: Vec<(String, LinkStats)>,
     /// Messages the simulation produced for a link whose queue was full, per link.
     pub outbound_dropped: Vec<u64>,
@@ -202,6 +243,19 @@ pub struct VehicleSummary {
     pub signing: SigningCounters,
     /// With `--exit-on-land`: the mission's metrics (also written to `metrics.json` in the log directory).
     pub mission: Option<MissionMetrics>,
+    /// It crashed into another vehicle.
+    pub collided: bool,
+}
+
+/// How the vehicles of a run kept apart.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct SwarmSeparation {
+    /// Pairs that came into contact (each crashed both).
+    pub collisions: u64,
+    /// The smallest distance between two vehicles in the air (m); none if two never flew at once.
+    pub min_separation_m: Option<f64>,
+    /// The system ids of that pair.
+    pub min_separation_pair: Option<(u8, u8)>,
 }
 
 /// What a run did, returned after a clean shutdown.
@@ -217,8 +271,19 @@ pub struct Summary {
     pub max_late_s: f64,
     /// Ticks that started more than [`BEHIND_WARN`] late.
     pub late_ticks: u64,
+    /// Each socket (name and counters), in the order bound.
+    pub links: Vec<(String, LinkStats)>,
     /// Each vehicle, in the order configured.
     pub vehicles: Vec<VehicleSummary>,
+    /// Collisions and the closest approach (a lone vehicle: none).
+    pub separation: SwarmSeparation,
+}
+
+impl Summary {
+    /// Simulated seconds per wall-clock second over the run.
+    pub fn real_time_factor(&self) -> f64 {
+        if self.wall_s > 0.0 { self.sim_time_s / self.wall_s } else { 0.0 }
+    }
 }
 
 /// What the simulation thread hands back when it stops.
@@ -228,16 +293,9 @@ struct SimReport {
     wall_s: f64,
     max_late_s: f64,
     late_ticks: u64,
-    /// Per vehicle: the node's report and the messages dropped on a full queue, per link.
-    nodes: Vec<(NodeReport, Vec<u64>)>,
-}
-
-type Csv = CsvLogger<fs::File>;
-
-/// The simulation thread's way to one link: its queue, and the streams it starts with.
-struct Outbound {
-    tx: mpsc::Sender<MavMessage>,
-    set: StreamSet,
+    /// Per vehicle: the node's report, the messages dropped on a full queue per link, and whether it collided.
+    nodes: Vec<(NodeReport, Vec<u64>, bool)>,
+    separation: SwarmSeparation,
 }
 
 /// The streams a link starts with, as PX4 SITL starts its links: the GCS link in PX4's `normal` mode, the API
@@ -256,45 +314,162 @@ struct Member {
     logs: NodeLogs,
     submitter: Option<persist::Submitter>,
     signing: SimSigning,
+    sets: Vec<StreamSet>,
     inbound: Vec<mpsc::Receiver<Inbound>>,
-    outbound: Vec<Outbound>,
+    /// For each of its links, its port on the hub.
+    ports: Vec<usize>,
 }
 
-/// A vehicle's shell-side state while the run lasts: its tasks and files, kept to end them.
+/// A vehicle's shell-side state while the run lasts: its files, kept to end them.
 struct Shell {
     names: Vec<String>,
-    tasks: Vec<tokio::task::JoinHandle<io::Result<LinkStats>>>,
     tlog: Option<Arc<Mutex<Tlog>>>,
-    writer: Option<persist::Writer>,
     log_dir: Option<PathBuf>,
+    /// For each of its links, the socket's index.
+    sockets: Vec<usize>,
+}
+
+/// What [`open_vehicle`] makes of a vehicle before the hub exists.
+struct Opened {
+    logs: NodeLogs,
+    tlog: Option<Arc<Mutex<Tlog>>>,
+    signing: SharedSigning,
+    inbound_tx: Vec<mpsc::Sender<Inbound>>,
+    inbound_rx: Vec<mpsc::Receiver<Inbound>>,
 }
 
 /// Runs the daemon on already bound `links` (one set per vehicle, in the vehicles' order) until `shutdown`
-/// completes, or until every vehicle that flies with `--exit-on-land` has landed, then stops cleanly and returns
-/// what it did. Must be called inside a tokio runtime (any flavour).
+/// completes, or until every vehicle that flies with `--exit-on-land` has landed; see [`run_links`].
 ///
 /// # Errors
 ///
-/// A record file in a log directory that cannot be created or written, a socket tokio cannot take, links that do
-/// not match the vehicles, vehicles at different rates, or a panic in the simulation thread.
+/// As [`run_links`].
 pub async fn run(
     config: SitlConfig,
     links: Vec<Vec<BoundLink>>,
     shutdown: impl Future<Output = ()>,
 ) -> Result<Summary, SitlError> {
-    if links.len() != config.vehicles.len() {
-        return Err(SitlError::Links { vehicles: config.vehicles.len(), links: links.len() });
-    }
+    run_links(config, Links::PerVehicle(links), shutdown).await
+}
+
+/// Runs the daemon on already bound `links` until `shutdown` completes, or until every vehicle that flies with
+/// `--exit-on-land` has landed, then stops cleanly and returns what it did. Must be called inside a tokio runtime
+/// (any flavour).
+///
+/// # Errors
+///
+/// A record file in a log directory that cannot be created or written, a socket the hub cannot take, links that
+/// do not match the vehicles, two vehicles with one system id on shared links, vehicles at different rates, or a
+/// panic in the simulation thread.
+pub async fn run_links(
+    config: SitlConfig,
+    links: Links,
+    shutdown: impl Future<Output = ()>,
+) -> Result<Summary, SitlError> {
+    let n = config.vehicles.len();
     let first_hz = config.vehicles.first().map_or(0, |v| v.vehicle.rates.control_hz);
     if let Some((index, v)) = config.vehicles.iter().enumerate().find(|(_, v)| v.vehicle.rates.control_hz != first_hz) {
         return Err(SitlError::Rates { index, hz: v.vehicle.rates.control_hz, first_hz });
     }
-    let mut members = Vec::with_capacity(links.len());
-    let mut shells = Vec::with_capacity(links.len());
-    for (spec, links) in config.vehicles.iter().zip(links) {
-        let (member, shell) = start_vehicle(spec, links)?;
-        members.push(member);
-        shells.push(shell);
+    // Each vehicle's link sets, as (socket index) per link, and the sockets with the vehicles on each.
+    let (sockets, link_of): (Vec<BoundLink>, Vec<Vec<usize>>) = match links {
+        Links::PerVehicle(sets) => {
+            if sets.len() != n {
+                return Err(SitlError::Links { vehicles: n, links: sets.len() });
+            }
+            let mut sockets = Vec::new();
+            let mut link_of = Vec::with_capacity(n);
+            for set in sets {
+                link_of.push((sockets.len()..sockets.len() + set.len()).collect());
+                sockets.extend(set);
+            }
+            (sockets, link_of)
+        }
+        Links::Shared(set) => {
+            for (second, v) in config.vehicles.iter().enumerate() {
+                if let Some(first) = config.vehicles[..second].iter().position(|w| w.system_id == v.system_id) {
+                    return Err(SitlError::SameSystem { first, second, system_id: v.system_id });
+                }
+            }
+            let k = set.len();
+            (set, vec![(0..k).collect(); n])
+        }
+    };
+    let names: Vec<String> = sockets.iter().map(|l| l.spec().name.clone()).collect();
+
+    let mut opened = Vec::with_capacity(n);
+    for (spec, links) in config.vehicles.iter().zip(&link_of) {
+        opened.push(open_vehicle(spec, links.len(), n > 1)?);
+    }
+    // The hub's endpoints: each socket with its vehicles' ports, in vehicle order.
+    let roles: Vec<LinkRole> = sockets.iter().map(|l| l.spec().role).collect();
+    let mut endpoints: Vec<Endpoint> = sockets.into_iter().map(|link| Endpoint { link, ports: Vec::new() }).collect();
+    // (socket, position on it) of each vehicle's links.
+    let mut placed: Vec<Vec<(usize, usize)>> = Vec::with_capacity(n);
+    for (v, (spec, o)) in config.vehicles.iter().zip(&mut opened).enumerate() {
+        let mut at = Vec::with_capacity(link_of[v].len());
+        for (id, &socket) in link_of[v].iter().enumerate() {
+            let e = &mut endpoints[socket];
+            at.push((socket, e.ports.len()));
+            e.ports.push(PortSpec {
+                system_id: spec.system_id,
+                link: id,
+                signing: Some(o.signing.clone()),
+                tlog: o.tlog.clone(),
+                inbound: o.inbound_tx[id].clone(),
+            });
+        }
+        placed.push(at);
+    }
+    let (hub, sender) = Hub::start(endpoints).map_err(SitlError::Link)?;
+
+    // One persistence thread for every vehicle with a data directory.
+    let dirs: Vec<(usize, Arc<persist::DataDir>)> = (config.vehicles.iter().enumerate())
+        .filter_map(|(v, s)| s.data.as_ref().map(|d| (v, Arc::clone(&d.dir))))
+        .collect();
+    let writer = if dirs.is_empty() {
+        None
+    } else {
+        Some(
+            persist::Writer::spawn_many(dirs.iter().map(|(_, d)| Arc::clone(d)).collect())
+                .map_err(SitlError::Thread)?,
+        )
+    };
+    let mut submitters: Vec<Option<persist::Submitter>> = vec![None; n];
+    if let Some(w) = &writer {
+        for (k, (v, _)) in dirs.iter().enumerate() {
+            submitters[*v] = Some(w.submitter_for(k));
+        }
+    }
+
+    let mut members = Vec::with_capacity(n);
+    let mut shells = Vec::with_capacity(n);
+    for (v, (spec, o)) in config.vehicles.iter().zip(opened).enumerate() {
+        let submitter = submitters[v].take();
+        // Without a store of its own the signing state is kept in the data directory, through the writer thread,
+        // so that saving the timestamp never holds up a tick.
+        let store =
+            spec.signing.store.clone().or_else(|| {
+                submitter.clone().map(|s| signing::store_handle(Box::new(s) as Box<dyn signing::KeyStore>))
+            });
+        let signing = SimSigning::new(o.signing, store, link_of[v].len());
+        let sets = link_of[v].iter().map(|&s| stream_set(roles[s])).collect();
+        let ports = placed[v].iter().map(|&(e, k)| hub.port(e, k).expect("every port was placed")).collect();
+        members.push(Member {
+            spec: spec.clone(),
+            logs: o.logs,
+            submitter,
+            signing,
+            sets,
+            inbound: o.inbound_rx,
+            ports,
+        });
+        shells.push(Shell {
+            names: link_of[v].iter().map(|&s| names[s].clone()).collect(),
+            tlog: o.tlog,
+            log_dir: spec.log_dir.clone(),
+            sockets: link_of[v].clone(),
+        });
     }
 
     let stop = Arc::new(AtomicBool::new(false));
@@ -306,12 +481,12 @@ pub async fn run(
         std::thread::Builder::new()
             .name("sim".into())
             .spawn(move || {
-                let report = sim_loop(members, control_dt, speed, &stop);
+                let report = sim_loop(members, sender, control_dt, speed, &stop);
                 let _ = done_tx.send(report);
             })
             .map_err(SitlError::Thread)?
     };
-    tracing::info!(speed = %config.speed, vehicles = config.vehicles.len(), "simulation running");
+    tracing::info!(speed = %config.speed, vehicles = n, "simulation running");
 
     let mut done_rx = done_rx;
     let early = tokio::select! {
@@ -325,20 +500,28 @@ pub async fn run(
         None => done_rx.await,
     };
     let joined = sim.join();
-    let persisted: Vec<_> = shells.iter_mut().map(|s| s.writer.take().map(persist::Writer::finish)).collect();
+    let persisted = writer.map(persist::Writer::finish_many);
+    // The simulation thread dropped its sender: the writer sends what is queued and stops, the reader with it.
+    let link_stats = tokio::task::spawn_blocking(move || hub.finish()).await.unwrap_or_default();
     let report = match (report, joined) {
-        (Ok(r), Ok(())) => Ok(r),
-        _ => Err(SitlError::SimPanicked),
+        (Ok(r), Ok(())) => r,
+        _ => return Err(SitlError::SimPanicked),
     };
+    let mut persisted: Vec<Option<persist::writer::WriterReport>> =
+        persisted.map(|r| r.into_iter().map(Some).collect()).unwrap_or_default();
+    let mut reports: Vec<Option<persist::writer::WriterReport>> = (0..n).map(|_| None).collect();
+    for (k, (v, _)) in dirs.iter().enumerate() {
+        reports[*v] = persisted.get_mut(k).and_then(Option::take);
+    }
+    let links: Vec<(String, LinkStats)> = names.into_iter().zip(link_stats.iter().cloned()).collect();
 
-    let mut vehicles = Vec::with_capacity(shells.len());
+    let mut vehicles = Vec::with_capacity(n);
     let mut first_err = None;
-    let report = report?;
-    for ((shell, persisted), ((node, dropped), spec)) in
-        shells.into_iter().zip(persisted).zip(report.nodes.into_iter().zip(&config.vehicles))
+    for ((shell, persisted), ((node, dropped, collided), spec)) in
+        shells.into_iter().zip(reports).zip(report.nodes.into_iter().zip(&config.vehicles))
     {
-        match finish_vehicle(shell, persisted, node, dropped, spec).await {
-            Ok(v) => vehicles.push(v),
+        match finish_vehicle(shell, persisted, node, dropped, spec, &link_stats) {
+            Ok(v) => vehicles.push(VehicleSummary { collided, ..v }),
             Err(e) => first_err = first_err.or(Some(e)),
         }
     }
@@ -351,14 +534,17 @@ pub async fn run(
         wall_s: report.wall_s,
         max_late_s: report.max_late_s,
         late_ticks: report.late_ticks,
+        links,
         vehicles,
+        separation: report.separation,
     };
     log_summary(&summary);
     Ok(summary)
 }
 
-/// Opens a vehicle's record files, starts its link tasks and its persistence thread.
-fn start_vehicle(spec: &VehicleSpec, links: Vec<BoundLink>) -> Result<(Member, Shell), SitlError> {
+/// Opens a vehicle's record files (a swarm's `flight.csv` formatted on the simulation thread) and makes its
+/// signing state and inbound queues, one per link.
+fn open_vehicle(spec: &VehicleSpec, links: usize, swarm: bool) -> Result<Opened, SitlError> {
     let io_err = |path: &Path| {
         let path = path.to_path_buf();
         move |source| SitlError::Io { path, source }
@@ -367,8 +553,12 @@ fn start_vehicle(spec: &VehicleSpec, links: Vec<BoundLink>) -> Result<(Member, S
         Some(dir) => {
             fs::create_dir_all(dir).map_err(io_err(dir))?;
             let csv_path = dir.join("flight.csv");
-            let file = fs::File::create(&csv_path).map_err(io_err(&csv_path))?;
-            let csv: Csv = CsvLogger::new(file).map_err(io_err(&csv_path))?;
+            let csv = if swarm {
+                inline_csv(&csv_path)
+            } else {
+                fs::File::create(&csv_path).and_then(CsvLogger::new).map(CsvSink::Threaded)
+            };
+            let csv = csv.map_err(io_err(&csv_path))?;
             let ulog_path = dir.join("flight.ulg");
             let ulog = fs::File::create(&ulog_path).map_err(io_err(&ulog_path))?;
             let tlog_path = dir.join("mavlink.tlog");
@@ -377,64 +567,39 @@ fn start_vehicle(spec: &VehicleSpec, links: Vec<BoundLink>) -> Result<(Member, S
         }
         None => (NodeLogs::default(), None),
     };
-
-    let mut inbound = Vec::with_capacity(links.len());
-    let mut outbound = Vec::with_capacity(links.len());
-    let mut tasks = Vec::with_capacity(links.len());
-    let mut names = Vec::with_capacity(links.len());
     let now = signing::timestamp_of_unix_us(link::unix_time_us());
-    let shared: SharedSigning = SigningState::shared(spec.signing.key, spec.signing.timestamp, now);
-    for (id, mut link) in links.into_iter().enumerate() {
-        link.set_signing(shared.clone());
-        let (tx, rx) = mpsc::channel(OUTBOUND_QUEUE);
-        let (in_tx, in_rx) = mpsc::channel(INBOUND_QUEUE);
-        outbound.push(Outbound { tx, set: stream_set(link.spec().role) });
-        inbound.push(in_rx);
-        names.push(link.spec().name.clone());
-        tasks.push(tokio::spawn(link::serve(link, id, spec.system_id, in_tx, rx, tlog.clone())));
-    }
-
-    let writer = match &spec.data {
-        Some(d) => Some(persist::Writer::spawn(Arc::clone(&d.dir)).map_err(SitlError::Thread)?),
-        None => None,
-    };
-    let submitter = writer.as_ref().map(persist::Writer::submitter);
-    // Without a store of its own the signing state is kept in the data directory, through the writer thread, so
-    // that saving the timestamp never holds up a tick.
-    let store = spec
-        .signing
-        .store
-        .clone()
-        .or_else(|| submitter.clone().map(|s| signing::store_handle(Box::new(s) as Box<dyn signing::KeyStore>)));
-    let signing = SimSigning::new(shared, store, outbound.len());
-    let member = Member { spec: spec.clone(), logs, submitter, signing, inbound, outbound };
-    Ok((member, Shell { names, tasks, tlog, writer, log_dir: spec.log_dir.clone() }))
+    let signing = SigningState::shared(spec.signing.key, spec.signing.timestamp, now);
+    let (inbound_tx, inbound_rx) = (0..links).map(|_| mpsc::channel(INBOUND_QUEUE)).unzip();
+    Ok(Opened { logs, tlog, signing, inbound_tx, inbound_rx })
 }
 
-/// Ends a vehicle once the simulation thread has: its link tasks send what is queued and stop, the `.tlog` is
-/// flushed, what a file could not take is reported, and `metrics.json` is written.
-async fn finish_vehicle(
+/// Opens a swarm vehicle's `flight.csv` to be formatted on the simulation thread (no thread of its own).
+///
+/// # Errors
+///
+/// The file cannot be created or its header written.
+pub fn inline_csv(path: &Path) -> io::Result<CsvSink> {
+    let file = fs::File::create(path)?;
+    CsvWriter::new(io::BufWriter::new(file)).map(CsvSink::Inline)
+}
+
+/// Ends a vehicle once the simulation thread has: its `.tlog` is flushed, what a file could not take is reported,
+/// and `metrics.json` is written.
+fn finish_vehicle(
     shell: Shell,
     persisted: Option<persist::writer::WriterReport>,
     report: NodeReport,
     dropped: Vec<u64>,
     spec: &VehicleSpec,
+    sockets: &[LinkStats],
 ) -> Result<VehicleSummary, SitlError> {
-    let mut links = Vec::with_capacity(shell.tasks.len());
-    let mut link_err = None;
-    for (task, name) in shell.tasks.into_iter().zip(shell.names) {
-        match task.await {
-            Ok(Ok(stats)) => links.push((name, stats)),
-            Ok(Err(source)) => link_err = link_err.or(Some(SitlError::Link { name, source })),
-            Err(_) => {
-                link_err = link_err.or(Some(SitlError::Link { name, source: io::Error::other("link task panicked") }))
-            }
-        }
-    }
+    let links = shell
+        .names
+        .into_iter()
+        .zip(&shell.sockets)
+        .map(|(name, &s)| (name, sockets.get(s).cloned().unwrap_or_default()))
+        .collect();
     let tlog_result = shell.tlog.map(|t| t.lock().unwrap_or_else(|p| p.into_inner()).flush());
-    if let Some(e) = link_err {
-        return Err(e);
-    }
     if let Some(r) = persisted {
         persist::writer::log_report(&r);
         if let Some((path, source)) = r.errors.into_iter().next() {
@@ -452,13 +617,7 @@ async fn finish_vehicle(
         return Err(SitlError::Io { path: dir.join("mavlink.tlog"), source });
     }
     if let (Some(m), Some(dir)) = (&report.mission, dir) {
-        let path = dir.join("metrics.json");
-        let tmp = dir.join(".metrics.json.partial");
-        let mut text = serde_json::to_string_pretty(m).expect("metrics serialise");
-        text.push('\n');
-        fs::write(&tmp, text)
-            .and_then(|()| fs::rename(&tmp, &path))
-            .map_err(|source| SitlError::Io { path: path.clone(), source })?;
+        write_json(&dir.join("metrics.json"), m)?;
     }
     Ok(VehicleSummary {
         system_id: spec.system_id,
@@ -467,28 +626,65 @@ async fn finish_vehicle(
         protocol: report.protocol,
         signing: report.signing,
         mission: report.mission,
+        collided: false,
     })
+}
+
+/// Writes `value` as pretty JSON to `path`, through a temporary file renamed over it.
+///
+/// # Errors
+///
+/// The file cannot be written or renamed.
+pub fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<(), SitlError> {
+    let tmp = path.with_file_name(format!(".{}.partial", path.file_name().and_then(|f| f.to_str()).unwrap_or("json")));
+    let mut text = serde_json::to_string_pretty(value).expect("metrics serialise");
+    text.push('\n');
+    fs::write(&tmp, text)
+        .and_then(|()| fs::rename(&tmp, path))
+        .map_err(|source| SitlError::Io { path: path.to_path_buf(), source })
 }
 
 fn log_summary(s: &Summary) {
     tracing::info!(
-        "stopped after {:.3} s simulated in {:.3} s wall ({:.1}x real time, {} ticks; worst start {:.2} ms after \
+        "stopped after {:.3} s simulated in {:.3} s wall ({:.2}x real time, {} ticks; worst start {:.2} ms after \
          its deadline, {} ticks more than {} ms late)",
         s.sim_time_s,
         s.wall_s,
-        if s.wall_s > 0.0 { s.sim_time_s / s.wall_s } else { 0.0 },
+        s.real_time_factor(),
         s.ticks,
         s.max_late_s * 1e3,
         s.late_ticks,
         BEHIND_WARN.as_millis()
     );
+    for (name, stats) in &s.links {
+        tracing::info!("link {name}: {stats}");
+    }
+    let swarm = s.vehicles.len() > 1;
+    if swarm {
+        let sep = s.separation;
+        tracing::info!(
+            "swarm of {}: {} collisions, minimum separation {}",
+            s.vehicles.len(),
+            sep.collisions,
+            sep.min_separation_m.map_or("- (never two in the air)".into(), |d| format!("{d:.2} m"))
+        );
+    }
     for v in &s.vehicles {
-        let who = if s.vehicles.len() > 1 { format!("vehicle {}: ", v.system_id) } else { String::new() };
-        for (i, (name, stats)) in v.links.iter().enumerate() {
-            let dropped = v.outbound_dropped.get(i).copied().unwrap_or(0);
-            tracing::info!("{who}link {name}: {stats}; {dropped} dropped on a full queue");
-        }
+        let who = if swarm { format!("vehicle {}: ", v.system_id) } else { String::new() };
+        let dropped: u64 = v.outbound_dropped.iter().sum();
         let p = v.protocol;
+        let g = v.signing;
+        // A swarm says only what went wrong for a vehicle; a lone vehicle says everything.
+        let quiet = swarm
+            && dropped == 0
+            && p.unhandled == 0
+            && p.commands_refused == 0
+            && p.setpoints_refused == 0
+            && g.rejected() == 0;
+        if quiet {
+            continue;
+        }
+        tracing::info!("{who}{dropped} messages dropped on a full queue");
         tracing::info!(
             "{who}protocol: {} not for us, {} unhandled, {} commands refused, {} setpoints refused",
             p.not_for_us,
@@ -496,7 +692,6 @@ fn log_summary(s: &Summary) {
             p.commands_refused,
             p.setpoints_refused
         );
-        let g = v.signing;
         tracing::info!(
             "{who}signing: {} signed frames accepted; rejected {}: {} unsigned, {} bad signature, {} replay, {} too \
              old, {} future, {} with the stream table full; SETUP_SIGNING {} accepted, {} refused",
@@ -518,67 +713,162 @@ fn log_summary(s: &Summary) {
 struct Running {
     node: Node,
     inbound: Vec<mpsc::Receiver<Inbound>>,
-    outbound: Vec<mpsc::Sender<MavMessage>>,
+    /// For each of its links, its port on the hub.
+    ports: Vec<usize>,
     dropped: Vec<u64>,
     /// Which link's queue is read next.
     turn: usize,
     /// The node stops the run when it is done (`--exit-on-land`).
     exits: bool,
+    /// Its home in the swarm's frame (NWU, m) and its rotor disc's radius (m).
+    offset: Vector3<f64>,
+    radius_m: f64,
+    collided: bool,
 }
 
 /// The simulation thread's loop: one control tick of every node per iteration until `stop`, or until every node
-/// that exits on landing is done.
-fn sim_loop(members: Vec<Member>, control_dt: f64, speed: Speed, stop: &AtomicBool) -> SimReport {
+/// that exits on landing is done; then the swarm's separation check.
+fn sim_loop(members: Vec<Member>, sender: HubSender, control_dt: f64, speed: Speed, stop: &AtomicBool) -> SimReport {
     let mut nodes: Vec<Running> = members
         .into_iter()
         .map(|m| {
-            let sets: Vec<StreamSet> = m.outbound.iter().map(|o| o.set).collect();
             let exits = m.spec.exit_on_land;
-            let node = Node::new(&m.spec, &sets, m.logs, m.submitter, m.signing);
-            let dropped = vec![0; m.outbound.len()];
-            let outbound = m.outbound.into_iter().map(|o| o.tx).collect();
-            Running { node, inbound: m.inbound, outbound, dropped, turn: 0, exits }
+            let [n, e] = m.spec.offset_ne_m;
+            let radius_m = m.spec.disc_radius_m();
+            let node = Node::new(&m.spec, &m.sets, m.logs, m.submitter, m.signing);
+            let dropped = vec![0; m.ports.len()];
+            Running {
+                node,
+                inbound: m.inbound,
+                ports: m.ports,
+                dropped,
+                turn: 0,
+                exits,
+                offset: Vector3::new(n, -e, 0.0),
+                radius_m,
+                collided: false,
+            }
         })
         .collect();
+    // Which (vehicle, link) each port is, for the drops the sender reports.
+    let owners: std::collections::HashMap<usize, (usize, usize)> = (nodes.iter().enumerate())
+        .flat_map(|(v, r)| r.ports.iter().enumerate().map(move |(l, &p)| (p, (v, l))))
+        .collect();
+    let swarm = nodes.len() > 1;
     let any_exits = nodes.iter().any(|n| n.exits);
     let mut out: Vec<(LinkId, MavMessage)> = Vec::new();
+    let mut separation = Separation::new();
+    let mut bodies: Vec<Body> = Vec::with_capacity(nodes.len());
+    let mut hits = Vec::new();
     let mut pacer = Pacer::new(control_dt, speed);
     let mut k: u64 = 0;
+    let mut rate = RateReport::new(swarm);
     while !stop.load(Ordering::Relaxed) {
         pacer.wait(k, k as f64 * control_dt, stop);
         let now = Now { wall_us: pacer.wall_us(), unix_us: link::unix_time_us() };
+        let mut batch: Batch = Vec::new();
         for r in &mut nodes {
             while let Some(m) = next_inbound(&mut r.inbound, &mut r.turn) {
                 r.node.handle(&m, now, &mut out);
             }
             r.node.tick(now, &mut out);
             for (link, msg) in out.drain(..) {
-                match r.outbound.get(link) {
-                    Some(tx) => {
-                        if tx.try_send(msg).is_err() {
-                            r.dropped[link] += 1;
-                        }
-                    }
+                match r.ports.get(link) {
+                    Some(&port) => batch.push((port, msg)),
                     None => tracing::warn!("protocol produced a message for link {link}, which does not exist"),
                 }
             }
         }
+        sender.send(batch, |port| {
+            if let Some(&(v, l)) = owners.get(&port) {
+                nodes[v].dropped[l] += 1;
+            }
+        });
+        if swarm {
+            bodies.clear();
+            bodies.extend(nodes.iter().map(|r| {
+                let v = r.node.vehicle();
+                Body {
+                    position: r.offset + v.sim().state().position,
+                    radius_m: r.radius_m,
+                    airborne: v.landed() != LandedState::OnGround,
+                }
+            }));
+            separation.check(&bodies, &mut hits);
+            for (i, j) in hits.drain(..) {
+                let (si, sj) = (nodes[i].node.system_id(), nodes[j].node.system_id());
+                tracing::warn!("vehicles {si} and {sj} collided at t = {:.3} s", k as f64 * control_dt);
+                nodes[i].node.collide(sj);
+                nodes[j].node.collide(si);
+                nodes[i].collided = true;
+                nodes[j].collided = true;
+            }
+        }
         k += 1;
+        rate.tick(k, control_dt, &pacer);
         if any_exits && nodes.iter().filter(|n| n.exits).all(|n| n.node.done()) {
             stop.store(true, Ordering::Relaxed);
         }
     }
+    // The writer sends what is queued and stops.
+    drop(sender);
     let wall_s = pacer.wall_s();
     let (ticks, sim_time_s) =
         nodes.first().map_or((k, k as f64 * control_dt), |n| (n.node.vehicle().ticks(), n.node.vehicle().time_s()));
     let now = Now { wall_us: pacer.wall_us(), unix_us: link::unix_time_us() };
+    let ids: Vec<u8> = nodes.iter().map(|r| r.node.system_id()).collect();
+    let separation = SwarmSeparation {
+        collisions: separation.collisions(),
+        min_separation_m: separation.min_separation().map(|m| m.0),
+        min_separation_pair: separation.min_separation().map(|(_, i, j)| (ids[i], ids[j])),
+    };
+    let real_time_factor = if wall_s > 0.0 { sim_time_s / wall_s } else { 0.0 };
     SimReport {
         ticks,
         sim_time_s,
         wall_s,
         max_late_s: pacer.max_late().as_secs_f64(),
         late_ticks: pacer.late_ticks(),
-        nodes: nodes.into_iter().map(|r| (r.node.finish(wall_s, now), r.dropped)).collect(),
+        nodes: nodes
+            .into_iter()
+            .map(|r| (r.node.finish(wall_s, now, real_time_factor), r.dropped, r.collided))
+            .collect(),
+        separation,
+    }
+}
+
+/// A swarm's line on stderr every [`RATE_REPORT`]: simulated time, the real-time factor since the last line, and
+/// the ticks that started late.
+struct RateReport {
+    on: bool,
+    last: Instant,
+    last_k: u64,
+}
+
+impl RateReport {
+    fn new(on: bool) -> RateReport {
+        RateReport { on, last: Instant::now(), last_k: 0 }
+    }
+
+    fn tick(&mut self, k: u64, control_dt: f64, pacer: &Pacer) {
+        // The clock is read once every 64 ticks.
+        if !self.on || !k.is_multiple_of(64) {
+            return;
+        }
+        let wall = self.last.elapsed();
+        if wall < RATE_REPORT {
+            return;
+        }
+        let sim = (k - self.last_k) as f64 * control_dt;
+        tracing::info!(
+            "t = {:.1} s simulated: {:.2}x real time over the last {:.0} s; {} ticks late so far",
+            k as f64 * control_dt,
+            sim / wall.as_secs_f64(),
+            wall.as_secs_f64(),
+            pacer.late_ticks()
+        );
+        self.last = Instant::now();
+        self.last_k = k;
     }
 }
 

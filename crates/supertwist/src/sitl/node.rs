@@ -19,7 +19,7 @@ use crate::log_dir::LogDir;
 use crate::persist::{self, Submitter};
 use crate::protocol::telemetry::StreamSet;
 use crate::protocol::{self, LinkId, Protocol};
-use crate::report::csv::CsvLogger;
+use crate::report::csv::{CsvLogger, CsvWriter};
 use crate::report::ulog_topics::{FlightLog, LogVehicle, Status};
 use crate::score::metrics::MetricsAccumulator;
 use crate::score::mission::{MissionAccumulator, MissionMetrics};
@@ -36,12 +36,36 @@ pub struct Now {
     pub unix_us: u64,
 }
 
+/// Where a node's `flight.csv` rows go.
+pub enum CsvSink {
+    /// Formatted on a logging thread of its own ([`CsvLogger`]): a lone vehicle's.
+    Threaded(CsvLogger<fs::File>),
+    /// Formatted on the simulation thread, buffered: a swarm's vehicles', none of which owns a thread.
+    Inline(CsvWriter<io::BufWriter<fs::File>>),
+}
+
+impl CsvSink {
+    fn write(&mut self, r: &Record) -> io::Result<()> {
+        match self {
+            CsvSink::Threaded(w) => w.write(r),
+            CsvSink::Inline(w) => w.write(r),
+        }
+    }
+
+    fn finish(self) -> io::Result<()> {
+        match self {
+            CsvSink::Threaded(w) => w.finish().map(|_| ()),
+            CsvSink::Inline(w) => w.finish().map(|_| ()),
+        }
+    }
+}
+
 /// A node's record files, opened by the shell: `flight.csv`, and `flight.ulg` (the log starts once the vehicle
 /// exists).
 #[derive(Default)]
 pub struct NodeLogs {
     /// `flight.csv`'s writer.
-    pub csv: Option<CsvLogger<fs::File>>,
+    pub csv: Option<CsvSink>,
     /// `flight.ulg`, opened.
     pub ulog: Option<fs::File>,
 }
@@ -82,7 +106,7 @@ pub struct Node {
     signing: SimSigning,
     /// With a data directory: what changed, handed to the persistence thread.
     tracker: Option<persist::writer::Tracker>,
-    csv: Option<CsvLogger<fs::File>>,
+    csv: Option<CsvSink>,
     csv_error: Option<io::Error>,
     ulog: Option<FlightLog<fs::File>>,
     ulog_error: Option<io::Error>,
@@ -192,6 +216,12 @@ impl Node {
         self.done
     }
 
+    /// Crashes the vehicle: it collided with the vehicle of system id `other` (a critical failure, said as a
+    /// STATUSTEXT at the next tick, unless it had crashed already).
+    pub fn collide(&mut self, other: u8) {
+        self.vehicle.collide(other);
+    }
+
     /// Handles one message from one of the node's links; answers go to `out`.
     pub fn handle(&mut self, m: &Inbound, now: Now, out: &mut Vec<(LinkId, MavMessage)>) {
         self.heard = true;
@@ -277,8 +307,9 @@ impl Node {
         }
     }
 
-    /// Stops the node: flushes its logs and returns what it did. `wall_s` is how long it ran; `now` the wall clock.
-    pub fn finish(mut self, wall_s: f64, now: Now) -> NodeReport {
+    /// Stops the node: flushes its logs and returns what it did. `wall_s` is how long it ran; `now` the wall clock;
+    /// `real_time_factor` the run's simulated seconds per wall second, for the mission's metrics.
+    pub fn finish(mut self, wall_s: f64, now: Now, real_time_factor: f64) -> NodeReport {
         let mission = self.verdict.map(|v| {
             let substeps = u64::from(self.vehicle.sim().rates().substeps());
             let airframe = &self.vehicle.airframe().airframe.name;
@@ -290,11 +321,13 @@ impl Node {
                 None,
                 wall_s,
             );
-            v.mission.finish(f, self.vehicle.mission_reached())
+            let mut m = v.mission.finish(f, self.vehicle.mission_reached());
+            m.real_time_factor = Some(real_time_factor);
+            m
         });
         let csv = self.csv.map(|w| match self.csv_error {
             Some(e) => Err(e),
-            None => w.finish().map(|_| ()),
+            None => w.finish(),
         });
         let ulog = match (self.ulog, self.ulog_error) {
             (_, Some(e)) => Some(Err(e)),

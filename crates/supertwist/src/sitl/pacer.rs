@@ -7,15 +7,25 @@ use super::Speed;
 
 /// Lateness (wall time) above which the simulation counts as behind and says so, at most once per second.
 pub const BEHIND_WARN: Duration = Duration::from_millis(20);
+/// Lateness (wall time) beyond which the pacer stops catching up: the deadlines start again from now, so that a
+/// machine that cannot keep up slows simulated time for every vehicle together instead of running the debt off in
+/// a burst once it can.
+pub const MAX_DEBT: Duration = Duration::from_millis(500);
 /// A sleep shorter than this is skipped: the thread runs the tick a little early rather than pay a wake-up.
 const MIN_SLEEP: Duration = Duration::from_micros(20);
 
-/// Paces control ticks: tick `k` starts no earlier than `start + k × control_dt / speed`. A tick that wakes late
-/// does not change simulated time, which is always `k × control_dt`, so a slow tick is caught up by running the
-/// next ones back to back; `--speed max` runs unpaced. Every node of a run shares one pacer, so they stay in
-/// lockstep.
+/// Paces control ticks: tick `k` starts no earlier than `base + (k − k_base) × control_dt / speed`. A tick that
+/// wakes late does not change simulated time, which is always `k × control_dt`, so a slow tick is caught up by
+/// running the next ones back to back; once a tick is more than [`MAX_DEBT`] late, the base moves to it and the
+/// debt is forgiven (simulated time has run slower than asked). `--speed max` runs unpaced. Every node of a run
+/// shares one pacer, so they stay in lockstep.
 pub struct Pacer {
     start: Instant,
+    /// The deadlines' origin: tick `base_k` is due at `base`.
+    base: Instant,
+    base_k: u64,
+    /// Times the debt was forgiven.
+    rebased: u64,
     /// Wall nanoseconds per tick; `None` unpaced.
     period_ns: Option<f64>,
     speed: Speed,
@@ -31,16 +41,32 @@ impl Pacer {
             Speed::Factor(s) => Some(control_dt / s * 1e9),
             Speed::Max => None,
         };
-        Pacer { start: Instant::now(), period_ns, speed, max_late: Duration::ZERO, late_ticks: 0, last_warn: None }
+        let start = Instant::now();
+        Pacer {
+            start,
+            base: start,
+            base_k: 0,
+            rebased: 0,
+            period_ns,
+            speed,
+            max_late: Duration::ZERO,
+            late_ticks: 0,
+            last_warn: None,
+        }
     }
 
     /// Waits for tick `k`'s deadline (or until `stop`; the thread is unparked then), counting its lateness and
     /// saying, at most once a second, that the machine cannot keep up; `sim_t` is the tick's simulated time.
     pub fn wait(&mut self, k: u64, sim_t: f64, stop: &AtomicBool) {
         let Some(p) = self.period_ns else { return };
-        // Absolute deadline: start + k × period, never "last wake-up + period".
-        let deadline = self.start + Duration::from_nanos((k as f64 * p) as u64);
+        // Absolute deadline: base + (k − base_k) × period, never "last wake-up + period".
+        let deadline = self.base + Duration::from_nanos((k.saturating_sub(self.base_k) as f64 * p) as u64);
         let late = wait_until(deadline, stop);
+        if late > MAX_DEBT {
+            self.base = deadline + late;
+            self.base_k = k;
+            self.rebased += 1;
+        }
         self.max_late = self.max_late.max(late);
         if late > BEHIND_WARN {
             self.late_ticks += 1;
@@ -74,6 +100,11 @@ impl Pacer {
     /// Ticks that started more than [`BEHIND_WARN`] late.
     pub fn late_ticks(&self) -> u64 {
         self.late_ticks
+    }
+
+    /// Times the pacer gave up catching up (a tick more than [`MAX_DEBT`] late).
+    pub fn rebased(&self) -> u64 {
+        self.rebased
     }
 }
 

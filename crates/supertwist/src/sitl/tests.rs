@@ -113,6 +113,7 @@ mod node {
                 },
                 system_id: 1,
                 home: crate::geo::GeoHome::default(),
+                offset_ne_m: [0.0, 0.0],
                 log_dir: None,
                 mission: None,
                 fence: Default::default(),
