@@ -329,7 +329,7 @@ fn main() -> ExitCode {
                     no_api,
                     instance,
                     mavlink,
-                    log_dir: log_dir.clone(),
+                    log_dir,
                     data_dir,
                     signing_key,
                     auto_start,
@@ -345,7 +345,7 @@ fn main() -> ExitCode {
                         return ExitCode::from(EXIT_CONFIG);
                     }
                 };
-                return sitl(launch.config, launch.links, &format!("{banner}\n{}", launch.help), log_dir.as_deref());
+                return sitl(launch.config, launch.links, &format!("{banner}\n{}", launch.help));
             }
             // A plan the vehicle would refuse (an item out of range, a fence without home, a mission leaving its
             // fence) stops start-up, as `fly` does, instead of the daemon flying without it.
@@ -401,10 +401,9 @@ fn main() -> ExitCode {
             };
             let help = supertwist::link::connect_help(system_id, &links);
             sitl(
-                SitlConfig { speed, vehicles: vec![spec] },
+                SitlConfig { speed, vehicles: vec![spec], swarm_dir: None },
                 Links::PerVehicle(vec![links]),
                 &format!("{banner}\n{help}"),
-                None,
             )
         }
         Command::Fly { scenario, controller, airframe, out, no_figures, world, .. } if is_mission_file(&scenario) => {
@@ -526,7 +525,7 @@ fn fly_mission(
 
 /// Runs the daemon on a current-thread runtime (the links need little; the simulation has its own thread) until
 /// SIGINT or SIGTERM.
-fn sitl(config: SitlConfig, links: Links, banner: &str, swarm_log_dir: Option<&std::path::Path>) -> ExitCode {
+fn sitl(config: SitlConfig, links: Links, banner: &str) -> ExitCode {
     let rt = match tokio::runtime::Builder::new_current_thread().enable_all().build() {
         Ok(rt) => rt,
         Err(e) => {
@@ -544,7 +543,7 @@ fn sitl(config: SitlConfig, links: Links, banner: &str, swarm_log_dir: Option<&s
         sitl::run_links(config, links, shutdown).await.map_err(|e| e.to_string())
     });
     match result {
-        Ok(summary) if swarm => swarm_exit(&summary, swarm_log_dir),
+        Ok(summary) if swarm => swarm_exit(&summary),
         Ok(summary) => match summary.vehicles.first().and_then(|v| v.mission.as_ref()) {
             Some(m) => {
                 println!(
@@ -567,12 +566,12 @@ fn sitl(config: SitlConfig, links: Links, banner: &str, swarm_log_dir: Option<&s
     }
 }
 
-/// A swarm's end: a line for the fleet, the swarm's `metrics.json` in the log directory, and status 0 only if
-/// every vehicle that flew a mission with `--exit-on-land` completed it.
-fn swarm_exit(summary: &Summary, log_dir: Option<&std::path::Path>) -> ExitCode {
+/// A swarm's end: a line for the fleet (its `metrics.json` and `tracks.png` are in the log directory), and status 0
+/// only if every vehicle that flew a mission with `--exit-on-land` completed it.
+fn swarm_exit(summary: &Summary) -> ExitCode {
     let n = summary.vehicles.len();
-    let judged: Vec<_> = summary.vehicles.iter().filter_map(|v| v.mission.as_ref().map(|m| (v.system_id, m))).collect();
-    let completed = judged.iter().filter(|(_, m)| m.completed).count();
+    let judged: Vec<_> = summary.vehicles.iter().filter_map(|v| v.mission.as_ref()).collect();
+    let completed = judged.iter().filter(|m| m.completed).count();
     let sep = summary.separation;
     println!(
         "swarm: {n} vehicles, {:.2}x real time, {} collisions, minimum separation {}{}",
@@ -585,31 +584,6 @@ fn swarm_exit(summary: &Summary, log_dir: Option<&std::path::Path>) -> ExitCode 
             format!("; missions completed: {completed} of {}", judged.len())
         }
     );
-    if let Some(dir) = log_dir {
-        let metrics = serde_json::json!({
-            "vehicles": n,
-            "missions": judged.len(),
-            "completed": completed,
-            "incomplete": judged.iter().filter(|(_, m)| !m.completed).map(|(id, _)| id).collect::<Vec<_>>(),
-            "collided": summary.vehicles.iter().filter(|v| v.collided).map(|v| v.system_id).collect::<Vec<_>>(),
-            "collisions": sep.collisions,
-            "min_separation_m": sep.min_separation_m,
-            "min_separation_pair": sep.min_separation_pair,
-            "real_time_factor": summary.real_time_factor(),
-            "sim_time_s": summary.sim_time_s,
-            "wall_time_s": summary.wall_s,
-            "ticks": summary.ticks,
-            "late_ticks": summary.late_ticks,
-            "max_late_s": summary.max_late_s,
-        });
-        if let Err(e) = std::fs::create_dir_all(dir)
-            .map_err(|e| e.to_string())
-            .and_then(|()| sitl::write_json(&dir.join("metrics.json"), &metrics).map_err(|e| e.to_string()))
-        {
-            eprintln!("error: {e}");
-            return ExitCode::FAILURE;
-        }
-    }
     if completed == judged.len() { ExitCode::SUCCESS } else { ExitCode::from(EXIT_INCOMPLETE) }
 }
 

@@ -6,6 +6,7 @@ pub mod campaign_plot;
 pub mod csv;
 pub mod plot;
 pub mod results;
+pub mod swarm_plot;
 pub mod table;
 pub mod ulog;
 pub mod ulog_topics;

@@ -196,7 +196,8 @@ pub fn launch(args: SwarmArgs) -> Result<Launch, LaunchError> {
             (Links::Shared(set), help)
         }
     };
-    Ok(Launch { config: SitlConfig { speed: args.speed, vehicles }, links, help })
+    let swarm_dir = if n > 1 { args.log_dir.clone() } else { None };
+    Ok(Launch { config: SitlConfig { speed: args.speed, vehicles, swarm_dir }, links, help })
 }
 
 /// One planned vehicle as the daemon flies it: its system id, records, data and signing.

@@ -59,6 +59,7 @@ use crate::persist::{self, Persisted};
 use crate::protocol::telemetry::StreamSet;
 use crate::protocol::{self, LinkId};
 use crate::report::csv::{CsvLogger, CsvWriter};
+use crate::report::swarm_plot::{self, Sampler, Track};
 use crate::score::mission::MissionMetrics;
 use crate::signing::{self, SharedSigning, SigningCounters, SigningSetup, SigningState, SimSigning};
 use crate::sim::separation::{Body, Separation};
@@ -164,6 +165,9 @@ pub struct SitlConfig {
     pub speed: Speed,
     /// The vehicles, each with links of its own.
     pub vehicles: Vec<VehicleSpec>,
+    /// A swarm's own records (`--log-dir` of a swarm, whose vehicles write theirs in folders below): its
+    /// `metrics.json` and `tracks.png`, every vehicle's track from above. None: no swarm records.
+    pub swarm_dir: Option<PathBuf>,
 }
 
 /// A run's sockets, bound: each vehicle's own, or one set every vehicle shares.
@@ -277,6 +281,8 @@ pub struct Summary {
     pub vehicles: Vec<VehicleSummary>,
     /// Collisions and the closest approach (a lone vehicle: none).
     pub separation: SwarmSeparation,
+    /// With a swarm directory: every vehicle's track, from above.
+    pub tracks: Vec<Track>,
 }
 
 impl Summary {
@@ -296,6 +302,7 @@ struct SimReport {
     /// Per vehicle: the node's report, the messages dropped on a full queue per link, and whether it collided.
     nodes: Vec<(NodeReport, Vec<u64>, bool)>,
     separation: SwarmSeparation,
+    tracks: Vec<Track>,
 }
 
 /// The streams a link starts with, as PX4 SITL starts its links: the GCS link in PX4's `normal` mode, the API
@@ -476,12 +483,13 @@ pub async fn run_links(
     let (done_tx, done_rx) = oneshot::channel();
     let control_dt = config.vehicles.first().map_or(1e-3, |v| v.vehicle.rates.control_dt());
     let speed = config.speed;
+    let tracked = config.swarm_dir.is_some();
     let sim = {
         let stop = Arc::clone(&stop);
         std::thread::Builder::new()
             .name("sim".into())
             .spawn(move || {
-                let report = sim_loop(members, sender, control_dt, speed, &stop);
+                let report = sim_loop(members, sender, control_dt, speed, tracked, &stop);
                 let _ = done_tx.send(report);
             })
             .map_err(SitlError::Thread)?
@@ -537,9 +545,53 @@ pub async fn run_links(
         links,
         vehicles,
         separation: report.separation,
+        tracks: report.tracks,
     };
     log_summary(&summary);
+    if let Some(dir) = &config.swarm_dir {
+        write_swarm_records(dir, &summary)?;
+    }
     Ok(summary)
+}
+
+/// A swarm's `metrics.json` (the fleet's missions, collisions, closest approach, pace) and `tracks.png`.
+///
+/// # Errors
+///
+/// A file that cannot be written.
+fn write_swarm_records(dir: &Path, s: &Summary) -> Result<(), SitlError> {
+    fs::create_dir_all(dir).map_err(|source| SitlError::Io { path: dir.to_path_buf(), source })?;
+    let judged: Vec<_> = s.vehicles.iter().filter_map(|v| v.mission.as_ref().map(|m| (v.system_id, m))).collect();
+    let sep = s.separation;
+    let metrics = serde_json::json!({
+        "vehicles": s.vehicles.len(),
+        "missions": judged.len(),
+        "completed": judged.iter().filter(|(_, m)| m.completed).count(),
+        "incomplete": judged.iter().filter(|(_, m)| !m.completed).map(|(id, _)| id).collect::<Vec<_>>(),
+        "collided": s.vehicles.iter().filter(|v| v.collided).map(|v| v.system_id).collect::<Vec<_>>(),
+        "collisions": sep.collisions,
+        "min_separation_m": sep.min_separation_m,
+        "min_separation_pair": sep.min_separation_pair,
+        "real_time_factor": s.real_time_factor(),
+        "sim_time_s": s.sim_time_s,
+        "wall_time_s": s.wall_s,
+        "ticks": s.ticks,
+        "late_ticks": s.late_ticks,
+        "max_late_s": s.max_late_s,
+    });
+    write_json(&dir.join("metrics.json"), &metrics)?;
+    let path = dir.join("tracks.png");
+    let title = format!(
+        "{} vehicles, {:.0} s: {} collisions, closest approach {}",
+        s.vehicles.len(),
+        s.sim_time_s,
+        sep.collisions,
+        sep.min_separation_m.map_or("-".into(), |d| format!("{d:.2} m"))
+    );
+    if let Err(e) = swarm_plot::tracks(&path, &title, &s.tracks) {
+        tracing::warn!("{e}");
+    }
+    Ok(())
 }
 
 /// Opens a vehicle's record files (a swarm's `flight.csv` formatted on the simulation thread) and makes its
@@ -728,7 +780,14 @@ struct Running {
 
 /// The simulation thread's loop: one control tick of every node per iteration until `stop`, or until every node
 /// that exits on landing is done; then the swarm's separation check.
-fn sim_loop(members: Vec<Member>, sender: HubSender, control_dt: f64, speed: Speed, stop: &AtomicBool) -> SimReport {
+fn sim_loop(
+    members: Vec<Member>,
+    sender: HubSender,
+    control_dt: f64,
+    speed: Speed,
+    tracked: bool,
+    stop: &AtomicBool,
+) -> SimReport {
     let mut nodes: Vec<Running> = members
         .into_iter()
         .map(|m| {
@@ -763,6 +822,13 @@ fn sim_loop(members: Vec<Member>, sender: HubSender, control_dt: f64, speed: Spe
     let mut pacer = Pacer::new(control_dt, speed);
     let mut k: u64 = 0;
     let mut rate = RateReport::new(swarm);
+    // Tracks at 10 Hz of simulated time (thinned as they grow).
+    let mut sampler = Sampler::new((0.1 / control_dt).round().max(1.0) as u64);
+    let mut tracks: Vec<Track> = if tracked {
+        nodes.iter().map(|r| Track { system_id: r.node.system_id(), ..Track::default() }).collect()
+    } else {
+        Vec::new()
+    };
     while !stop.load(Ordering::Relaxed) {
         pacer.wait(k, k as f64 * control_dt, stop);
         let now = Now { wall_us: pacer.wall_us(), unix_us: link::unix_time_us() };
@@ -795,6 +861,10 @@ fn sim_loop(members: Vec<Member>, sender: HubSender, control_dt: f64, speed: Spe
                 }
             }));
             separation.check(&bodies, &mut hits);
+            if tracked && sampler.due() {
+                let at = bodies.iter().map(|b| [-b.position.y as f32, b.position.x as f32]);
+                sampler.push(&mut tracks, at);
+            }
             for (i, j) in hits.drain(..) {
                 let (si, sj) = (nodes[i].node.system_id(), nodes[j].node.system_id());
                 tracing::warn!("vehicles {si} and {sj} collided at t = {:.3} s", k as f64 * control_dt);
@@ -823,6 +893,7 @@ fn sim_loop(members: Vec<Member>, sender: HubSender, control_dt: f64, speed: Spe
         min_separation_pair: separation.min_separation().map(|(_, i, j)| (ids[i], ids[j])),
     };
     let real_time_factor = if wall_s > 0.0 { sim_time_s / wall_s } else { 0.0 };
+    let collided: Vec<bool> = nodes.iter().map(|r| r.collided).collect();
     SimReport {
         ticks,
         sim_time_s,
@@ -834,6 +905,7 @@ fn sim_loop(members: Vec<Member>, sender: HubSender, control_dt: f64, speed: Spe
             .map(|r| (r.node.finish(wall_s, now, real_time_factor), r.dropped, r.collided))
             .collect(),
         separation,
+        tracks: tracks.into_iter().zip(&collided).map(|(t, &c)| Track { collided: c, ..t }).collect(),
     }
 }
 
