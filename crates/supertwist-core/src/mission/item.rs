@@ -98,7 +98,7 @@ pub struct Mission {
 /// `items` as flown from home `to` instead of `from`: each item in a global frame keeps its position relative to
 /// the home (its local north/east offset, by PX4's projection), so that a swarm flying one plan from many homes
 /// flies it side by side rather than to the same points. Altitudes are kept as they are; items without a position
-/// are unchanged.
+/// (a MISSION-frame command, or latitude and longitude 0 or NaN: "here") are unchanged.
 pub fn moved(items: &[MissionItem], from: &crate::geo::GeoHome, to: &crate::geo::GeoHome) -> Vec<MissionItem> {
     items
         .iter()
@@ -107,7 +107,9 @@ pub fn moved(items: &[MissionItem], from: &crate::geo::GeoHome, to: &crate::geo:
                 it.frame,
                 frame::GLOBAL | frame::GLOBAL_RELATIVE_ALT | frame::GLOBAL_INT | frame::GLOBAL_RELATIVE_ALT_INT
             );
-            if !global || !it.x.is_finite() || !it.y.is_finite() {
+            // Latitude and longitude 0 (or NaN) is no position: "here" for a take-off or a landing, as PX4 reads it.
+            let here = !it.x.is_finite() || !it.y.is_finite() || (it.x == 0.0 && it.y == 0.0);
+            if !global || here {
                 return *it;
             }
             let (x, y) = to.to_geo(&from.to_local(it.x, it.y));
@@ -381,6 +383,23 @@ mod tests {
 
     const LAT: f64 = 47.397742;
     const LON: f64 = 8.545594;
+
+    #[test]
+    fn a_moved_mission_keeps_its_items_places_relative_to_home_and_here_stays_here() {
+        let from = crate::geo::GeoHome { lat_deg: LAT, lon_deg: LON, alt_m: 488.0 };
+        let to = crate::geo::GeoHome { lat_deg: LAT + 0.001, lon_deg: LON - 0.002, alt_m: 500.0 };
+        let (lat, lon) = from.to_geo(&nalgebra::Vector3::new(30.0, -12.0, 0.0));
+        let wp = MissionItem::waypoint(lat, lon, 10.0);
+        let mut land_here = MissionItem::waypoint(0.0, 0.0, 0.0);
+        land_here.command = cmd::NAV_LAND;
+        let speed = MissionItem { command: cmd::DO_CHANGE_SPEED, frame: frame::MISSION, ..wp };
+        let out = moved(&[wp, land_here, speed], &from, &to);
+        let there = to.to_local(out[0].x, out[0].y);
+        assert!((there - nalgebra::Vector3::new(30.0, -12.0, 0.0)).norm() < 1e-6, "{there:?}");
+        assert_eq!(out[0].z, 10.0, "altitudes are kept");
+        assert_eq!(out[1], land_here, "latitude and longitude 0: here");
+        assert_eq!(out[2], speed, "no position");
+    }
 
     #[test]
     fn a_plain_tour_validates() {
