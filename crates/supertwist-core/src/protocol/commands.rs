@@ -229,10 +229,13 @@ pub(super) fn protocol_version() -> MavMessage {
 }
 
 impl Protocol {
+    /// Runs a command from the sender of `header` and answers it with a COMMAND_ACK addressed back to that sender
+    /// (PX4's `MavlinkReceiver::acknowledge`), so that several ground stations on one link each know their own.
     pub(super) fn command(
         &mut self,
         vehicle: &mut Vehicle,
         link: LinkId,
+        header: &mavlink::MavHeader,
         cmd: &Cmd,
         out: &mut Vec<(LinkId, MavMessage)>,
     ) {
@@ -250,8 +253,8 @@ impl Protocol {
                 result,
                 progress: 0,
                 result_param2: 0,
-                target_system: 0,
-                target_component: 0,
+                target_system: u8::try_from(header.system_id).unwrap_or(0),
+                target_component: header.component_id,
             }),
         ));
         if let Outcome::Refused(_, why) = outcome {

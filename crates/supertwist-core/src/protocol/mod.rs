@@ -243,13 +243,13 @@ impl Protocol {
                     vehicle.gcs_heartbeat();
                 }
             }
-            MavMessage::COMMAND_LONG(d) => self.command(vehicle, link, &commands::Cmd::from_long(d), out),
-            MavMessage::COMMAND_INT(d) => self.command(vehicle, link, &commands::Cmd::from_int(d), out),
+            MavMessage::COMMAND_LONG(d) => self.command(vehicle, link, header, &commands::Cmd::from_long(d), out),
+            MavMessage::COMMAND_INT(d) => self.command(vehicle, link, header, &commands::Cmd::from_int(d), out),
             MavMessage::SET_MODE(d) => {
                 // Legacy SET_MODE has no acknowledgement of its own; PX4 answers it with a COMMAND_ACK for
                 // DO_SET_MODE, which pymavlink and QGroundControl accept.
                 let cmd = commands::Cmd::set_mode(d.base_mode, d.custom_mode);
-                self.command(vehicle, link, &cmd, out);
+                self.command(vehicle, link, header, &cmd, out);
             }
             MavMessage::MANUAL_CONTROL(d) => {
                 // PX4 takes sticks addressed to it or to every system (mavlink_receiver.cpp).

@@ -14,6 +14,20 @@ fn unknown_command_is_unsupported() {
     assert_eq!(ack(&r).unwrap().1, MavResult::MAV_RESULT_UNSUPPORTED);
 }
 
+/// A COMMAND_ACK is addressed to the command's sender (PX4's `MavlinkReceiver::acknowledge`): two ground stations
+/// on one link each know their own.
+#[test]
+fn a_command_ack_is_addressed_to_its_sender() {
+    let mut sim = Sim::new(1);
+    for (system_id, component_id) in [(255, 190), (42, 7)] {
+        let from = MavHeader { system_id, component_id, sequence: 0 };
+        let r = sim.send_as(0, &from, cmd(MavCmd::MAV_CMD_REQUEST_MESSAGE, [148.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]));
+        let a = r.iter().find_map(|(_, m)| if let MavMessage::COMMAND_ACK(a) = m { Some(a.clone()) } else { None });
+        let a = a.expect("an ACK");
+        assert_eq!((u32::from(a.target_system), a.target_component), (system_id, component_id));
+    }
+}
+
 #[test]
 fn arm_is_accepted_and_heartbeat_says_armed() {
     let mut sim = Sim::new(1);
