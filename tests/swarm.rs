@@ -56,6 +56,7 @@ fn args(vehicles: VehiclesArg, mission: &Path, log_dir: &Path, speed: Speed) -> 
         auto_start: true,
         exit_on_land: true,
         speed,
+        sim_threads: 1,
         rates: Rates { physics_hz: 1000, control_hz: 1000 },
         defaults: Defaults {
             airframe,
@@ -80,8 +81,9 @@ fn csv(dir: &Path, vehicle: usize) -> Vec<u8> {
     std::fs::read(launch::vehicle_folder(dir, vehicle).join("flight.csv")).unwrap()
 }
 
-/// 50 vehicles flying their missions write the same `flight.csv`, byte for byte, at `--speed 1`, `20` and `max`:
-/// the vehicles are stepped in lockstep on simulated time, and nothing in the flight reads the wall clock.
+/// 50 vehicles flying their missions write the same `flight.csv`, byte for byte, at `--speed 1`, `20` and `max`
+/// (stepped on two threads): the vehicles are stepped in lockstep on simulated time, nothing in the flight reads the
+/// wall clock, and the vehicles of a tick do not depend on each other.
 #[test]
 fn fifty_vehicles_fly_the_same_at_every_speed() {
     let tmp = tempfile::tempdir().unwrap();
@@ -92,7 +94,9 @@ fn fifty_vehicles_fly_the_same_at_every_speed() {
             .iter()
             .map(|(name, speed)| {
                 let dir = tmp.path().join(name);
-                let a = args(VehiclesArg::Count(50), &mission, &dir, *speed);
+                let mut a = args(VehiclesArg::Count(50), &mission, &dir, *speed);
+                // Unpaced, the vehicles are stepped on two threads: the same flight.
+                a.sim_threads = if *speed == Speed::Max { 2 } else { 1 };
                 s.spawn(move || (dir, fly(a, None)))
             })
             .collect();

@@ -66,7 +66,7 @@ pub fn sitl_config(
     speed: supertwist::sitl::Speed,
     vehicle: supertwist::sitl::VehicleSpec,
 ) -> supertwist::sitl::SitlConfig {
-    supertwist::sitl::SitlConfig { speed, vehicles: vec![vehicle], swarm_dir: None }
+    supertwist::sitl::SitlConfig { speed, vehicles: vec![vehicle], swarm_dir: None, sim_threads: 1 }
 }
 
 /// The vehicle the in-process integration tests fly: the built-in x500 (`sitl/x500.toml`), ST-SMC at 1 kHz, the

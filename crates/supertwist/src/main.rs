@@ -184,6 +184,10 @@ enum Command {
         /// Open the GCS link only (no API link).
         #[arg(long)]
         no_api: bool,
+        /// Threads stepping a swarm's vehicles within each tick (the flight is the same on any number) [default:
+        /// 1 below 100 vehicles, every core from 100].
+        #[arg(long, value_name = "N", value_parser = clap::value_parser!(u16).range(1..=256))]
+        sim_threads: Option<u16>,
         /// MAVLink link, repeatable, replacing PX4's defaults: udpin:HOST:PORT (listen, answer every peer) or
         /// udpout:HOST:PORT (send there).
         #[arg(long = "mavlink", value_name = "URL")]
@@ -285,6 +289,7 @@ fn main() -> ExitCode {
             vehicles,
             layout,
             no_api,
+            sim_threads,
             mavlink,
             home,
             log_dir,
@@ -335,6 +340,7 @@ fn main() -> ExitCode {
                     auto_start,
                     exit_on_land,
                     speed,
+                    sim_threads: sim_threads.map_or(0, usize::from),
                     rates: SITL_RATES,
                     defaults: Defaults { airframe, controller, world: world.clone(), home, mission, seed: world.seed },
                 };
@@ -401,7 +407,7 @@ fn main() -> ExitCode {
             };
             let help = supertwist::link::connect_help(system_id, &links);
             sitl(
-                SitlConfig { speed, vehicles: vec![spec], swarm_dir: None },
+                SitlConfig { speed, vehicles: vec![spec], swarm_dir: None, sim_threads: 1 },
                 Links::PerVehicle(vec![links]),
                 &format!("{banner}\n{help}"),
             )

@@ -20,6 +20,10 @@ use crate::sim::Rates;
 /// the API port vehicle i − 40 binds (14580 + (i − 40)).
 pub const API_OVERLAP: usize = (API_BIND_PORT - API_REMOTE_PORT) as usize;
 
+/// Vehicles from which a swarm, by default, is stepped on every core: below it one thread is faster than handing a
+/// tick to a pool and waiting for it.
+pub const AUTO_THREADS_FROM: usize = 100;
+
 /// How a swarm's links are laid out.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Layout {
@@ -75,6 +79,9 @@ pub struct SwarmArgs {
     pub exit_on_land: bool,
     /// `--speed`.
     pub speed: Speed,
+    /// `--sim-threads`: threads stepping the vehicles (0: one below [`AUTO_THREADS_FROM`] vehicles, every core
+    /// from there).
+    pub sim_threads: usize,
     /// The control and physics rates.
     pub rates: Rates,
     /// What every vehicle flies unless the swarm file says otherwise.
@@ -197,7 +204,12 @@ pub fn launch(args: SwarmArgs) -> Result<Launch, LaunchError> {
         }
     };
     let swarm_dir = if n > 1 { args.log_dir.clone() } else { None };
-    Ok(Launch { config: SitlConfig { speed: args.speed, vehicles, swarm_dir }, links, help })
+    let sim_threads = match args.sim_threads {
+        0 if n >= AUTO_THREADS_FROM => std::thread::available_parallelism().map_or(1, usize::from),
+        0 => 1,
+        t => t,
+    };
+    Ok(Launch { config: SitlConfig { speed: args.speed, vehicles, swarm_dir, sim_threads }, links, help })
 }
 
 /// One planned vehicle as the daemon flies it: its system id, records, data and signing.

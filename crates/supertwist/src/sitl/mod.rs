@@ -49,6 +49,7 @@ use std::time::Instant;
 
 use mavlink::dialects::common::MavMessage;
 use nalgebra::Vector3;
+use rayon::prelude::*;
 use tokio::sync::{mpsc, oneshot};
 
 use crate::autopilot::{LandedState, VehicleConfig};
@@ -80,7 +81,7 @@ pub use pacer::{BEHIND_WARN, MAX_DEBT, Pacer};
 /// peer's messages. The queue's memory is taken as it fills, not reserved.
 const INBOUND_QUEUE: usize = 4096;
 
-/// How often a swarm says how fast it runs (wall time).
+/// How often a run says how fast it runs (wall time).
 pub const RATE_REPORT: std::time::Duration = std::time::Duration::from_secs(5);
 
 /// How fast simulated time runs against the wall clock.
@@ -168,6 +169,9 @@ pub struct SitlConfig {
     /// A swarm's own records (`--log-dir` of a swarm, whose vehicles write theirs in folders below): its
     /// `metrics.json` and `tracks.png`, every vehicle's track from above. None: no swarm records.
     pub swarm_dir: Option<PathBuf>,
+    /// Threads that step the vehicles within a tick (`--sim-threads`; 1: the simulation thread alone). The
+    /// vehicles are independent within a tick, so the flight is the same, bit for bit, on any number.
+    pub sim_threads: usize,
 }
 
 /// A run's sockets, bound: each vehicle's own, or one set every vehicle shares.
@@ -484,12 +488,13 @@ pub async fn run_links(
     let control_dt = config.vehicles.first().map_or(1e-3, |v| v.vehicle.rates.control_dt());
     let speed = config.speed;
     let tracked = config.swarm_dir.is_some();
+    let threads = config.sim_threads.clamp(1, n.max(1));
     let sim = {
         let stop = Arc::clone(&stop);
         std::thread::Builder::new()
             .name("sim".into())
             .spawn(move || {
-                let report = sim_loop(members, sender, control_dt, speed, tracked, &stop);
+                let report = sim_loop(members, sender, control_dt, speed, tracked, threads, &stop);
                 let _ = done_tx.send(report);
             })
             .map_err(SitlError::Thread)?
@@ -776,6 +781,18 @@ struct Running {
     offset: Vector3<f64>,
     radius_m: f64,
     collided: bool,
+    /// The messages of its tick, tagged with its link.
+    out: Vec<(LinkId, MavMessage)>,
+}
+
+impl Running {
+    /// One tick: the messages that came in, handled in turn across its links, then the node's step.
+    fn step(&mut self, now: Now) {
+        while let Some(m) = next_inbound(&mut self.inbound, &mut self.turn) {
+            self.node.handle(&m, now, &mut self.out);
+        }
+        self.node.tick(now, &mut self.out);
+    }
 }
 
 /// The simulation thread's loop: one control tick of every node per iteration until `stop`, or until every node
@@ -786,6 +803,7 @@ fn sim_loop(
     control_dt: f64,
     speed: Speed,
     tracked: bool,
+    threads: usize,
     stop: &AtomicBool,
 ) -> SimReport {
     let mut nodes: Vec<Running> = members
@@ -806,22 +824,33 @@ fn sim_loop(
                 offset: Vector3::new(n, -e, 0.0),
                 radius_m,
                 collided: false,
+                out: Vec::new(),
             }
         })
         .collect();
+    // More than one thread: the vehicles of a tick are stepped on a pool, the simulation thread waiting for them.
+    let pool = (threads > 1)
+        .then(|| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .thread_name(|i| format!("sim{i}"))
+                .build()
+                .map_err(|e| tracing::warn!("cannot start {threads} simulation threads ({e}); stepping on one"))
+                .ok()
+        })
+        .flatten();
     // Which (vehicle, link) each port is, for the drops the sender reports.
     let owners: std::collections::HashMap<usize, (usize, usize)> = (nodes.iter().enumerate())
         .flat_map(|(v, r)| r.ports.iter().enumerate().map(move |(l, &p)| (p, (v, l))))
         .collect();
     let swarm = nodes.len() > 1;
     let any_exits = nodes.iter().any(|n| n.exits);
-    let mut out: Vec<(LinkId, MavMessage)> = Vec::new();
     let mut separation = Separation::new();
     let mut bodies: Vec<Body> = Vec::with_capacity(nodes.len());
     let mut hits = Vec::new();
     let mut pacer = Pacer::new(control_dt, speed);
     let mut k: u64 = 0;
-    let mut rate = RateReport::new(swarm);
+    let mut rate = RateReport::new(true);
     // Tracks at 10 Hz of simulated time (thinned as they grow).
     let mut sampler = Sampler::new((0.1 / control_dt).round().max(1.0) as u64);
     let mut tracks: Vec<Track> = if tracked {
@@ -833,12 +862,13 @@ fn sim_loop(
         pacer.wait(k, k as f64 * control_dt, stop);
         let now = Now { wall_us: pacer.wall_us(), unix_us: link::unix_time_us() };
         let mut batch: Batch = Vec::new();
+        match &pool {
+            Some(p) => p.install(|| nodes.par_iter_mut().for_each(|r| r.step(now))),
+            None => nodes.iter_mut().for_each(|r| r.step(now)),
+        }
+        // The tick's messages in vehicle order, however the vehicles were stepped.
         for r in &mut nodes {
-            while let Some(m) = next_inbound(&mut r.inbound, &mut r.turn) {
-                r.node.handle(&m, now, &mut out);
-            }
-            r.node.tick(now, &mut out);
-            for (link, msg) in out.drain(..) {
+            for (link, msg) in r.out.drain(..) {
                 match r.ports.get(link) {
                     Some(&port) => batch.push((port, msg)),
                     None => tracing::warn!("protocol produced a message for link {link}, which does not exist"),
@@ -909,8 +939,8 @@ fn sim_loop(
     }
 }
 
-/// A swarm's line on stderr every [`RATE_REPORT`]: simulated time, the real-time factor since the last line, and
-/// the ticks that started late.
+/// A line on stderr every [`RATE_REPORT`] (wall time): simulated time, the real-time factor since the last line,
+/// and the ticks that started late.
 struct RateReport {
     on: bool,
     last: Instant,
