@@ -75,7 +75,8 @@ class DaemonError(AssertionError):
 
 
 class Daemon:
-    """One running `supertwist sitl`. `port` is its `udpin` link; `udpout_ports` the ports it sends to."""
+    """One running `supertwist sitl`. `port` is its `udpin` link (None: no link of ours, PX4's default ports);
+    `udpout_ports` the ports it sends to."""
 
     def __init__(self, name, tmp, port, udpout_ports=(), extra_args=(), speed=SPEED):
         self.name = name
@@ -87,7 +88,8 @@ class Daemon:
         self.stderr_path = tmp / "daemon.stderr"
         self.stdout_path = tmp / "daemon.stdout"
         self.argv = [str(daemon_binary()), "sitl", "--speed", f"{speed:g}", "--log-dir", str(self.log_dir)]
-        self.argv += ["--mavlink", f"udpin:127.0.0.1:{port}"]
+        if port is not None:
+            self.argv += ["--mavlink", f"udpin:127.0.0.1:{port}"]
         for q in self.udpout_ports:
             self.argv += ["--mavlink", f"udpout:127.0.0.1:{q}"]
         self.argv += list(extra_args)
@@ -203,14 +205,19 @@ def pytest_runtest_makereport(item, call):
 
 @pytest.fixture
 def start_sitl(request, tmp_path):
-    """Factory: start_sitl(udpout_ports=(), extra_args=()) -> Daemon, started and heard from (first HEARTBEAT)."""
+    """Factory: start_sitl(udpout_ports=(), extra_args=()) -> Daemon, started and heard from (first HEARTBEAT).
+    With udpin=False the daemon gets no `--mavlink` link of ours (PX4's default ports, or what extra_args give)
+    and is not waited for: the caller hears from it its own way."""
     daemons = []
 
-    def start(udpout_ports=(), extra_args=(), speed=SPEED):
+    def start(udpout_ports=(), extra_args=(), speed=SPEED, udpin=True):
         n = len(daemons)
-        d = Daemon(f"sitl{n}", tmp_path / f"sitl{n}", free_udp_port(), udpout_ports, extra_args, speed)
+        port = free_udp_port() if udpin else None
+        d = Daemon(f"sitl{n}", tmp_path / f"sitl{n}", port, udpout_ports, extra_args, speed)
         daemons.append(d)
         attach_log(request.node, f"supertwist sitl #{n}", d.describe)
+        if not udpin:
+            return d
         probe = d.mavlink()
         d.first_heartbeat = probe.first_heartbeat
         d._conns.remove(probe)
