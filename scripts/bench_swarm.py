@@ -227,6 +227,8 @@ def run_one(args, n, workdir):
     res = {"vehicles": n}
     argv = [args.bin, "sitl", "--vehicles", str(n), "--no-api", "--world", args.world, "--mission", args.mission]
     argv += ["--auto-start", "--speed", args.speed]
+    if args.sim_threads:
+        argv += ["--sim-threads", str(args.sim_threads)]
     res["argv"] = argv
     try:
         sink = Sink(GCS_PORT)
@@ -477,6 +479,7 @@ def main(argv=None):
     ap.add_argument("--mission", default=str(REPO / "mission" / "survey.plan"), help="default mission/survey.plan")
     ap.add_argument("--world", default="realistic")
     ap.add_argument("--speed", default="1", help="--speed of the daemon (default 1)")
+    ap.add_argument("--sim-threads", type=int, help="--sim-threads of the daemon (default: the daemon's own)")
     ap.add_argument("--startup-timeout", type=float, default=60.0, help="to `simulation running` (s, default 60)")
     ap.add_argument("--stop-timeout", type=float, default=30.0, help="SIGINT to exit (s, default 30)")
     ap.add_argument("--json", help="write the results here too")

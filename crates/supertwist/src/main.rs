@@ -185,7 +185,7 @@ enum Command {
         #[arg(long)]
         no_api: bool,
         /// Threads stepping a swarm's vehicles within each tick (the flight is the same on any number) [default:
-        /// 1 below 100 vehicles, every core from 100].
+        /// 1 below 300 vehicles, every core from 300].
         #[arg(long, value_name = "N", value_parser = clap::value_parser!(u16).range(1..=256))]
         sim_threads: Option<u16>,
         /// MAVLink link, repeatable, replacing PX4's defaults: udpin:HOST:PORT (listen, answer every peer) or

@@ -133,9 +133,9 @@ impl fmt::Display for LinkStats {
         write!(
             f,
             "in: {} datagrams, {} messages; dropped: {} garbage, {} truncated, {} bad CRC, {} unknown id, {} \
-             undecodable ({} bytes, {} datagrams with no message), {} inbound queue full, {} for no vehicle here, {} \
-             rate-limited; peer \
-             table: {} evicted, {} refused; out: {} messages, {} datagrams, {} with no peer, {} send errors; {} peers",
+             undecodable ({} bytes, {} datagrams with no message), {} inbound queue full, {} rate-limited; peer \
+             table: {} evicted, {} refused; {} for no vehicle here; out: {} messages, {} datagrams, {} with no peer, {} \
+             send errors; {} peers",
             self.datagrams_in,
             self.messages_in,
             self.garbage,
@@ -146,10 +146,10 @@ impl fmt::Display for LinkStats {
             self.bytes_dropped,
             self.datagrams_without_message,
             self.inbound_dropped,
-            self.not_routed,
             self.rate_limited,
             self.peers_evicted,
             self.peers_refused,
+            self.not_routed,
             self.messages_out,
             self.datagrams_out,
             self.unsent_no_peer,

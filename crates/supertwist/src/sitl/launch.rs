@@ -20,9 +20,10 @@ use crate::sim::Rates;
 /// the API port vehicle i − 40 binds (14580 + (i − 40)).
 pub const API_OVERLAP: usize = (API_BIND_PORT - API_REMOTE_PORT) as usize;
 
-/// Vehicles from which a swarm, by default, is stepped on every core: below it one thread is faster than handing a
-/// tick to a pool and waiting for it.
-pub const AUTO_THREADS_FROM: usize = 100;
+/// Vehicles from which a swarm, by default, is stepped on every core. Below it one thread keeps real time on the
+/// 2-core machine and costs less: the pool's threads spin while they wait for the next tick (500 vehicles at
+/// `--speed 1`: one thread 118 % of a core with the writer, at 0.92× real time; two threads 154 %, at 1.00×).
+pub const AUTO_THREADS_FROM: usize = 300;
 
 /// How a swarm's links are laid out.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -202,6 +203,14 @@ pub fn launch(args: SwarmArgs) -> Result<Launch, LaunchError> {
             let help = shared_help(&vehicles, &set);
             (Links::Shared(set), help)
         }
+    };
+    let help = if n > 1 {
+        format!(
+            "(the world above is the command line's: each of the {n} vehicles draws its own seed from the swarm's, and a \
+             swarm file's groups may fly their own airframe, controller and world)\n{help}"
+        )
+    } else {
+        help
     };
     let swarm_dir = if n > 1 { args.log_dir.clone() } else { None };
     let sim_threads = match args.sim_threads {

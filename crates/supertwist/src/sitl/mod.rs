@@ -279,8 +279,9 @@ pub struct Summary {
     pub max_late_s: f64,
     /// Ticks that started more than [`BEHIND_WARN`] late.
     pub late_ticks: u64,
-    /// Each socket (name and counters), in the order bound.
-    pub links: Vec<(String, LinkStats)>,
+    /// Each socket: its name, its counters and the messages the simulation dropped for it on a full queue, in the
+    /// order bound.
+    pub links: Vec<(String, LinkStats, u64)>,
     /// Each vehicle, in the order configured.
     pub vehicles: Vec<VehicleSummary>,
     /// Collisions and the closest approach (a lone vehicle: none).
@@ -526,7 +527,15 @@ pub async fn run_links(
     for (k, (v, _)) in dirs.iter().enumerate() {
         reports[*v] = persisted.get_mut(k).and_then(Option::take);
     }
-    let links: Vec<(String, LinkStats)> = names.into_iter().zip(link_stats.iter().cloned()).collect();
+    // What the simulation dropped on a full queue, per socket (its vehicles' links on it).
+    let mut socket_drops = vec![0u64; names.len()];
+    for (v, (_, dropped, _)) in report.nodes.iter().enumerate() {
+        for (&socket, d) in link_of[v].iter().zip(dropped) {
+            socket_drops[socket] += d;
+        }
+    }
+    let links: Vec<(String, LinkStats, u64)> =
+        (names.into_iter().zip(link_stats.iter().cloned()).zip(socket_drops)).map(|((n, s), d)| (n, s, d)).collect();
 
     let mut vehicles = Vec::with_capacity(n);
     let mut first_err = None;
@@ -713,8 +722,8 @@ fn log_summary(s: &Summary) {
         s.late_ticks,
         BEHIND_WARN.as_millis()
     );
-    for (name, stats) in &s.links {
-        tracing::info!("link {name}: {stats}");
+    for (name, stats, dropped) in &s.links {
+        tracing::info!("link {name}: {stats}; {dropped} dropped on a full queue");
     }
     let swarm = s.vehicles.len() > 1;
     if swarm {
@@ -741,7 +750,9 @@ fn log_summary(s: &Summary) {
         if quiet {
             continue;
         }
-        tracing::info!("{who}{dropped} messages dropped on a full queue");
+        if swarm {
+            tracing::info!("{who}{dropped} messages dropped on a full queue");
+        }
         tracing::info!(
             "{who}protocol: {} not for us, {} unhandled, {} commands refused, {} setpoints refused",
             p.not_for_us,
