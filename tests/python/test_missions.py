@@ -75,10 +75,13 @@ def write_waypoints(path, rows):
     return path
 
 
-def small_plan(path):
-    """Take off to 3 m, 4 m/s, two waypoints 6 m apart, land where the last one is: 5 items, about 15 s."""
+def small_plan(path, land_at="here"):
+    """Take off to 3 m, 4 m/s, two waypoints 6 m apart, land where the last one is: 5 items, about 15 s. The landing
+    item says "here" (latitude and longitude 0, as MAVSDK and QGroundControl write it), or, with
+    land_at="waypoint", the last waypoint's latitude and longitude."""
     a, b = offset(6.0, 0.0), offset(6.0, 6.0)
     nan = math.nan
+    land = (0, 0) if land_at == "here" else b
     return write_plan(
         path,
         [
@@ -86,7 +89,7 @@ def small_plan(path):
             simple(178, 2, [1, 4.0, -1, 0, 0, 0, 0]),
             simple(16, 3, [0, 0, 0, nan, a[0], a[1], 3.0]),
             simple(16, 3, [0, 0, 0, nan, b[0], b[1], 3.0]),
-            simple(21, 3, [0, 0, 0, nan, 0, 0, 0]),
+            simple(21, 3, [0, 0, 0, nan, land[0], land[1], 0]),
         ],
     )
 

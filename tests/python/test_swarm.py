@@ -29,8 +29,7 @@ import time
 import pytest
 from conftest import SPEED, daemon_binary, free_udp_port, mavlink, wall
 from test_mavsdk import EARTH_RADIUS_M, HOME_LAT, HOME_LON, MAVSDK_SPEED, first, native_health, native_land_and_disarm
-from test_missions import offset as mission_offset
-from test_missions import simple, write_plan
+from test_missions import small_plan
 
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.action import ActionAsync
@@ -422,22 +421,9 @@ DET_N = 6
 
 
 def plan_landing_at(path, land_at):
-    """Take off to 3 m, 4 m/s, waypoints 6 m north then 6 m north-east of home, land: at that last waypoint's
-    latitude and longitude (land_at="waypoint") or where the vehicle is (land_at="here": latitude and longitude 0,
-    what test_missions.small_plan writes, as MAVSDK and QGroundControl write a land-here item)."""
-    a, b = mission_offset(6.0, 0.0), mission_offset(6.0, 6.0)
-    nan = math.nan
-    land = (0, 0) if land_at == "here" else b
-    return write_plan(
-        path,
-        [
-            simple(22, 3, [0, 0, 0, nan, nan, nan, 3.0]),
-            simple(178, 2, [1, 4.0, -1, 0, 0, 0, 0]),
-            simple(16, 3, [0, 0, 0, nan, a[0], a[1], 3.0]),
-            simple(16, 3, [0, 0, 0, nan, b[0], b[1], 3.0]),
-            simple(21, 3, [0, 0, 0, nan, land[0], land[1], 0]),
-        ],
-    )
+    """test_missions.small_plan: take off to 3 m, waypoints 6 m north then 6 m north-east of home, land at the last
+    waypoint (land_at="waypoint") or where the vehicle is (land_at="here")."""
+    return small_plan(path, land_at)
 
 
 def run_swarm_mission(tmp, plan, speed, n):
