@@ -331,6 +331,8 @@ fn write_loop(shared: &Shared, rx: &std_mpsc::Receiver<Batch>) {
             }
         }
     }
+    // The simulation has stopped: nothing read from now on has anywhere to go.
+    shared.stop.store(true, Ordering::Relaxed);
 }
 
 /// The reader's own part of a socket.
@@ -589,7 +591,8 @@ impl Reader {
             Heard::Refused => LinkCounters::add(&c.peers_refused, 1),
         }
         for (p, msg) in queued {
-            if shared.ports[p].inbound.try_send(msg).is_err() {
+            // A closed queue is a vehicle that has stopped (the run is ending), not a message lost to a full one.
+            if let Err(mpsc::error::TrySendError::Full(_)) = shared.ports[p].inbound.try_send(msg) {
                 LinkCounters::add(&c.inbound_dropped, 1);
             }
         }
