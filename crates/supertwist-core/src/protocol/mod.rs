@@ -130,7 +130,8 @@ pub struct Protocol {
     mission: MissionState,
     /// The files served (logs, FTP, component metadata) and the transfers from them.
     served: served::Served,
-    due: Vec<Stream>,
+    /// The streams due on each link in the current tick.
+    due_per_link: Vec<Vec<Stream>>,
     scratch: Vec<MavMessage>,
 }
 
@@ -146,7 +147,7 @@ impl Protocol {
             last_home: None,
             mission: MissionState::default(),
             served: served::Served::default(),
-            due: Vec::new(),
+            due_per_link: Vec::new(),
             scratch: Vec::new(),
         }
     }
@@ -485,21 +486,32 @@ impl Protocol {
 
         self.mission_timeouts(wall_us, out);
 
-        let tm = vehicle.telemetry();
-        let snap = snapshot(&self.home, self.failsafe, vehicle, &tm);
+        // What is due on each link first: the telemetry is read and its snapshot built only in a tick that sends
+        // some of it (at 1 kHz most ticks send none, and a swarm pays for every one that does).
+        let t_us = vehicle.time_us();
+        let home = vehicle.home();
+        let home_moved = self.last_home.is_some_and(|h| h != home);
+        self.last_home = Some(home);
+        self.due_per_link.resize_with(self.links.len(), Vec::new);
+        let mut sends = false;
+        for (state, due) in self.links.iter_mut().zip(&mut self.due_per_link) {
+            due.clear();
+            state.schedule.due(t_us, wall_us, due);
+            sends |= !due.is_empty() || (home_moved && state.schedule.interval_us(Stream::HomePosition).is_some());
+        }
+        let tm = sends.then(|| vehicle.telemetry());
+        let snap = tm.as_ref().map(|tm| snapshot(&self.home, self.failsafe, vehicle, tm));
         let store = vehicle.params();
-        let home_moved = self.last_home.is_some_and(|h| h != tm.home);
-        self.last_home = Some(tm.home);
-        for (l, state) in self.links.iter_mut().enumerate() {
-            if home_moved && state.schedule.interval_us(Stream::HomePosition).is_some() {
-                out.push((l, telemetry::home_position(&snap)));
-            }
-            self.due.clear();
-            state.schedule.due(tm.t_us, wall_us, &mut self.due);
-            for s in &self.due {
-                self.scratch.clear();
-                telemetry::stream_sets::build_for_link(*s, &snap, &mut state.sent, false, &mut self.scratch);
-                out.extend(self.scratch.drain(..).map(|m| (l, m)));
+        for (l, (state, due)) in self.links.iter_mut().zip(&self.due_per_link).enumerate() {
+            if let Some(snap) = &snap {
+                if home_moved && state.schedule.interval_us(Stream::HomePosition).is_some() {
+                    out.push((l, telemetry::home_position(snap)));
+                }
+                for s in due {
+                    self.scratch.clear();
+                    telemetry::stream_sets::build_for_link(*s, snap, &mut state.sent, false, &mut self.scratch);
+                    out.extend(self.scratch.drain(..).map(|m| (l, m)));
+                }
             }
             if let Some(mut i) = state.param_cursor {
                 let n = store.len();

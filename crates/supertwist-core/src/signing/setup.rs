@@ -18,6 +18,9 @@ use crate::protocol::LinkId;
 
 /// The shortest gap between two rejection summaries, and between two SETUP_SIGNING refusals said (µs, wall).
 pub const REPORT_GAP_US: u64 = 1_000_000;
+/// How often [`SimSigning::tick`] looks for rejections to report and a timestamp to save (µs, wall): a summary comes
+/// at most this much after the rejection it reports.
+pub const LOOK_PERIOD_US: u64 = 50_000;
 /// How often the timestamp is saved while a key is set (µs, wall).
 pub const SAVE_PERIOD_US: u64 = 10_000_000;
 
@@ -108,6 +111,8 @@ pub struct SimSigning {
     last_refusal: Option<(String, u64)>,
     /// The counters as of the last summary.
     reported: SigningCounters,
+    /// Wall time (µs) before which [`SimSigning::tick`] does not look at the shared state again.
+    next_look_us: u64,
 }
 
 impl SimSigning {
@@ -121,6 +126,7 @@ impl SimSigning {
             last_report_us: None,
             last_refusal: None,
             reported: SigningCounters::default(),
+            next_look_us: 0,
         }
     }
 
@@ -179,6 +185,12 @@ impl SimSigning {
     /// Once per control tick: a summary of what was rejected since the last one (at most one a second), and a save
     /// of our timestamp every [`SAVE_PERIOD_US`] while a key is set.
     pub fn tick(&mut self, wall_us: u64, out: &mut Vec<(LinkId, MavMessage)>) {
+        // The shared state is looked at [`LOOK_PERIOD_US`] apart, not every tick: its lock is the links' too, and a
+        // swarm of hundreds would take it hundreds of thousands of times a second for a summary due once a second.
+        if wall_us < self.next_look_us {
+            return;
+        }
+        self.next_look_us = wall_us.saturating_add(LOOK_PERIOD_US);
         if self.last_report_us.is_some_and(|t| wall_us.saturating_sub(t) < REPORT_GAP_US)
             && wall_us.saturating_sub(self.last_save_us) < SAVE_PERIOD_US
         {
@@ -336,16 +348,20 @@ mod tests {
         sim.tick(0, &mut out);
         assert!(out.is_empty(), "nothing rejected, nothing said");
         reject(3);
+        // The shared state is looked at LOOK_PERIOD_US apart: the next tick does not see the rejections yet.
         sim.tick(1_000, &mut out);
+        assert!(out.is_empty());
+        let look = LOOK_PERIOD_US;
+        sim.tick(look, &mut out);
         assert_eq!(texts(&out), vec![(0, "Signing: rejected 3: 3 unsigned".to_string())]);
         out.clear();
         reject(2);
         // Every tick for the next second: nothing more is said.
-        for t in (2_000..1_001_000).step_by(1_000) {
+        for t in (look + 1_000..look + 1_000_000).step_by(1_000) {
             sim.tick(t, &mut out);
         }
         assert!(out.is_empty());
-        sim.tick(1_001_000, &mut out);
+        sim.tick(look + 1_000_000, &mut out);
         assert_eq!(texts(&out), vec![(0, "Signing: rejected 2: 2 unsigned".to_string())]);
         out.clear();
         sim.tick(5_000_000, &mut out);

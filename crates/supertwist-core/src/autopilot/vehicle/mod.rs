@@ -295,6 +295,11 @@ impl Vehicle {
         }
     }
 
+    /// Home in the local frame (m): where it was set at arming or by DO_SET_HOME.
+    pub fn home(&self) -> Vector3<f64> {
+        self.home
+    }
+
     /// The land detector's state.
     pub fn landed(&self) -> LandedState {
         self.landed
