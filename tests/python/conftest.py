@@ -96,15 +96,36 @@ class Daemon:
         env = dict(os.environ)
         env.setdefault("RUST_LOG", "info")
         env.setdefault("NO_COLOR", "1")
+        self._tmp, self._env, self._respawns = tmp, env, 0
         self._out = open(self.stdout_path, "wb")
         self._err = open(self.stderr_path, "wb")
-        # from the test's own directory, not the repository: the default airframe is built in
-        self.proc = subprocess.Popen(
-            self.argv, cwd=tmp, stdin=subprocess.DEVNULL, stdout=self._out, stderr=self._err, env=env
-        )
+        self._spawn()
         self.returncode = None
         self.exited_by_itself = False
         self._conns = []
+
+    def _spawn(self):
+        # from the test's own directory, not the repository: the default airframe is built in
+        self.proc = subprocess.Popen(
+            self.argv, cwd=self._tmp, stdin=subprocess.DEVNULL, stdout=self._out, stderr=self._err, env=self._env
+        )
+
+    def _respawn_if_port_taken(self):
+        """A port from free_udp_port() is free when it is picked, not necessarily when the daemon binds it a few
+        milliseconds later (another socket's automatic bind may take it in between). A daemon that exited at start
+        because its udpin port was taken is started again, up to twice, on another free port. Returns whether it
+        was."""
+        taken = f"to 127.0.0.1:{self.port}: Address already in use"
+        if self.port is None or self._respawns >= 2 or self.proc.returncode != 2 or taken not in self.stderr():
+            return False
+        self._respawns += 1
+        old = f"udpin:127.0.0.1:{self.port}"
+        self.port = free_udp_port()
+        self.argv[self.argv.index(old)] = f"udpin:127.0.0.1:{self.port}"
+        self._err.write(f"(harness: port taken at start; started again on {self.port})\n".encode())
+        self._err.flush()
+        self._spawn()
+        return True
 
     # -- logs ------------------------------------------------------------------------------------
     def stderr(self, limit=30000):
@@ -140,6 +161,10 @@ class Daemon:
         deadline = time.monotonic() + timeout
         next_beat = 0.0
         while True:
+            if self.proc.poll() is not None and self._respawn_if_port_taken():
+                m.close()
+                self._conns.remove(m)
+                return self.mavlink(max(deadline - time.monotonic(), 1.0), source_system, source_component)
             self.check_alive()
             now = time.monotonic()
             if now >= deadline:
