@@ -272,19 +272,22 @@ fn px4_help(vehicles: &[VehicleSpec], sets: &[Vec<BoundLink>], no_api: bool) -> 
     let n = vehicles.len();
     let ids = |i: usize| vehicles.get(i).map_or(0, |v| v.system_id);
     let mut s = format!(
-        "supertwist SITL: {n} vehicles in PX4's multi-instance layout, system ids {}..{}. Vehicle i:\n",
+        "supertwist SITL: {n} vehicles in PX4's multi-instance layout, system ids {}..{}. Vehicle i (from 0):\n",
         ids(0),
         ids(n - 1)
     );
-    let port =
-        |set: &Vec<BoundLink>, role: LinkRole| set.iter().find(|l| l.spec().role == role).map(|l| l.local_addr());
-    if let Some(first) = sets.first() {
-        if let Some(a) = port(first, LinkRole::Gcs) {
-            s += &format!("  GCS link: UDP {}:{}+i -> 127.0.0.1:{GCS_REMOTE_PORT} (every vehicle)\n", a.ip(), a.port());
-        }
-        if let Some(a) = port(first, LinkRole::Api) {
-            s += &format!("  API link: UDP {}:{}+i -> 127.0.0.1:{API_REMOTE_PORT}+i\n", a.ip(), a.port());
-        }
+    // The first vehicle's link of `role`: where it is bound, and where it sends.
+    let link = |role: LinkRole| {
+        let set = sets.first()?;
+        set.iter().find(|l| l.spec().role == role).map(|l| (l.local_addr(), l.spec().target))
+    };
+    if let Some((a, to)) = link(LinkRole::Gcs) {
+        let to = to.map_or_else(|| "-".to_string(), |t| t.to_string());
+        s += &format!("  GCS link: UDP {}:{}+i -> {to} (every vehicle)\n", a.ip(), a.port());
+    }
+    let api_to = link(LinkRole::Api).and_then(|(_, to)| to).map_or(API_REMOTE_PORT, |t| t.port());
+    if let Some((a, _)) = link(LinkRole::Api) {
+        s += &format!("  API link: UDP {}:{}+i -> 127.0.0.1:{api_to}+i\n", a.ip(), a.port());
     }
     s += "Connect with:\n";
     s += &format!("  QGroundControl  listens on UDP {GCS_REMOTE_PORT}: every vehicle appears\n");
@@ -295,7 +298,7 @@ fn px4_help(vehicles: &[VehicleSpec], sets: &[Vec<BoundLink>], no_api: bool) -> 
          commands by target_system\n"
     );
     if !no_api {
-        s += &format!("  MAVSDK          one mavsdk_server per vehicle: udpin://0.0.0.0:{API_REMOTE_PORT}+i\n");
+        s += &format!("  MAVSDK          one mavsdk_server per vehicle: udpin://0.0.0.0:{api_to}+i\n");
     }
     s
 }
@@ -343,6 +346,43 @@ mod tests {
         assert_eq!(system_id(0, 253), 254);
         assert_eq!(system_id(0, 254), 1);
         assert_eq!(vehicle_folder(Path::new("logs"), 0), Path::new("logs/vehicle-001"));
+    }
+
+    #[test]
+    fn the_connect_lines_name_the_ports_the_instance_moved() {
+        let airframe =
+            crate::config::load_airframe(Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../sitl/x500.toml")))
+                .unwrap();
+        let defaults = Defaults {
+            airframe,
+            controller: crate::control::ControllerKind::StSmc,
+            world: crate::world::WorldSpec::ideal(),
+            home: crate::geo::GeoHome::default(),
+            mission: None,
+            seed: None,
+        };
+        let args = SwarmArgs {
+            vehicles: VehiclesArg::Count(2),
+            layout: Layout::Px4,
+            no_api: false,
+            instance: 241,
+            mavlink: Vec::new(),
+            log_dir: None,
+            data_dir: None,
+            signing_key: None,
+            auto_start: false,
+            exit_on_land: false,
+            speed: Speed::Max,
+            sim_threads: 0,
+            rates: Rates { physics_hz: 1000, control_hz: 1000 },
+            defaults,
+        };
+        let l = launch(args).unwrap();
+        assert!(l.help.contains("system ids 242..243"), "{}", l.help);
+        assert!(l.help.contains(":18811+i -> 127.0.0.1:14550"), "{}", l.help);
+        assert!(l.help.contains(":14821+i -> 127.0.0.1:14781+i"), "{}", l.help);
+        assert!(l.help.contains("udpin://0.0.0.0:14781+i"), "{}", l.help);
+        assert_eq!(l.config.sim_threads, 1, "one thread below AUTO_THREADS_FROM vehicles");
     }
 
     #[test]
