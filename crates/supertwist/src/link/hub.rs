@@ -354,6 +354,9 @@ struct Reader {
     verdicts: Vec<Option<bool>>,
     frame: Vec<u8>,
     targets: Vec<SocketAddr>,
+    /// A datagram's messages for the simulation, and its ACKs for commands the dialect cannot decode.
+    queued: Vec<(usize, Inbound)>,
+    acks: Vec<(usize, protocol::RawCommandAck)>,
 }
 
 /// Where a message goes on a link with several ports.
@@ -395,6 +398,8 @@ impl Reader {
             verdicts: Vec::new(),
             frame: Vec::with_capacity(300),
             targets: Vec::new(),
+            queued: Vec::new(),
+            acks: Vec::new(),
         }
     }
 
@@ -515,7 +520,9 @@ impl Reader {
         let single = l.ports.len() == 1;
         let routes = |target: Option<u8>| if single { Route::All } else { Route::of(target) };
         let mut accepted = false;
-        let mut queued: Vec<(usize, Inbound)> = Vec::new();
+        // Reused across datagrams: a flood's admitted datagrams allocate nothing here.
+        let mut queued = std::mem::take(&mut self.queued);
+        queued.clear();
         for d in self.decoded.drain(..) {
             let frame = &buf[d.range.clone()];
             let route = routes(d.message.target_system_id());
@@ -556,7 +563,8 @@ impl Reader {
         }
         // A command the dialect cannot decode is still owed its COMMAND_ACK (UNSUPPORTED); a mission item goes on
         // to the protocol, whose upload answers it.
-        let mut acks = Vec::new();
+        let mut acks = std::mem::take(&mut self.acks);
+        acks.clear();
         for u in &self.undecodable {
             let frame = &buf[u.frame.clone()];
             let payload = &buf[u.payload.clone()];
@@ -580,6 +588,7 @@ impl Reader {
             }
         }
         if !accepted {
+            (self.queued, self.acks) = (queued, acks);
             return;
         }
         match l.peers().heard(from, now) {
@@ -590,13 +599,13 @@ impl Reader {
             }
             Heard::Refused => LinkCounters::add(&c.peers_refused, 1),
         }
-        for (p, msg) in queued {
+        for (p, msg) in queued.drain(..) {
             // A closed queue is a vehicle that has stopped (the run is ending), not a message lost to a full one.
             if let Err(mpsc::error::TrySendError::Full(_)) = shared.ports[p].inbound.try_send(msg) {
                 LinkCounters::add(&c.inbound_dropped, 1);
             }
         }
-        for (p, ack) in acks {
+        for (p, ack) in acks.drain(..) {
             let port = &shared.ports[p];
             let header = port.next_header();
             signing::encode_for_link(port.signing.as_ref(), port.link_id, signing_now, &mut self.frame, |raw| {
@@ -605,6 +614,7 @@ impl Reader {
             l.peers().current(Instant::now(), &mut self.targets);
             l.send(port, &self.frame, &self.targets);
         }
+        (self.queued, self.acks) = (queued, acks);
     }
 }
 
