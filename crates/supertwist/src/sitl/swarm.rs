@@ -23,8 +23,9 @@
 //!
 //! Later groups override earlier ones key by key. Paths are relative to the file. Every vehicle's seed is its own:
 //! drawn from the swarm's (or its group's) seed and its index ([`vehicle_seed`]), never shared. A mission is flown
-//! from each vehicle's own home: its items keep their position relative to the plan's home
-//! ([`crate::mission::moved`]), so a swarm flying one plan flies it side by side.
+//! from each vehicle's own home: its items are moved by the vehicle's offset from the swarm's home
+//! ([`crate::mission::moved`]), so a swarm flying one plan flies it side by side, and a vehicle at the swarm's home
+//! flies it as given, as a lone vehicle does.
 
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
@@ -291,7 +292,8 @@ pub fn plan(arg: &VehiclesArg, defaults: &Defaults) -> Result<Vec<Planned>, Conf
         };
         let mission = match mission_file {
             Some(m) => {
-                let from = m.home.unwrap_or(defaults.home);
+                // Moved by the vehicle's offset from the swarm's home: vehicle 0 flies the plan as a lone vehicle does.
+                let from = defaults.home;
                 // The fence and rally points move with the mission; moved, they are what they were, checked again.
                 let bad = |what: &str, e: crate::mission::MissionError| {
                     invalid(format!("vehicle {index}: {what}"), format!("a {what} valid at the vehicle's home: {e}"))
