@@ -50,6 +50,7 @@ fn args(vehicles: VehiclesArg, mission: &Path, log_dir: &Path, speed: Speed) -> 
         no_api: false,
         instance: 0,
         mavlink: vec![LinkSpec::parse("udpin:127.0.0.1:0").unwrap()],
+        per_vehicle: Vec::new(),
         log_dir: Some(log_dir.to_path_buf()),
         data_dir: None,
         signing_key: None,

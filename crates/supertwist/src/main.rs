@@ -334,6 +334,7 @@ fn main() -> ExitCode {
                     no_api,
                     instance,
                     mavlink,
+                    per_vehicle: Vec::new(),
                     log_dir,
                     data_dir,
                     signing_key,
@@ -690,8 +691,15 @@ fn sweep(path: &std::path::Path, args: &SweepArgs, merge: &[PathBuf]) -> ExitCod
             c.flight_count(),
             if shard.1 > 1 { format!(", shard {}/{}", shard.0, shard.1) } else { String::new() }
         );
-        let opts =
-            sweep::SweepOptions { out, jobs: args.jobs, shard, csv: args.csv, figures: args.figures, progress: true };
+        let opts = sweep::SweepOptions {
+            out,
+            jobs: args.jobs,
+            shard,
+            csv: args.csv,
+            figures: args.figures,
+            progress: true,
+            flown: None,
+        };
         sweep::sweep(&prepared, &opts, &stop)
     } else {
         sweep::merge(&prepared, merge, &out, args.figures)

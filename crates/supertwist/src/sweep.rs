@@ -6,7 +6,7 @@
 use std::fs;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressStyle};
@@ -127,6 +127,9 @@ pub struct SweepOptions {
     pub figures: bool,
     /// Show a progress bar (only drawn when stderr is a terminal).
     pub progress: bool,
+    /// Counts the flights flown as they end, for a caller that shows progress its own way (the Python package's
+    /// bar, polled from another thread).
+    pub flown: Option<Arc<AtomicU64>>,
 }
 
 /// What a sweep or a merge produced.
@@ -198,6 +201,9 @@ pub fn sweep(prepared: &Prepared, opts: &SweepOptions, stop: &AtomicUsize) -> Re
                 }
                 let row = fly(prepared, *id, opts.csv.then(|| opts.out.join("flights").join(id.index.to_string())));
                 bar.inc(1);
+                if let Some(n) = &opts.flown {
+                    n.fetch_add(1, Ordering::Relaxed);
+                }
                 Some(row)
             })
             .collect()

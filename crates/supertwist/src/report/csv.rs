@@ -27,15 +27,20 @@ pub const COLUMNS: usize = 63;
 /// One row's values, in [`HEADER`]'s order and in the precision they are written in.
 pub type Row = [f32; COLUMNS];
 
-/// The row of `r`.
+/// The row of `r`, in the precision it is written in.
 pub fn row(r: &Record) -> Row {
+    values(r).map(|v| v as f32)
+}
+
+/// The row of `r` in full (double) precision, in [`HEADER`]'s order: what the Python package's flight tables hold.
+pub fn values(r: &Record) -> [f64; COLUMNS] {
     let s = &r.state;
     let n = &r.estimate;
     let d = &r.reference;
     let o = &r.output;
     let e = r.position_error();
     let at = &o.attitude_target;
-    let values = [
+    [
         r.t,
         s.position.x,
         s.position.y,
@@ -99,8 +104,7 @@ pub fn row(r: &Record) -> Row {
         o.gains[3],
         o.gains[4],
         o.gains[5],
-    ];
-    values.map(|v| v as f32)
+    ]
 }
 
 /// The longest text zmij writes for one value (its buffer's size).

@@ -73,9 +73,11 @@ pub struct ScenarioScore {
     pub crashed: bool,
 }
 
-/// Flies `kind` on `scenario` in the scenario's world (seeded with `world.seed`, else 0), handing every control
-/// tick's record to `sink` in order, and scores it.
-pub fn fly_scenario_with(scenario: &Scenario, kind: ControllerKind, mut sink: impl FnMut(&Record)) -> ScenarioScore {
+/// The vehicle a scenario flight flies, at its start: `kind` freshly built for the scenario's airframe (told about
+/// the ground when the scenario starts on it), the plant made for the scenario's world seeded with `world.seed`
+/// (else 0), at the scenario's initial state, diverging outside its flyable box. [`fly_scenario_with`] flies it, and
+/// so does the Python package's `Sim`, which is how the two give the same flight.
+pub fn scenario_sim(scenario: &Scenario, kind: ControllerKind) -> Sim {
     let plant = crate::world::plant_for(&scenario.world, &scenario.airframe.airframe);
     let initial = scenario.initial_state();
     // A scenario that starts on the ground has no autopilot to tell its controller about the ground.
@@ -86,7 +88,13 @@ pub fn fly_scenario_with(scenario: &Scenario, kind: ControllerKind, mut sink: im
     );
     let on_crash = OnCrash::Diverge { position_bound_m: scenario.position_bound_m };
     let seed = scenario.world.seed.unwrap_or(0);
-    let mut sim = Sim::new(plant, &scenario.world, seed, controller, scenario.rates, initial, on_crash);
+    Sim::new(plant, &scenario.world, seed, controller, scenario.rates, initial, on_crash)
+}
+
+/// Flies `kind` on `scenario` in the scenario's world (seeded with `world.seed`, else 0), handing every control
+/// tick's record to `sink` in order, and scores it.
+pub fn fly_scenario_with(scenario: &Scenario, kind: ControllerKind, mut sink: impl FnMut(&Record)) -> ScenarioScore {
+    let mut sim = scenario_sim(scenario, kind);
     let mut acc = MetricsAccumulator::new(scenario.duration_s, scenario.rates.control_dt());
     let mut tilt = TiltCrash::default();
     let start = Instant::now();

@@ -68,6 +68,9 @@ pub struct SwarmArgs {
     pub instance: u16,
     /// `--mavlink` URLs (the shared layout's links instead of PX4's two).
     pub mavlink: Vec<LinkSpec>,
+    /// In PX4's layout, each vehicle's own links in place of PX4's ports, one set per vehicle (empty: PX4's ports).
+    /// The Python package's in-process SITL binds free ports this way.
+    pub per_vehicle: Vec<Vec<LinkSpec>>,
     /// `--log-dir`: each vehicle's records in `vehicle-NNN/` under it.
     pub log_dir: Option<PathBuf>,
     /// `--data-dir`: each vehicle's data in `vehicle-NNN/` under it.
@@ -163,7 +166,7 @@ pub fn launch(args: SwarmArgs) -> Result<Launch, LaunchError> {
                 "--mavlink gives one set of links: with several vehicles use --layout shared".into(),
             ));
         }
-        Layout::Px4 if !args.no_api && n > API_OVERLAP => {
+        Layout::Px4 if !args.no_api && n > API_OVERLAP && args.per_vehicle.is_empty() => {
             return Err(LaunchError::Options(format!(
                 "{n} vehicles in PX4's layout: from vehicle {API_OVERLAP} on, a vehicle's API link would send to \
                  another's API port (14540 + i = 14580 + i - {API_OVERLAP}, as in PX4); use --no-api (the GCS link \
@@ -172,7 +175,13 @@ pub fn launch(args: SwarmArgs) -> Result<Launch, LaunchError> {
         }
         _ => {}
     }
-    if args.layout == Layout::Px4 && first + n > 65_535 - usize::from(GCS_BIND_PORT) {
+    if !args.per_vehicle.is_empty() && (args.layout != Layout::Px4 || args.per_vehicle.len() != n) {
+        return Err(LaunchError::Options(format!(
+            "links for {} vehicles given, in PX4's layout of {n} vehicles: expected one set per vehicle",
+            args.per_vehicle.len()
+        )));
+    }
+    if args.layout == Layout::Px4 && args.per_vehicle.is_empty() && first + n > 65_535 - usize::from(GCS_BIND_PORT) {
         return Err(LaunchError::Options(format!("{n} vehicles from instance {first}: no ports left")));
     }
     let mut vehicles = Vec::with_capacity(n);
@@ -187,7 +196,9 @@ pub fn launch(args: SwarmArgs) -> Result<Launch, LaunchError> {
             let mut sets = Vec::with_capacity(n);
             for i in 0..n {
                 let instance = u16::try_from(first + i).unwrap_or(u16::MAX);
-                let specs = if n == 1 && !args.mavlink.is_empty() {
+                let specs = if let Some(own) = args.per_vehicle.get(i) {
+                    own.clone()
+                } else if n == 1 && !args.mavlink.is_empty() {
                     args.mavlink.clone()
                 } else {
                     LinkSpec::defaults(instance)
@@ -367,6 +378,7 @@ mod tests {
             no_api: false,
             instance: 241,
             mavlink: Vec::new(),
+            per_vehicle: Vec::new(),
             log_dir: None,
             data_dir: None,
             signing_key: None,
