@@ -148,3 +148,21 @@ def _frame(pd, columns, types, rows):
         else:
             data[name] = pd.array(values, dtype="str")
     return pd.DataFrame(data, columns=columns)
+
+
+@contextlib.contextmanager
+def sitl(vehicles: int = 1, **options: Any) -> Iterator[Sitl]:
+    """Runs ``vehicles`` PX4-compatible vehicles on threads of this process for the ``with`` block and yields the
+    ``Sitl``: ``s.mavlink_url(i)`` for ``pymavlink.mavutil.mavlink_connection`` (and MAVProxy's ``--master``),
+    ``s.mavsdk_url(i)`` for MAVSDK, ``s.system_id(i)``. Each vehicle's links send to free UDP ports on loopback
+    (``ports="px4"``: PX4 SITL's own, 14550 and 14540+i). Options, as ``supertwist sitl``'s: ``airframe``
+    (x500), ``controller`` (st-smc), ``world`` (realistic), ``seed``, ``mission`` (a .plan or .waypoints file),
+    ``speed`` (1.0, or "max"), ``home`` ((lat, lon, alt)), ``api`` (True: the API link too), ``log_dir``,
+    ``data_dir``, ``auto_start``, ``exit_on_land``. On leaving the block the vehicles stop cleanly; their summary
+    is then ``s.summary()``."""
+    s = Sitl(vehicles, **options)
+    s.start()
+    try:
+        yield s
+    finally:
+        s.stop()
