@@ -435,22 +435,12 @@ impl PySim {
         }
         self.lock().target = Target::Reference(sc.reference.clone());
         let (rows, metrics) = match &self.py_controller {
-            None => py.detach(|| {
-                let mut g = self.lock();
-                fly_records(&mut g, &sc, duration, |g| Ok::<_, PyErr>(g.tick()))
+            None => py.detach(|| fly_records(self, &sc, duration, || Ok::<_, PyErr>(self.lock().tick())))?,
+            // The lock is not held while the law runs: it may read this Sim (its `state`, `time`).
+            Some(c) => fly_records(self, &sc, duration, || {
+                self.python_tick(py, c.bind(py))?;
+                Ok::<_, PyErr>(self.lock().last.expect("a tick was flown"))
             })?,
-            Some(c) => {
-                let c = c.bind(py).clone();
-                let mut g = self.lock();
-                let airframe = g.sim.plant().airframe().clone();
-                fly_records(&mut g, &sc, duration, |g| {
-                    let r = g.target.at(g.sim.time_s());
-                    let w = call_controller(py, &c, g.sim.estimate(), &r, g.sim.rates().control_dt())?;
-                    let record = g.sim.step_with(&r, Control::Output(rotor_output(&airframe, &w)));
-                    g.last = Some(record);
-                    Ok::<_, PyErr>(record)
-                })?
-            }
         };
         let text = serde_json::to_string(&metrics).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
         self.lock().metrics = Some(text);
@@ -499,33 +489,32 @@ fn call_controller(py: Python<'_>, c: &Bound<'_, PyAny>, estimate: &State, r: &S
 /// Flies `sc`'s reference for `duration` s with `tick`, keeping every row of the flight table and scoring the
 /// flight as `supertwist fly` does.
 fn fly_records<E>(
-    g: &mut Inner,
+    sim: &PySim,
     sc: &Scenario,
     duration: f64,
-    mut tick: impl FnMut(&mut Inner) -> Result<Record, E>,
+    mut tick: impl FnMut() -> Result<Record, E>,
 ) -> Result<(Vec<f64>, supertwist::score::metrics::Metrics), E> {
-    let rates = g.sim.rates();
+    let (rates, steps) = {
+        let g = sim.lock();
+        (g.sim.rates(), g.sim.plant_steps())
+    };
     let ticks = (duration * f64::from(rates.control_hz)).round() as u64;
     let mut acc = MetricsAccumulator::new(duration, rates.control_dt());
     let mut rows = Vec::with_capacity(ticks as usize * COLUMNS);
-    let steps = g.sim.plant_steps();
     let start = Instant::now();
     for _ in 0..ticks {
-        let r = tick(g)?;
+        let r = tick()?;
         acc.push(&r);
         rows.extend_from_slice(&values(&r));
-        if g.sim.diverged().is_some() {
+        if sim.lock().sim.diverged().is_some() {
             break;
         }
     }
-    let metrics = acc.finish(
-        g.setup.kind.name(),
-        &g.sim.plant().airframe().name,
-        &sc.name,
-        g.sim.plant_steps() - steps,
-        g.sim.diverged(),
-        start.elapsed().as_secs_f64(),
-    );
+    let wall = start.elapsed().as_secs_f64();
+    let name = if sim.py_controller.is_some() { "python" } else { sim.lock().setup.kind.name() };
+    let g = sim.lock();
+    let metrics =
+        acc.finish(name, &g.sim.plant().airframe().name, &sc.name, g.sim.plant_steps() - steps, g.sim.diverged(), wall);
     Ok((rows, metrics))
 }
 

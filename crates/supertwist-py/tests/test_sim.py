@@ -182,3 +182,23 @@ def test_a_world_given_as_a_dict_is_the_world_of_that_table():
     windy.step(2000)
     # Wind from the north pushes south (−x in NWU) before the loops catch up.
     assert windy.state.position[0] < calm.state.position[0] - 1e-3
+
+
+def test_a_python_law_may_read_its_own_sim_while_it_flies(repo):
+    hover = supertwist.Sim().state.rotor_speeds[0]
+
+    class Peek:
+        sim = None
+        seen = []
+
+        def update(self, state, reference, dt):
+            self.seen.append(round(self.sim.time, 6))
+            return [hover] * 4
+
+    law = Peek()
+    sim = supertwist.Sim(scenario=repo / "mission/hover.toml", controller=law)
+    law.sim = sim
+    assert sim.step(3) == 3
+    flight = sim.fly(duration=0.01)
+    assert law.seen == [round(0.001 * k, 6) for k in range(13)]
+    assert len(flight) == 10 and sim.metrics["controller"] == "python"
