@@ -4,7 +4,7 @@ use std::sync::{Mutex, MutexGuard};
 
 use nalgebra::Vector3;
 use numpy::ndarray::Array2;
-use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
+use numpy::{AllowTypeChange, PyArray1, PyArray2, PyArrayLike1, PyArrayLike2, PyArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyString};
@@ -17,6 +17,9 @@ use crate::sim::{Setup, check_rotors, initial_state, rotor_output};
 use crate::state::{STATE_COLUMNS, row};
 
 const W: usize = STATE_COLUMNS.len();
+
+/// The most vehicles a batch holds (each is some 20 kB of state: 10⁶ is 20 GB).
+const MAX_VEHICLES: usize = 1_000_000;
 
 struct Vehicle {
     setup: Setup,
@@ -129,8 +132,8 @@ impl PyBatch {
         rotors: &str,
         airframe_params: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
-        if n == 0 {
-            return Err(crate::argument_error(py, "n", "at least one vehicle"));
+        if n == 0 || n > MAX_VEHICLES {
+            return Err(crate::argument_error(py, "n", format!("1 to {MAX_VEHICLES} vehicles; got {n}")));
         }
         let x500 = PyString::new(py, "x500");
         let st = PyString::new(py, "st-smc");
@@ -160,24 +163,31 @@ impl PyBatch {
                 }
             },
         };
-        // Each airframe parameter: one value for all, or n.
+        // Each airframe parameter: one value for all, or a numpy array with one more dimension than the
+        // parameter's whose first is n (a mass per vehicle: shape (n,); an inertia per vehicle: (n, 3)).
         let mut params: Vec<Vec<(String, serde_json::Value)>> = vec![Vec::new(); n];
         if let Some(d) = airframe_params {
-            let json = py.import("json")?.getattr("dumps")?;
+            let first = crate::airframe(py, &crate::airframe_arg(py, Some(&airframes[0]))?.unwrap_or_default())?;
+            let defaults = serde_json::to_value(&first.airframe).unwrap_or_default();
             for (k, v) in d.iter() {
                 let key: String = k.extract()?;
-                // A numpy array whose first dimension is n holds one value per vehicle; anything else is every
-                // vehicle's value.
-                let per_vehicle = v.hasattr("shape")?
-                    && v.getattr("shape")?.get_item(0).and_then(|d| d.extract::<usize>()).ok() == Some(n);
-                let plain = if v.hasattr("tolist")? { v.call_method0("tolist")? } else { v.clone() };
-                let values: Vec<Bound<'_, PyAny>> =
-                    if per_vehicle { plain.try_iter()?.collect::<PyResult<_>>()? } else { vec![plain; n] };
-                for (i, value) in values.iter().enumerate() {
-                    let text: String = json.call1((value,))?.extract()?;
-                    let parsed = serde_json::from_str(&text)
-                        .map_err(|e| crate::argument_error(py, &format!("airframe_params[{key:?}]"), e.to_string()))?;
-                    params[i].push((key.clone(), parsed));
+                let name = format!("airframe_params[{key:?}]");
+                let own_ndim = key
+                    .split('.')
+                    .try_fold(&defaults, |at, part| at.get(part))
+                    .map_or(0, |x| if x.is_array() { 1 } else { 0 });
+                let shape: Option<Vec<usize>> =
+                    if v.hasattr("shape")? { v.getattr("shape")?.extract().ok() } else { None };
+                let per_vehicle = shape.as_deref().is_some_and(|sh| sh.len() == own_ndim + 1 && sh[0] == n);
+                if per_vehicle {
+                    for (i, item) in v.try_iter()?.enumerate() {
+                        params[i].push((key.clone(), crate::json_value(py, &item?, &name)?));
+                    }
+                } else {
+                    let value = crate::json_value(py, &v, &name)?;
+                    for p in &mut params {
+                        p.push((key.clone(), value.clone()));
+                    }
                 }
             }
         }
@@ -210,16 +220,26 @@ impl PyBatch {
     /// Advances every vehicle `k` control ticks (1 ms each), in parallel, with the GIL released. A vehicle whose
     /// flight diverges stops there (see `diverged`) until `reset`.
     #[pyo3(signature = (k=1))]
-    fn step(&self, py: Python<'_>, k: u64) {
-        py.detach(|| {
-            let mut g = self.lock();
-            let inner = &mut *g;
-            let rows = inner.states.as_slice_mut().expect("the states array is contiguous");
-            rows.par_chunks_mut(W).zip(inner.vehicles.par_iter_mut()).for_each(|(out, v)| {
-                v.step(k);
-                out.copy_from_slice(&row(v.sim.state()));
+    fn step(&self, py: Python<'_>, k: u64) -> PyResult<()> {
+        // In chunks of vehicle-ticks, so that Ctrl-C (KeyboardInterrupt) is heard between them.
+        let n = self.lock().vehicles.len() as u64;
+        let per_chunk = (crate::sim::SIGNAL_CHUNK * 10 / n).max(1);
+        let mut done = 0;
+        while done < k {
+            let chunk = (k - done).min(per_chunk);
+            py.detach(|| {
+                let mut g = self.lock();
+                let inner = &mut *g;
+                let rows = inner.states.as_slice_mut().expect("the states array is contiguous");
+                rows.par_chunks_mut(W).zip(inner.vehicles.par_iter_mut()).for_each(|(out, v)| {
+                    v.step(chunk);
+                    out.copy_from_slice(&row(v.sim.state()));
+                });
             });
-        });
+            done += chunk;
+            py.check_signals()?;
+        }
+        Ok(())
     }
 
     /// Every vehicle's true state, `(n, 17)` (`supertwist.STATE_COLUMNS`): a read-only view that `step` and
@@ -261,7 +281,7 @@ impl PyBatch {
 
     /// Position setpoints `(n, 4)`: x, y, z (m, NWU) and yaw (rad) for each vehicle to hold, flown by its
     /// controller from the next tick on (this ends any rotor-speed commands).
-    fn set_setpoints(&self, setpoints: PyReadonlyArray2<'_, f64>) -> PyResult<()> {
+    fn set_setpoints(&self, setpoints: PyArrayLike2<'_, f64, AllowTypeChange>) -> PyResult<()> {
         let a = setpoints.as_array();
         let mut g = self.lock();
         let n = g.vehicles.len();
@@ -283,7 +303,7 @@ impl PyBatch {
 
     /// Rotor-speed commands `(n, 4)` in rad/s (≥ 0), flown from the next tick on instead of the controllers: a
     /// controller written in Python or learned. They pass through each plant's allocation and motor model.
-    fn set_rotor_speeds(&self, speeds: PyReadonlyArray2<'_, f64>) -> PyResult<()> {
+    fn set_rotor_speeds(&self, speeds: PyArrayLike2<'_, f64, AllowTypeChange>) -> PyResult<()> {
         let a = speeds.as_array();
         let mut g = self.lock();
         let n = g.vehicles.len();
@@ -307,18 +327,18 @@ impl PyBatch {
     fn reset(
         &self,
         py: Python<'_>,
-        mask: Option<PyReadonlyArray1<'_, bool>>,
-        seeds: Option<PyReadonlyArray1<'_, u64>>,
+        mask: Option<PyArrayLike1<'_, bool, AllowTypeChange>>,
+        seeds: Option<PyArrayLike1<'_, u64, AllowTypeChange>>,
     ) -> PyResult<()> {
         let n = self.lock().vehicles.len();
         let mask: Vec<bool> = match mask {
-            Some(m) => m.as_slice()?.to_vec(),
+            Some(m) => m.as_array().to_vec(),
             None => vec![true; n],
         };
         if mask.len() != n {
             return Err(PyValueError::new_err(format!("mask must be ({n},); got {} values", mask.len())));
         }
-        let seeds: Option<Vec<u64>> = seeds.map(|s| s.as_slice().map(<[u64]>::to_vec)).transpose()?;
+        let seeds: Option<Vec<u64>> = seeds.map(|s| s.as_array().to_vec());
         if let Some(s) = &seeds
             && s.len() != n
         {

@@ -6,7 +6,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::time::Duration;
 
-use pyo3::exceptions::{PyKeyboardInterrupt, PyRuntimeError};
+use pyo3::exceptions::PyRuntimeError;
 use pyo3::prelude::*;
 
 use pyo3::types::{PyBool, PyFloat, PyInt, PyString};
@@ -35,7 +35,7 @@ pub fn sweep<'py>(
     let prepared = match py.detach(|| supertwist::sweep::prepare(&path, true)) {
         Ok(p) => p,
         Err(SweepError::Config(e)) => return Err(crate::config_error(py, &e)),
-        Err(e) => return Err(crate::argument_error(py, "path", e.to_string())),
+        Err(e) => return Err(crate::argument_refused(py, "path", e.to_string())),
     };
     let total = prepared.loaded.campaign.flight_count();
     let flown = Arc::new(AtomicU64::new(0));
@@ -54,28 +54,34 @@ pub fn sweep<'py>(
     let names: Vec<String> = cols.into_iter().map(|c| c.name).collect();
     let outcome = std::thread::scope(|scope| -> PyResult<_> {
         let worker = scope.spawn(|| supertwist::sweep::sweep(&prepared, &opts, &stop));
-        let mut interrupted = None;
+        // The first error of the progress callback or of Ctrl-C: the campaign is told to stop (the flights in the
+        // air finish and their rows are written, as on `supertwist sweep`'s first SIGINT), then it is raised.
+        let mut failure: Option<PyErr> = None;
+        let mut fail = |e: PyErr| {
+            // SIGINT's number: what `supertwist sweep` records for its first Ctrl-C.
+            stop.store(2, Ordering::Relaxed);
+            failure.get_or_insert(e);
+        };
         while !worker.is_finished() {
             py.detach(|| std::thread::sleep(Duration::from_millis(100)));
-            if let Some(p) = &progress {
-                p.call1((flown.load(Ordering::Relaxed), total))?;
+            if let Some(p) = &progress
+                && let Err(e) = p.call1((flown.load(Ordering::Relaxed), total))
+            {
+                fail(e);
             }
             if let Err(e) = py.check_signals() {
-                // SIGINT's number: what `supertwist sweep` records for its first Ctrl-C.
-                stop.store(2, Ordering::Relaxed);
-                interrupted = Some(e);
+                fail(e);
             }
         }
-        let result = worker.join().map_err(|_| PyRuntimeError::new_err("the campaign's thread panicked"))?;
+        let result =
+            py.detach(|| worker.join()).map_err(|_| PyRuntimeError::new_err("the campaign's thread panicked"))?;
+        if let Some(e) = failure {
+            return Err(e);
+        }
         if let Some(p) = &progress {
             p.call1((flown.load(Ordering::Relaxed), total))?;
         }
-        match (result, interrupted) {
-            (_, Some(e)) if e.is_instance_of::<PyKeyboardInterrupt>(py) => Err(e),
-            (Ok(o), None) => Ok(o),
-            (Ok(_), Some(e)) => Err(e),
-            (Err(e), _) => Err(PyRuntimeError::new_err(e.to_string())),
-        }
+        result.map_err(|e| PyRuntimeError::new_err(e.to_string()))
     })?;
     let rows = outcome.rows.iter().map(|r| r.cells().into_iter().map(|c| c.map(|c| cell(py, c))).collect()).collect();
     Ok((names, types, rows))

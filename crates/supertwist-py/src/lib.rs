@@ -70,6 +70,27 @@ pub(crate) fn argument_error(py: Python<'_>, key: &str, expected: impl Into<Stri
     err
 }
 
+/// `supertwist.ConfigError` for an argument whose value was refused with `why` (a sentence of its own).
+pub(crate) fn argument_refused(py: Python<'_>, key: &str, why: impl Into<String>) -> PyErr {
+    let why = why.into();
+    let err = ConfigError::new_err(format!("argument `{key}`: {why}"));
+    let value = err.value(py);
+    let _ = value.setattr("file", None::<String>);
+    let _ = value.setattr("key", key);
+    let _ = value.setattr("expected", why);
+    err
+}
+
+/// An airframe argument: a name or a path (`str` or `os.PathLike`).
+pub(crate) fn airframe_arg(py: Python<'_>, value: Option<&Bound<'_, PyAny>>) -> PyResult<Option<String>> {
+    match value {
+        None => Ok(None),
+        Some(v) => v.extract::<PathBuf>().map(|p| Some(p.to_string_lossy().into_owned())).map_err(|_| {
+            argument_error(py, "airframe", "x500, paper or the path of a TOML airframe file (str or os.PathLike)")
+        }),
+    }
+}
+
 /// An airframe by name (`x500`, `paper`) or as the path of a TOML airframe file.
 pub(crate) fn airframe(py: Python<'_>, name: &str) -> PyResult<AirframeFile> {
     let parsed = match name {
@@ -98,9 +119,19 @@ pub(crate) fn controller(py: Python<'_>, name: &str) -> PyResult<ControllerKind>
 /// A world: `ideal`, `realistic`, the path of a TOML file holding a `[world]` table, or a dict that is such a
 /// table; `seed` (when given) overrides its seed.
 pub(crate) fn world(py: Python<'_>, spec: &Bound<'_, PyAny>, seed: Option<u64>) -> PyResult<WorldSpec> {
-    let mut w = if let Ok(text) = spec.extract::<String>() {
-        config::world_arg(Path::new(&text)).map_err(|e| config_error(py, &e))?
-    } else if let Ok(path) = spec.extract::<PathBuf>() {
+    let mut w = if let Ok(path) = spec.extract::<PathBuf>() {
+        let name = path.to_string_lossy();
+        // A bare word that is neither base nor file is a misspelt base; a path that is not there is a file error.
+        let bare = !name.contains(std::path::MAIN_SEPARATOR) && !name.ends_with(".toml");
+        if bare && !matches!(name.as_ref(), "ideal" | "realistic") && !path.exists() {
+            return Err(argument_error(
+                py,
+                "world",
+                format!(
+                    "ideal, realistic, a TOML file holding a [world] table, or a dict of that table; found `{name}`, which is none of these (no such file)"
+                ),
+            ));
+        }
         config::world_arg(&path).map_err(|e| config_error(py, &e))?
     } else if spec.is_instance_of::<pyo3::types::PyDict>() {
         let value = toml_value(py, spec, "world")?;
@@ -118,11 +149,27 @@ pub(crate) fn world(py: Python<'_>, spec: &Bound<'_, PyAny>, seed: Option<u64>) 
     Ok(w)
 }
 
+/// A Python value (dicts, lists, numbers, strings, bools, numpy scalars and arrays) as JSON, for `key`.
+pub(crate) fn json_value(py: Python<'_>, value: &Bound<'_, PyAny>, key: &str) -> PyResult<serde_json::Value> {
+    let kwargs = pyo3::types::PyDict::new(py);
+    kwargs.set_item("default", py.import("supertwist")?.getattr("_plain")?)?;
+    kwargs.set_item("allow_nan", false)?;
+    let json = match py.import("json")?.getattr("dumps")?.call((value,), Some(&kwargs)) {
+        Ok(text) => text.extract::<String>()?,
+        Err(e) => {
+            return Err(argument_refused(
+                py,
+                key,
+                format!("takes numbers, strings, lists and dicts of them, all finite: {}", e.value(py)),
+            ));
+        }
+    };
+    serde_json::from_str(&json).map_err(|e| argument_refused(py, key, e.to_string()))
+}
+
 /// A Python value (a dict, list, number, string or bool) as TOML, through its JSON text.
 fn toml_value(py: Python<'_>, value: &Bound<'_, PyAny>, key: &str) -> PyResult<toml::Value> {
-    let json = py.import("json")?.getattr("dumps")?.call1((value,))?.extract::<String>()?;
-    let parsed: serde_json::Value =
-        serde_json::from_str(&json).map_err(|e| argument_error(py, key, format!("a JSON-like value: {e}")))?;
+    let parsed = json_value(py, value, key)?;
     toml::Value::try_from(parsed)
         .map_err(|e| argument_error(py, key, format!("a table TOML can hold (no None values): {e}")))
 }

@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use nalgebra::Vector3;
 use numpy::{PyArray2, PyArrayMethods};
-use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::exceptions::{PyMemoryError, PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
@@ -23,6 +23,12 @@ use crate::state::{PyReference, PyState};
 
 /// The rates of a vehicle built without a scenario: the SITL's and a mission's, 1 kHz control and physics.
 pub(crate) const RATES: Rates = Rates { physics_hz: 1000, control_hz: 1000 };
+
+/// Ticks stepped between two looks for Ctrl-C (0.1 s of simulated time at 1 kHz, a few ms of wall time).
+pub(crate) const SIGNAL_CHUNK: u64 = 100_000;
+
+/// The longest flight `fly` records (ticks): 10⁸, a day at 1 kHz, 50 GB of rows.
+const MAX_FLY_TICKS: u64 = 100_000_000;
 
 /// A vehicle built without a scenario diverges past this distance from the origin on any axis (m).
 pub(crate) const POSITION_BOUND_M: f64 = 10_000.0;
@@ -189,20 +195,28 @@ pub(crate) fn load_scenario(
 #[pymethods]
 impl PySim {
     #[new]
-    #[pyo3(signature = (airframe=None, controller=None, world=None, seed=None, *, scenario=None, position=[0.0, 0.0, 2.0], yaw=0.0, rotors="hover", airframe_params=None))]
+    #[pyo3(signature = (airframe=None, controller=None, world=None, seed=None, *, scenario=None, position=None, yaw=None, rotors=None, airframe_params=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
-        airframe: Option<String>,
+        airframe: Option<&Bound<'_, PyAny>>,
         controller: Option<&Bound<'_, PyAny>>,
         world: Option<&Bound<'_, PyAny>>,
         seed: Option<u64>,
         scenario: Option<std::path::PathBuf>,
-        position: [f64; 3],
-        yaw: f64,
-        rotors: &str,
+        position: Option<[f64; 3]>,
+        yaw: Option<f64>,
+        rotors: Option<&str>,
         airframe_params: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
+        let airframe = crate::airframe_arg(py, airframe)?;
+        if scenario.is_some() && (position.is_some() || yaw.is_some() || rotors.is_some()) {
+            return Err(crate::argument_refused(
+                py,
+                "scenario",
+                "a scenario gives the initial state: position, yaw and rotors are for a Sim built without one",
+            ));
+        }
         let (kind, py_controller) = match controller {
             None => (None, None),
             Some(c) => match c.extract::<String>() {
@@ -238,7 +252,13 @@ impl PySim {
                 file.airframe = crate::with_params(py, &file.airframe, &params)?;
                 let ideal = pyo3::types::PyString::new(py, "ideal");
                 let w = crate::world(py, world.unwrap_or(ideal.as_any()), seed)?;
-                let initial = initial_state(py, &file, position, yaw, rotors)?;
+                let initial = initial_state(
+                    py,
+                    &file,
+                    position.unwrap_or([0.0, 0.0, 2.0]),
+                    yaw.unwrap_or(0.0),
+                    rotors.unwrap_or("hover"),
+                )?;
                 Setup {
                     airframe: file,
                     kind: kind.unwrap_or(ControllerKind::StSmc),
@@ -264,15 +284,28 @@ impl PySim {
     #[pyo3(signature = (n=1))]
     fn step(&self, py: Python<'_>, n: u64) -> PyResult<u64> {
         match &self.py_controller {
-            None => Ok(py.detach(|| {
-                let mut g = self.lock();
+            None => {
+                // In chunks, so that Ctrl-C (KeyboardInterrupt) is heard between them.
                 let mut done = 0;
-                while done < n && g.sim.diverged().is_none() {
-                    g.tick();
-                    done += 1;
+                while done < n {
+                    let chunk = (n - done).min(SIGNAL_CHUNK);
+                    let (stepped, diverged) = py.detach(|| {
+                        let mut g = self.lock();
+                        let mut k = 0;
+                        while k < chunk && g.sim.diverged().is_none() {
+                            g.tick();
+                            k += 1;
+                        }
+                        (k, g.sim.diverged().is_some())
+                    });
+                    done += stepped;
+                    if diverged {
+                        break;
+                    }
+                    py.check_signals()?;
                 }
-                done
-            })),
+                Ok(done)
+            }
             Some(c) => {
                 let mut done = 0;
                 while done < n && self.lock().sim.diverged().is_none() {
@@ -430,8 +463,13 @@ impl PySim {
             return Err(PyValueError::new_err("fly needs a scenario: this Sim was built without one"));
         };
         let duration = duration.unwrap_or(sc.duration_s);
-        if !(duration.is_finite() && duration >= 0.0) {
-            return Err(PyValueError::new_err(format!("duration must be ≥ 0 s; got {duration}")));
+        let hz = f64::from(self.lock().sim.rates().control_hz);
+        if !(duration.is_finite() && duration >= 0.0 && duration * hz <= MAX_FLY_TICKS as f64) {
+            return Err(crate::argument_refused(
+                py,
+                "duration",
+                format!("a flight of 0 to {} s to record; got {duration}", MAX_FLY_TICKS as f64 / hz),
+            ));
         }
         self.lock().target = Target::Reference(sc.reference.clone());
         let (rows, metrics) = match &self.py_controller {
@@ -488,7 +526,7 @@ fn call_controller(py: Python<'_>, c: &Bound<'_, PyAny>, estimate: &State, r: &S
 
 /// Flies `sc`'s reference for `duration` s with `tick`, keeping every row of the flight table and scoring the
 /// flight as `supertwist fly` does.
-fn fly_records<E>(
+fn fly_records<E: From<PyErr>>(
     sim: &PySim,
     sc: &Scenario,
     duration: f64,
@@ -500,7 +538,10 @@ fn fly_records<E>(
     };
     let ticks = (duration * f64::from(rates.control_hz)).round() as u64;
     let mut acc = MetricsAccumulator::new(duration, rates.control_dt());
-    let mut rows = Vec::with_capacity(ticks as usize * COLUMNS);
+    let mut rows = Vec::new();
+    if rows.try_reserve_exact(ticks as usize * COLUMNS).is_err() {
+        return Err(PyMemoryError::new_err(format!("not enough memory for a flight of {ticks} ticks")).into());
+    }
     let start = Instant::now();
     for _ in 0..ticks {
         let r = tick()?;
@@ -513,8 +554,14 @@ fn fly_records<E>(
     let wall = start.elapsed().as_secs_f64();
     let name = if sim.py_controller.is_some() { "python" } else { sim.lock().setup.kind.name() };
     let g = sim.lock();
-    let metrics =
-        acc.finish(name, &g.sim.plant().airframe().name, &sc.name, g.sim.plant_steps() - steps, g.sim.diverged(), wall);
+    let metrics = acc.finish(
+        name,
+        &g.sim.plant().airframe().name,
+        &sc.name,
+        g.sim.plant_steps().saturating_sub(steps),
+        g.sim.diverged(),
+        wall,
+    );
     Ok((rows, metrics))
 }
 
@@ -544,9 +591,7 @@ fn params_of(py: Python<'_>, params: Option<&Bound<'_, PyDict>>) -> PyResult<Vec
     let mut out = Vec::with_capacity(d.len());
     for (k, v) in d.iter() {
         let key: String = k.extract()?;
-        let json = py.import("json")?.getattr("dumps")?.call1((v,))?.extract::<String>()?;
-        let value = serde_json::from_str(&json)
-            .map_err(|e| crate::argument_error(py, &format!("airframe_params[{key:?}]"), e.to_string()))?;
+        let value = crate::json_value(py, &v, &format!("airframe_params[{key:?}]"))?;
         out.push((key, value));
     }
     Ok(out)

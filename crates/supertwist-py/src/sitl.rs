@@ -74,7 +74,7 @@ fn speed_of(py: Python<'_>, speed: &Bound<'_, PyAny>) -> PyResult<Speed> {
             speed.extract::<String>().map_err(|_| crate::argument_error(py, "speed", "a factor > 0 or \"max\""))?
         }
     };
-    text.parse::<Speed>().map_err(|e| crate::argument_error(py, "speed", e.to_string()))
+    text.parse::<Speed>().map_err(|e| crate::argument_refused(py, "speed", e.to_string()))
 }
 
 #[pymethods]
@@ -85,13 +85,13 @@ impl PySitl {
     fn new(
         py: Python<'_>,
         vehicles: usize,
-        airframe: Option<String>,
+        airframe: Option<&Bound<'_, PyAny>>,
         controller: Option<String>,
         world: Option<&Bound<'_, PyAny>>,
         seed: Option<u64>,
         mission: Option<PathBuf>,
         speed: Option<&Bound<'_, PyAny>>,
-        home: Option<(f64, f64, f64)>,
+        home: Option<Vec<f64>>,
         ports: &str,
         api: bool,
         log_dir: Option<PathBuf>,
@@ -106,7 +106,7 @@ impl PySitl {
                 format!("1 to {} vehicles", supertwist::sitl::swarm::MAX_VEHICLES),
             ));
         }
-        let airframe = crate::airframe(py, airframe.as_deref().unwrap_or("x500"))?;
+        let airframe = crate::airframe(py, crate::airframe_arg(py, airframe)?.as_deref().unwrap_or("x500"))?;
         let controller = crate::controller(py, controller.as_deref().unwrap_or("st-smc"))?;
         let realistic = pyo3::types::PyString::new(py, "realistic");
         let world = crate::world(py, world.unwrap_or(realistic.as_any()), seed)?;
@@ -120,8 +120,8 @@ impl PySitl {
             Some(s) => speed_of(py, s)?,
             None => Speed::Factor(1.0),
         };
-        let home = match home {
-            Some((lat_deg, lon_deg, alt_m)) => {
+        let home = match home.as_deref() {
+            Some(&[lat_deg, lon_deg, alt_m]) => {
                 let h = GeoHome { lat_deg, lon_deg, alt_m };
                 if !(lat_deg.abs() <= 90.0 && lon_deg.abs() <= 180.0 && alt_m.is_finite()) {
                     return Err(crate::argument_error(
@@ -131,6 +131,9 @@ impl PySitl {
                     ));
                 }
                 h
+            }
+            Some(_) => {
+                return Err(crate::argument_error(py, "home", "(latitude deg, longitude deg, altitude m)"));
             }
             None => mission.as_ref().and_then(|m| m.home).unwrap_or_default(),
         };
@@ -179,7 +182,14 @@ impl PySitl {
             rates: SITL_RATES,
             defaults: Defaults { airframe, controller, world: world.clone(), home, mission, seed: world.seed },
         };
-        let launched = launch(args).map_err(|e| crate::argument_error(py, "sitl", e.to_string()))?;
+        for (key, dir) in [("log_dir", &args.log_dir), ("data_dir", &args.data_dir)] {
+            if let Some(d) = dir
+                && let Err(e) = std::fs::create_dir_all(d)
+            {
+                return Err(crate::argument_refused(py, key, format!("{}: cannot be created: {e}", d.display())));
+            }
+        }
+        let launched = launch(args).map_err(|e| crate::argument_refused(py, "sitl", e.to_string()))?;
         let supertwist::sitl::Links::PerVehicle(sets) = &launched.links else {
             return Err(PyRuntimeError::new_err("the in-process SITL lays out PX4's links"));
         };
@@ -244,7 +254,8 @@ impl PySitl {
     #[pyo3(signature = (timeout=None))]
     fn wait(&self, py: Python<'_>, timeout: Option<f64>) -> PyResult<bool> {
         let deadline = match timeout {
-            Some(t) if t.is_finite() && t >= 0.0 => Some(Instant::now() + Duration::from_secs_f64(t)),
+            // A timeout too long for the clock waits for ever.
+            Some(t) if t >= 0.0 => Duration::try_from_secs_f64(t).ok().and_then(|d| Instant::now().checked_add(d)),
             Some(t) => return Err(PyValueError::new_err(format!("timeout must be ≥ 0 s; got {t}"))),
             None => None,
         };

@@ -95,3 +95,16 @@ def test_batch_arguments_are_checked():
         b.set_rotor_speeds(np.full((2, 4), np.nan))
     with pytest.raises(ValueError):
         b.reset(np.array([True]))
+
+
+def test_batch_takes_array_likes_of_any_dtype_and_per_vehicle_vectors():
+    b = supertwist.Batch(3, airframe_params={"inertia_kg_m2": np.array([0.02, 0.02, 0.04])})
+    b.set_setpoints(np.zeros((3, 4), dtype=np.float32) + [0, 0, 2, 0])
+    b.set_rotor_speeds([[770.0] * 4] * 3)
+    b.step(10)
+    b.reset([True, False, True], seeds=np.arange(3))
+    per = supertwist.Batch(2, airframe_params={"inertia_kg_m2": np.array([[0.02, 0.02, 0.04], [0.03, 0.03, 0.05]])})
+    per.step(10)
+    with pytest.raises(supertwist.ConfigError) as e:
+        supertwist.Batch(10**11)
+    assert e.value.key == "n"

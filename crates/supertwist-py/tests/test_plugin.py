@@ -7,6 +7,7 @@ import pathlib
 import re
 import sys
 
+import numpy as np
 import pytest
 
 import supertwist
@@ -66,7 +67,7 @@ def test_the_factory_starts_vehicles_with_their_own_ids_and_ports(sitl_factory, 
 def test_a_mission_flown_to_the_end_in_process(repo, tmp_path):
     with supertwist.sitl(mission=repo / "mission/survey.plan", speed="max", auto_start=True, exit_on_land=True,
                          world="ideal") as s:
-        assert s.wait(timeout=120)
+        assert s.wait(timeout=1e20)  # too long for the clock: for ever, until the mission ends
     m = s.summary()["vehicles"][0]["mission"]
     assert m["completed"] and m["items_reached"] == list(range(m["items_total"]))
 
@@ -84,6 +85,10 @@ def test_bad_sitl_options_raise_config_errors():
     with pytest.raises(supertwist.ConfigError) as e:
         supertwist.Sitl(mission="/nonexistent.plan")
     assert e.value.key == "mission" and "/nonexistent.plan" in e.value.expected
+    with pytest.raises(supertwist.ConfigError) as e:
+        supertwist.Sitl(home=[47.0, 8.0])
+    assert e.value.key == "home"
+    assert supertwist.Sitl(home=np.array([47.4, 8.5, 488.0])).system_id() == 1
     s = supertwist.Sitl(api=False)
     with pytest.raises(ValueError, match="api=False"):
         s.mavsdk_url()

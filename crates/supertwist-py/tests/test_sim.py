@@ -202,3 +202,22 @@ def test_a_python_law_may_read_its_own_sim_while_it_flies(repo):
     flight = sim.fly(duration=0.01)
     assert law.seen == [round(0.001 * k, 6) for k in range(13)]
     assert len(flight) == 10 and sim.metrics["controller"] == "python"
+
+
+def test_arguments_as_numpy_values_paths_and_their_refusals(repo):
+    import pathlib
+
+    sim = supertwist.Sim(airframe=pathlib.Path(repo / "sitl/x500.toml"), airframe_params={"mass_kg": np.float32(2.2)})
+    assert sim.step(10) == 10
+    with pytest.raises(supertwist.ConfigError) as e:
+        supertwist.Sim(airframe_params={"mass_kg": float("nan")})
+    assert "finite" in str(e.value)
+    with pytest.raises(supertwist.ConfigError) as e:
+        supertwist.Sim(world="realstic")
+    assert e.value.key == "world" and "realistic" in e.value.expected
+    with pytest.raises(supertwist.ConfigError) as e:
+        supertwist.Sim(scenario=repo / "mission/hover.toml", position=[0, 0, 1])
+    assert e.value.key == "scenario"
+    with pytest.raises(supertwist.ConfigError) as e:
+        supertwist.Sim(scenario=repo / "mission/hover.toml").fly(duration=1e9)
+    assert e.value.key == "duration"

@@ -67,3 +67,19 @@ def test_sweep_names_the_key_of_a_bad_campaign(tmp_path, repo):
     with pytest.raises(supertwist.ConfigError) as e:
         supertwist.sweep(path, progress=False)
     assert e.value.file == str(path) and "controllers" in e.value.key
+
+
+def test_a_progress_callback_that_raises_stops_the_campaign_and_is_raised(tmp_path, repo):
+    path = campaign(tmp_path, repo)
+    path.write_text(path.read_text().replace("draws = 2", "draws = 200"))
+
+    def stop(done, total):
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        supertwist._supertwist.sweep(str(path), str(tmp_path / "out"), 1, False, False, stop)
+    # The flights in the air finished and were written; the rest never flew.
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        rows = pd.read_parquet(tmp_path / "out" / "results.parquet", engine="fastparquet")
+    assert 0 < len(rows) < 402

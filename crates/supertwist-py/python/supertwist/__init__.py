@@ -53,6 +53,16 @@ __version__ = "0.1.0"
 PathLike = Union[str, "os.PathLike[str]"]
 
 
+def _plain(value: Any) -> Any:
+    """``json.dumps``'s fallback for the native module's arguments: numpy scalars and arrays as Python numbers and
+    lists, paths as strings."""
+    if hasattr(value, "tolist"):
+        return value.tolist()
+    if isinstance(value, os.PathLike):
+        return os.fspath(value)
+    raise TypeError(f"{type(value).__name__} is not a number, a string, a list or a dict")
+
+
 def fly(
     scenario: PathLike,
     controller: Optional[str] = None,
@@ -164,5 +174,11 @@ def sitl(vehicles: int = 1, **options: Any) -> Iterator[Sitl]:
     s.start()
     try:
         yield s
-    finally:
-        s.stop()
+    except BaseException:
+        # The block's own exception is the one to see; a run that also failed is said in the summary.
+        try:
+            s.stop()
+        except Exception:
+            pass
+        raise
+    s.stop()

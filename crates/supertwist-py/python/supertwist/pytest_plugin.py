@@ -45,8 +45,15 @@ def sitl_factory(request: pytest.FixtureRequest) -> Iterator[Callable[..., super
         return s
 
     yield start
+    # Every vehicle is stopped, even when one of them failed; the first failure is then raised.
+    failure = None
     for s in started:
-        s.stop()
+        try:
+            s.stop()
+        except Exception as e:
+            failure = failure or e
+    if failure is not None:
+        raise failure
 
 
 @pytest.fixture
