@@ -382,7 +382,7 @@ impl Vehicle {
             self.descend();
             return;
         }
-        let takeoff_alt = self.home.z + f64::from(self.params.get("MIS_TAKEOFF_ALT"));
+        let takeoff_alt = self.home.z + self.every_tick.takeoff_alt_m;
         let goal = if self.auto.carrot.implicit_takeoff {
             let c = self.auto.carrot.p;
             Some(Vector3::new(c.x, c.y, takeoff_alt.max(c.z)))

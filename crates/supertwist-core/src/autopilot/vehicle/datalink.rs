@@ -36,7 +36,7 @@ impl Vehicle {
     /// Once per control tick: declares the link lost after COM_DL_LOSS_T of silence and acts per NAV_DLL_ACT.
     pub(super) fn datalink_logic(&mut self, t: f64) {
         let Some(last) = self.datalink.last_gcs_s else { return };
-        let timeout = f64::from(self.params.get("COM_DL_LOSS_T"));
+        let timeout = self.every_tick.dl_loss_s;
         if self.datalink.lost || t - last <= timeout {
             return;
         }

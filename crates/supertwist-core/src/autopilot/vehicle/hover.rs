@@ -87,8 +87,8 @@ impl Vehicle {
             && e.position.z - self.home.z > IN_AIR_HEIGHT_M;
         let vz = e.velocity.z;
         self.hte.update(t, self.armed, in_air, vz, vertical);
-        let use_hte = self.params.get("MPC_USE_HTE") >= 0.5;
-        let param = f64::from(self.params.get("MPC_THR_HOVER"));
+        let use_hte = self.every_tick.use_hte;
+        let param = self.every_tick.thr_hover;
         let model = (model_hover_fraction(&self.airframe.airframe).clamp(0.1, 0.8) as f32) as f64;
         // With MPC_USE_HTE the last valid estimate stays in the feed-forward until a new one is valid, as PX4's
         // position controller keeps the last `hover_thrust_estimate` it was given; otherwise MPC_THR_HOVER, once it

@@ -86,12 +86,12 @@ impl Vehicle {
 
     /// The idle's collective thrust as a fraction of the largest (MOT_SPIN_ARM², thrust growing with ω²).
     fn idle_thrust_fraction(&self) -> f64 {
-        f64::from(self.params.get("MOT_SPIN_ARM")).powi(2)
+        self.every_tick.spin_arm.powi(2)
     }
 
     /// True once the motors have spooled up after arming (COM_SPOOLUP_TIME).
     pub(super) fn spooled_up(&self, t: f64) -> bool {
-        t - self.armed_at >= f64::from(self.params.get("COM_SPOOLUP_TIME"))
+        t - self.armed_at >= self.every_tick.spoolup_s
     }
 
     /// Notes where the ground is as the vehicle comes to rest on it armed (at arming, at touchdown): a later target
@@ -201,9 +201,9 @@ impl Vehicle {
     pub(super) fn idle_output(&self, t: f64) -> ControlOutput {
         let af = &self.airframe.airframe;
         let omega_max = af.omega_max().unwrap_or_else(|| 2.0 * af.hover_rotor_speed());
-        let spool = f64::from(self.params.get("COM_SPOOLUP_TIME"));
+        let spool = self.every_tick.spoolup_s;
         let ramp = if spool > 0.0 { ((t - self.armed_at) / spool).clamp(0.0, 1.0) } else { 1.0 };
-        let omega = ramp * f64::from(self.params.get("MOT_SPIN_ARM")) * omega_max;
+        let omega = ramp * self.every_tick.spin_arm * omega_max;
         // Each law as it reports itself at rest: the PID has no sliding variables nor integrals of W.
         let rest = if self.kind == ControllerKind::Pid { f64::NAN } else { 0.0 };
         ControlOutput {

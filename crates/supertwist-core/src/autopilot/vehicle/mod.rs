@@ -95,6 +95,8 @@ pub struct Vehicle {
     failsafes: failsafe::Failsafes,
     /// The MPC_* limits as last set.
     shape_limits: ShapeLimits,
+    /// The other parameters read every tick, as last set.
+    every_tick: TickParams,
     rtl: RtlPhase,
     landed_since: Option<f64>,
     armed_at: f64,
@@ -193,6 +195,7 @@ impl Vehicle {
             datalink: DataLink::default(),
             failsafes: failsafe::Failsafes::default(),
             shape_limits: ShapeLimits::default(),
+            every_tick: TickParams::default(),
             rtl: RtlPhase::Climb,
             landed_since: Some(0.0),
             armed_at: 0.0,
@@ -224,6 +227,7 @@ impl Vehicle {
         };
         vehicle.failsafe_params_changed();
         vehicle.shape_limits = Vehicle::read_limits(&vehicle.params);
+        vehicle.every_tick = TickParams::read(&vehicle.params);
         vehicle
     }
 
@@ -531,6 +535,7 @@ impl Vehicle {
             self.hover_params_changed();
         }
         self.shape_limits = Vehicle::read_limits(&self.params);
+        self.every_tick = TickParams::read(&self.params);
         if name == "CTRL_TYPE" {
             let kind = ControllerKind::from_ctrl_type(v as u8).expect("CTRL_TYPE's range is the table's codes");
             if kind != self.kind {
@@ -589,7 +594,7 @@ impl Vehicle {
         if self.target_yaw_rate != 0.0 && self.stream.last().is_none_or(|r| r.setpoint.yaw.is_none()) {
             self.target_yaw += self.target_yaw_rate * dt;
         }
-        let yaw_rate_max = f64::from(self.params.get("MPC_YAWRAUTO_MAX")).to_radians();
+        let yaw_rate_max = self.every_tick.yawrauto_max_rad_s;
         self.yaw.step(self.target_yaw, self.target_yaw_rate, yaw_rate_max, dt);
         self.reference = Sample {
             position: self.shaper.p,
@@ -695,5 +700,39 @@ impl Vehicle {
             FlightMode::FollowTarget => self.follow_logic(t, self.control_dt()),
         }
         let _ = t;
+    }
+}
+
+/// The parameters the vehicle reads on every tick besides the MPC_* limits, read when a parameter is set: a lookup
+/// by name each tick was a few per cent of a swarm's time.
+#[derive(Debug, Clone, Copy, Default)]
+pub(super) struct TickParams {
+    /// MIS_TAKEOFF_ALT (m).
+    pub(super) takeoff_alt_m: f64,
+    /// MPC_USE_HTE ≥ 0.5.
+    pub(super) use_hte: bool,
+    /// MPC_THR_HOVER (fraction).
+    pub(super) thr_hover: f64,
+    /// COM_SPOOLUP_TIME (s).
+    pub(super) spoolup_s: f64,
+    /// MOT_SPIN_ARM (fraction of the largest rotor speed).
+    pub(super) spin_arm: f64,
+    /// MPC_YAWRAUTO_MAX (rad/s).
+    pub(super) yawrauto_max_rad_s: f64,
+    /// COM_DL_LOSS_T (s).
+    pub(super) dl_loss_s: f64,
+}
+
+impl TickParams {
+    fn read(p: &ParamStore) -> TickParams {
+        TickParams {
+            takeoff_alt_m: f64::from(p.get("MIS_TAKEOFF_ALT")),
+            use_hte: p.get("MPC_USE_HTE") >= 0.5,
+            thr_hover: f64::from(p.get("MPC_THR_HOVER")),
+            spoolup_s: f64::from(p.get("COM_SPOOLUP_TIME")),
+            spin_arm: f64::from(p.get("MOT_SPIN_ARM")),
+            yawrauto_max_rad_s: f64::from(p.get("MPC_YAWRAUTO_MAX")).to_radians(),
+            dl_loss_s: f64::from(p.get("COM_DL_LOSS_T")),
+        }
     }
 }
