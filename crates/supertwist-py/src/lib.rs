@@ -62,22 +62,22 @@ pub(crate) fn config_error(py: Python<'_>, e: &CoreConfigError) -> PyErr {
 /// `supertwist.ConfigError` for an argument given from Python: `key` is the argument, `expected` what it takes.
 pub(crate) fn argument_error(py: Python<'_>, key: &str, expected: impl Into<String>) -> PyErr {
     let expected = expected.into();
-    let err = ConfigError::new_err(format!("argument `{key}`: expected {expected}"));
-    let value = err.value(py);
-    let _ = value.setattr("file", None::<String>);
-    let _ = value.setattr("key", key);
-    let _ = value.setattr("expected", expected);
-    err
+    argument(py, key, format!("argument `{key}`: expected {expected}"), expected)
 }
 
 /// `supertwist.ConfigError` for an argument whose value was refused with `why` (a sentence of its own).
 pub(crate) fn argument_refused(py: Python<'_>, key: &str, why: impl Into<String>) -> PyErr {
     let why = why.into();
-    let err = ConfigError::new_err(format!("argument `{key}`: {why}"));
+    argument(py, key, format!("argument `{key}`: {why}"), why)
+}
+
+fn argument(py: Python<'_>, key: &str, message: String, expected: String) -> PyErr {
+    let err = ConfigError::new_err(message);
     let value = err.value(py);
+    // Setting an attribute on a fresh exception instance cannot fail; were it to, the message still says it all.
     let _ = value.setattr("file", None::<String>);
     let _ = value.setattr("key", key);
-    let _ = value.setattr("expected", why);
+    let _ = value.setattr("expected", expected);
     err
 }
 
