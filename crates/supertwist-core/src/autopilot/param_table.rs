@@ -316,3 +316,16 @@ fn ctrl_type_doc() -> &'static str {
         format!("flying controller: {}", codes.join(", "))
     })
 }
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_table_names_each_parameter_once() {
+        let table = super::base_params();
+        let mut names: Vec<&str> = table.iter().map(|p| p.name).collect();
+        names.sort_unstable();
+        let before = names.len();
+        names.dedup();
+        assert_eq!(names.len(), before, "a parameter name appears twice: the store finds only its first");
+    }
+}

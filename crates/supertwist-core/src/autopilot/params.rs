@@ -153,14 +153,4 @@ mod tests {
         let twice = ParamStore::new(vec![param("X", 1.0), param("X", 2.0)]);
         assert_eq!(twice.find("X").map(|(i, _)| i), Some(0));
     }
-
-    #[test]
-    fn the_vehicles_table_names_each_parameter_once() {
-        let table = crate::autopilot::param_table::base_params();
-        let mut names: Vec<&str> = table.iter().map(|p| p.name).collect();
-        names.sort_unstable();
-        let before = names.len();
-        names.dedup();
-        assert_eq!(names.len(), before, "a parameter name appears twice");
-    }
 }
