@@ -11,9 +11,9 @@ use pyo3::types::{PyDict, PyString};
 use rayon::prelude::*;
 
 use supertwist::reference::Sample;
-use supertwist::sim::{Control, Sim};
+use supertwist::sim::Sim;
 
-use crate::sim::{Setup, check_rotors, initial_state, rotor_output};
+use crate::sim::{Setup, check_rotors, fly_tick, initial_state};
 use crate::state::{STATE_COLUMNS, row};
 
 const W: usize = STATE_COLUMNS.len();
@@ -41,15 +41,7 @@ impl Vehicle {
             if self.sim.diverged().is_some() {
                 return;
             }
-            match self.rotors {
-                Some(w) => {
-                    let out = rotor_output(self.sim.plant().airframe(), &w);
-                    self.sim.step_with(&self.target, Control::Output(out));
-                }
-                None => {
-                    self.sim.step(&self.target);
-                }
-            }
+            fly_tick(&mut self.sim, &self.target, self.rotors.as_ref());
         }
     }
 }
@@ -263,6 +255,18 @@ impl PyBatch {
         let g = self.lock();
         let flat: Vec<f64> = g.vehicles.iter().flat_map(|v| row(v.sim.estimate())).collect();
         PyArray1::from_vec(py, flat).reshape([g.vehicles.len(), W])
+    }
+
+    /// Each vehicle's highest rotor speed (rad/s), `(n,)`: its airframe's limit (`omega_max_rad_s`), or twice its
+    /// hover speed for an airframe without one (the paper's), as the idle and the telemetry take it.
+    #[getter]
+    fn rotor_limits<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        let g = self.lock();
+        let limit = |v: &Vehicle| {
+            let af = v.sim.plant().airframe();
+            af.omega_max().unwrap_or_else(|| 2.0 * af.hover_rotor_speed())
+        };
+        PyArray1::from_vec(py, g.vehicles.iter().map(limit).collect())
     }
 
     /// Each vehicle's simulated time (s), `(n,)`: equal unless some were reset.

@@ -16,7 +16,7 @@ use supertwist::model::{State, mix};
 use supertwist::reference::{Reference, Sample};
 use supertwist::report::csv::{COLUMNS, values};
 use supertwist::score::metrics::MetricsAccumulator;
-use supertwist::sim::{Control, LiftOff, OnCrash, Rates, Record, Sim};
+use supertwist::sim::{Control, Rates, Record, Sim};
 use supertwist::world::WorldSpec;
 
 use crate::state::{PyReference, PyState};
@@ -51,11 +51,15 @@ impl Setup {
         if let Some(sc) = &self.scenario {
             return supertwist::run::scenario_sim(sc, self.kind);
         }
-        let a = &self.airframe.airframe;
-        let plant = supertwist::world::plant_for(&self.world, a);
-        let controller = LiftOff::for_start(self.kind.build(a, &self.airframe.gains), a, &self.initial);
-        let on_crash = OnCrash::Diverge { position_bound_m: POSITION_BOUND_M };
-        Sim::new(plant, &self.world, self.seed, controller, RATES, self.initial, on_crash)
+        supertwist::run::headless_sim(
+            &self.airframe,
+            self.kind,
+            &self.world,
+            self.seed,
+            RATES,
+            self.initial,
+            POSITION_BOUND_M,
+        )
     }
 
     /// Where the vehicle is asked to be at the start: holding its initial position and heading.
@@ -114,6 +118,17 @@ pub(crate) fn rotor_output(airframe: &supertwist::model::Airframe, w: &[f64; 4])
     }
 }
 
+/// One tick tracking `r`: flown by the controller, or by the rotor speeds commanded (rad/s) when there are some.
+pub(crate) fn fly_tick(sim: &mut Sim, r: &Sample, rotors: Option<&[f64; 4]>) -> Record {
+    match rotors {
+        Some(w) => {
+            let out = rotor_output(sim.plant().airframe(), w);
+            sim.step_with(r, Control::Output(out))
+        }
+        None => sim.step(r),
+    }
+}
+
 /// Checks rotor-speed commands (rad/s): finite and not negative.
 pub(crate) fn check_rotors(w: &[f64]) -> PyResult<[f64; 4]> {
     let w: [f64; 4] =
@@ -138,13 +153,7 @@ impl Inner {
     /// One tick as this vehicle is told to fly it (the controller, or commanded rotor speeds).
     fn tick(&mut self) -> Record {
         let r = self.target.at(self.sim.time_s());
-        let record = match self.rotors {
-            Some(w) => {
-                let out = rotor_output(self.sim.plant().airframe(), &w);
-                self.sim.step_with(&r, Control::Output(out))
-            }
-            None => self.sim.step(&r),
-        };
+        let record = fly_tick(&mut self.sim, &r, self.rotors.as_ref());
         self.last = Some(record);
         record
     }
@@ -506,8 +515,7 @@ impl PySim {
         };
         let w = call_controller(py, c, &estimate, &r, dt)?;
         let mut g = self.lock();
-        let out = rotor_output(g.sim.plant().airframe(), &w);
-        let record = g.sim.step_with(&r, Control::Output(out));
+        let record = fly_tick(&mut g.sim, &r, Some(&w));
         g.last = Some(record);
         Ok(())
     }

@@ -27,7 +27,7 @@ mod scored;
 
 pub use scored::{
     MissionScore, ScenarioScore, TiltCrash, fly_mission_scored, fly_mission_with, fly_scenario_scored,
-    fly_scenario_with, mission_vehicle, scenario_sim,
+    fly_scenario_with, headless_sim, mission_vehicle, scenario_sim,
 };
 
 /// A headless run that could not write its results.

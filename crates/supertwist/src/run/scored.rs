@@ -15,7 +15,7 @@ use crate::model::State;
 use crate::report::ulog_topics::Status;
 use crate::score::metrics::{Metrics, MetricsAccumulator};
 use crate::score::mission::{MissionAccumulator, MissionMetrics};
-use crate::sim::{LiftOff, OnCrash, Record, Sim};
+use crate::sim::{LiftOff, OnCrash, Rates, Record, Sim};
 use crate::world::WorldSpec;
 
 use super::{MISSION_BOUND_M, MISSION_RATES, RunError, partial_csv, partial_ulog, vehicle_for_mission};
@@ -78,17 +78,28 @@ pub struct ScenarioScore {
 /// (else 0), at the scenario's initial state, diverging outside its flyable box. [`fly_scenario_with`] flies it, and
 /// so does the Python package's `Sim`, which is how the two give the same flight.
 pub fn scenario_sim(scenario: &Scenario, kind: ControllerKind) -> Sim {
-    let plant = crate::world::plant_for(&scenario.world, &scenario.airframe.airframe);
-    let initial = scenario.initial_state();
-    // A scenario that starts on the ground has no autopilot to tell its controller about the ground.
-    let controller = LiftOff::for_start(
-        kind.build(&scenario.airframe.airframe, &scenario.airframe.gains),
-        &scenario.airframe.airframe,
-        &initial,
-    );
-    let on_crash = OnCrash::Diverge { position_bound_m: scenario.position_bound_m };
     let seed = scenario.world.seed.unwrap_or(0);
-    Sim::new(plant, &scenario.world, seed, controller, scenario.rates, initial, on_crash)
+    let initial = scenario.initial_state();
+    headless_sim(&scenario.airframe, kind, &scenario.world, seed, scenario.rates, initial, scenario.position_bound_m)
+}
+
+/// A vehicle with no autopilot around it, at `initial`: `kind` freshly built for `airframe` (told about the ground
+/// when it starts on it), the plant made for `world` seeded with `seed`, diverging outside `|x|, |y|, |z| ≤
+/// position_bound_m`. A scenario's vehicle ([`scenario_sim`]) and the Python package's `Sim` and `Batch` vehicles.
+pub fn headless_sim(
+    airframe: &AirframeFile,
+    kind: ControllerKind,
+    world: &WorldSpec,
+    seed: u64,
+    rates: Rates,
+    initial: State,
+    position_bound_m: f64,
+) -> Sim {
+    let a = &airframe.airframe;
+    let plant = crate::world::plant_for(world, a);
+    // A flight that starts on the ground has no autopilot to tell its controller about the ground.
+    let controller = LiftOff::for_start(kind.build(a, &airframe.gains), a, &initial);
+    Sim::new(plant, world, seed, controller, rates, initial, OnCrash::Diverge { position_bound_m })
 }
 
 /// Flies `kind` on `scenario` in the scenario's world (seeded with `world.seed`, else 0), handing every control
