@@ -108,3 +108,9 @@ def test_batch_takes_array_likes_of_any_dtype_and_per_vehicle_vectors():
     with pytest.raises(supertwist.ConfigError) as e:
         supertwist.Batch(10**11)
     assert e.value.key == "n"
+
+
+def test_rotor_limits_are_each_airframes_own():
+    b = supertwist.Batch(2, airframe=["x500", "paper"])
+    hover_paper = supertwist.Batch(1, airframe="paper").states[0, 13]
+    assert b.rotor_limits.tolist() == [1000.0, 2.0 * hover_paper]

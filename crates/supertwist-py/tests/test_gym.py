@@ -133,7 +133,7 @@ def test_passive_checker_and_returned_data_not_reused():
 
 def test_first_observation_and_omega_max():
     env = HoverEnv(2, seed=0)
-    np.testing.assert_allclose(env.omega_max, 1000.0, rtol=1e-4)  # the x500's limit, measured
+    np.testing.assert_allclose(env.omega_max, 1000.0, rtol=1e-4)  # the x500's limit
     obs, infos = env.reset(seed=0)
     np.testing.assert_allclose(obs[:, 0:6], 0.0, atol=1e-9)  # on the target, at rest
     np.testing.assert_allclose(obs[:, 6:10], [[1, 0, 0, 0]] * 2, atol=1e-9)  # level

@@ -156,6 +156,9 @@ class Batch:
     @property
     def times(self) -> _F64: ...
     @property
+    def rotor_limits(self) -> _F64:
+        """(n,) each vehicle's highest rotor speed (rad/s): its airframe's limit, or twice hover without one."""
+    @property
     def diverged(self) -> npt.NDArray[np.bool_]: ...
     def set_setpoints(self, setpoints: _F64) -> None:
         """(n, 4): x, y, z (m), yaw (rad)."""

@@ -52,10 +52,9 @@ index  element                          unit      definition
 Bounds: the quaternion in [-1, 1], the rotor speeds in [0, inf), the rest unbounded. Any non-finite value (a
 diverged flight) is replaced by 0 so that a terminal observation never carries NaN into a learner.
 
-``omega_max`` (rad/s, ``env.omega_max``, one per environment) is measured at construction: a separate one-off batch
-of the same airframes in the ideal world is commanded twice its hover rotor speed for 0.5 s and the speed its rotors
-settle at is read back. For the x500 that is its limit, 1000 rad/s (hover 769.5 rad/s); for an airframe without
-rotor limits (``paper``) it is twice the hover speed. Pass ``omega_max=`` (rad/s) to set it instead.
+``omega_max`` (rad/s, ``env.omega_max``, one per environment) is each airframe's rotor limit
+(``Batch.rotor_limits``): for the x500 1000 rad/s (hover 769.5 rad/s); for an airframe without rotor limits
+(``paper``) twice the hover speed. Pass ``omega_max=`` (rad/s) to set it instead.
 
 Action
 ------
@@ -214,19 +213,6 @@ def _points(value: _ArrayLike, n: int, name: str) -> np.ndarray:
     return np.array(a)
 
 
-def _measure_omega_max(n: int, airframe: Any, airframe_params: Any) -> np.ndarray:
-    """The speed each airframe's rotors settle at when commanded twice the hover speed (rad/s), in a one-off ideal
-    world batch: its rotor limit, or twice the hover speed when it has none (or a higher one)."""
-    probe = Batch(n, airframe, None, "ideal", None, airframe_params=airframe_params)
-    hover = probe.states[:, 13:17].max(axis=1)
-    probe.set_rotor_speeds(np.repeat((2.0 * hover)[:, None], 4, axis=1))
-    probe.step(500)
-    w = probe.states[:, 13:17].max(axis=1)
-    if not (np.isfinite(w).all() and (w > 0).all()):
-        raise ValueError("could not measure the rotor speed limit of the airframe; pass omega_max= (rad/s)")
-    return np.array(w, dtype=np.float64)
-
-
 class HoverEnv(gym.vector.VectorEnv):
     """``num_envs`` quadcopters as one Gymnasium vector environment (next-step autoreset); see the module docstring
     for the observation, action and reward.
@@ -243,7 +229,7 @@ class HoverEnv(gym.vector.VectorEnv):
     - ``seed``: seeds ``np_random`` at construction (a later ``reset(seed=...)`` reseeds it).
     - ``target`` ((0, 0, 2) or ``(n, 3)``), ``target_range_m`` (0: a random offset per axis at each reset),
       ``start`` (where the vehicles are built; default on the target's path at t = 0).
-    - ``omega_max``: the rotor-speed normalisation (rad/s); default measured from the airframe (x500: 1000).
+    - ``omega_max``: the rotor-speed normalisation (rad/s); default the airframe's limit (x500: 1000).
     - termination: ``max_distance_m`` (10), ``max_tilt_rad`` (60 deg), ``min_altitude_m`` (0.05).
     - reward: ``position_weight`` (1), ``velocity_weight`` (0.1), ``rate_weight`` (0.01), ``alive_bonus`` (0),
       ``crash_penalty`` (100).
@@ -330,13 +316,10 @@ class HoverEnv(gym.vector.VectorEnv):
         else:
             start_points = _points(start, n, "start")
 
-        if omega_max is None:
-            self.omega_max = _measure_omega_max(n, airframe, airframe_params)
-        else:
+        if omega_max is not None:
             w = np.broadcast_to(np.asarray(omega_max, dtype=np.float64), (n,))
             if not (np.isfinite(w).all() and (w > 0).all()):
                 raise ValueError(f"omega_max must be > 0 rad/s; got {omega_max}")
-            self.omega_max = np.array(w)
 
         self._np_random, self._np_random_seed = seeding.np_random(seed)
         self.batch = Batch(
@@ -350,6 +333,7 @@ class HoverEnv(gym.vector.VectorEnv):
             airframe_params=airframe_params,
         )
         self._states = self.batch.states  # zero-copy view, updated in place by step and reset
+        self.omega_max = self.batch.rotor_limits if omega_max is None else np.array(w)
         self._steps = np.zeros(n, dtype=np.int64)
         self._autoreset = np.zeros(n, dtype=bool)
 
