@@ -22,7 +22,8 @@ pub const API_OVERLAP: usize = (API_BIND_PORT - API_REMOTE_PORT) as usize;
 
 /// Vehicles from which a swarm, by default, is stepped on every core. Below it one thread keeps real time on the
 /// 2-core machine and costs less: the pool's threads spin while they wait for the next tick (500 vehicles at
-/// `--speed 1`: one thread 118 % of a core with the writer, at 0.92× real time; two threads 154 %, at 1.00×).
+/// `--speed 1`: one thread 1.01 CPU s per simulated s with the writer, at 1.00× real time in most runs and 0.97× in
+/// the VM's slow spells; two threads 1.49, at 1.00×). From 300 the second core is that margin.
 pub const AUTO_THREADS_FROM: usize = 300;
 
 /// How a swarm's links are laid out.
