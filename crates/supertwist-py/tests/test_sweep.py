@@ -56,6 +56,7 @@ def test_sweep_returns_the_rows_the_binary_writes(tmp_path, repo, supertwist_bin
 
     pd.testing.assert_frame_equal(plain(rows), plain(written))
     assert rows["rms_position_error_m"].dtype == "float64" and rows["flight"].dtype == "int64"
+    assert rows["controller"].dtype == "string" and rows["divergence"].isna().all()
     # The progress callback hears the count grow to the total.
     supertwist._supertwist.sweep(str(path), str(tmp_path / "cb"), 1, False, False, lambda d, t: seen.append((d, t)))
     assert seen[-1] == (6, 6) and all(t == 6 for _, t in seen)

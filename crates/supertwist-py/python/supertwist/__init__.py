@@ -144,7 +144,8 @@ def sweep(
 
 def _frame(pd, columns, types, rows):
     """The rows as a DataFrame: float64 for floats (NaN where empty), int64 for integers and bool for booleans
-    (pandas' nullable Int64 and boolean, with <NA>, in a column some rows leave empty), str for text."""
+    (pandas' nullable Int64 and boolean, with <NA>, in a column some rows leave empty), pandas' nullable string
+    for text."""
     data = {}
     for i, (name, kind) in enumerate(zip(columns, types)):
         values = [r[i] for r in rows]
@@ -156,7 +157,9 @@ def _frame(pd, columns, types, rows):
         elif kind == "bool":
             data[name] = pd.array(values, dtype="boolean" if empty else "bool")
         else:
-            data[name] = pd.array(values, dtype="str")
+            # pandas' nullable string dtype: an empty cell is <NA> on pandas 2 and 3 alike ("str" turned None into
+            # the text "None" before pandas 3).
+            data[name] = pd.array(values, dtype="string")
     return pd.DataFrame(data, columns=columns)
 
 
