@@ -285,6 +285,58 @@ fn a_drop_never_goes_below_the_ground() {
     assert_eq!(state.velocity, Vector3::zeros());
 }
 
+#[test]
+fn a_vehicle_set_down_tilted_comes_level_by_turning_not_by_a_jump() {
+    // The landing gear holds roll and pitch with a stiff damped spring (model/dynamics.rs, `gear_torque`): set down
+    // at 0.2 rad, the x500 rotates back level within 0.2 s, through rates its gyro would see, and stays there.
+    let plant = Plant::new(x500().airframe);
+    let mut state = State::at_rest(Vector3::zeros(), 0.5, 0.0);
+    state.euler.x = 0.2;
+    state.euler.y = -0.1;
+    let (mut peak_rate, mut biggest_step): (f64, f64) = (0.0, 0.0);
+    for _ in 0..200 {
+        let before = state.euler;
+        plant.step(&mut state, &[0.0; 4], 1e-3);
+        peak_rate = peak_rate.max(state.body_rates.x.abs());
+        biggest_step = biggest_step.max((state.euler - before).xy().norm());
+    }
+    assert!(state.euler.x.abs() < 1e-3 && state.euler.y.abs() < 1e-3, "still tilted: {:?}", state.euler);
+    assert!(peak_rate > 1.0, "it came level without turning (peak roll rate {peak_rate} rad/s)");
+    assert!(biggest_step < 0.02, "a jump of {biggest_step} rad in one step");
+    // The ground holds the body's yaw rate at zero; while tilted, the roll and pitch rates still move the Z-Y-X
+    // yaw a little (ψ̇ = (q sin φ + r cos φ)/cos θ).
+    assert!((state.euler.z - 0.5).abs() < 0.02, "heading {} from 0.5", state.euler.z);
+    assert_eq!(state.position, Vector3::zeros());
+}
+
+#[test]
+fn with_the_centre_of_gravity_off_the_gear_holds_it_until_the_lift_tips_it() {
+    use supertwist::model::Env;
+    // Centre of gravity 3 cm forward of the rotors' centre on the x500, whose feet stand at half its 0.246 m arm:
+    // the ground holds the thrust's moment until the lift passes m g (a − r)/a, a = 0.123 m, then it tips (nose
+    // down, positive pitch in FLU) about the front feet.
+    let file = x500();
+    let plant = Plant::new(file.airframe.clone());
+    let env = Env { cg_offset: Vector3::new(0.03, 0.0, 0.0), ..Env::NEUTRAL };
+    let mg = file.airframe.mass_kg * file.airframe.gravity_m_s2;
+    let a = supertwist::model::GEAR_SPAN_OF_ARM * file.airframe.arm_m;
+    let tip = mg * (a - 0.03) / a;
+    let pitch_after = |lift: f64| {
+        let mut state = State::at_rest(Vector3::zeros(), 0.0, 0.0);
+        // Ideal collective thrust through the rotors: hold each at the speed that gives `lift` in total.
+        state.rotor_speeds = [(lift / (4.0 * file.airframe.k_f)).sqrt(); 4];
+        let u = [lift, 0.0, 0.0, 0.0];
+        for _ in 0..300 {
+            plant.step_in(&mut state, &u, 1e-3, &env);
+        }
+        state.euler.y
+    };
+    let held = pitch_after(0.95 * tip);
+    assert!(held.abs() < 0.5f64.to_radians(), "held at {held} rad below the tipping lift");
+    let tipped = pitch_after(1.05 * tip);
+    assert!(tipped > 0.1, "not tipped ({tipped} rad) above the tipping lift");
+}
+
 // ---------------------------------------------------------------------------------------------------------------
 // 6. RK4 convergence order
 // ---------------------------------------------------------------------------------------------------------------

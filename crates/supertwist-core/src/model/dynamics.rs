@@ -5,6 +5,16 @@ use nalgebra::{Matrix3, Vector3};
 
 use super::{Actuators, Airframe, mix, mix_inverse, mix_saturated};
 
+/// Where the landing gear's feet stand, as a fraction of the arm l either side of the rotors' centre
+/// ([`Plant::gear_torque`]): the x500's legs stand about 12 cm out, half its 0.246 m arm.
+pub const GEAR_SPAN_OF_ARM: f64 = 0.5;
+
+/// The natural frequency of the landing gear's roll and pitch compliance (Hz), critically damped: stiff enough that
+/// the x500 stands within half a degree of level under the 3 cm centre-of-gravity offset of the robustness campaign
+/// (its thrust's moment, 0.6 N m just before it lifts, over I ω² = 86 N m/rad), soft enough for a 1 kHz RK4 step
+/// (ω h = 0.06).
+pub const GEAR_HZ: f64 = 10.0;
+
 /// The plant's state. Positions and velocities are inertial (NWU, z up); angular rates are in the body frame (FLU).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct State {
@@ -286,7 +296,8 @@ impl Plant {
     }
 
     /// The vehicle cannot sink through the ground. Touching it, it stops falling; resting on it (thrust not enough
-    /// to lift), it is held level and still, keeping its heading.
+    /// to lift), it is held still, keeping its heading, and its landing gear ([`Plant::gear_torque`], in the
+    /// derivative) holds it level.
     fn ground_contact(&self, state: &mut State, u: &[f64; 4], env: &Env) {
         if state.position.z > 0.0 {
             return;
@@ -301,11 +312,36 @@ impl Plant {
         }
         let lift = thrust * state.euler.x.cos() * state.euler.y.cos();
         if lift <= self.mass_in(env) * self.airframe.gravity_m_s2 {
+            // Friction holds it in place and holds its heading; roll and pitch are the landing gear's
+            // ([`Plant::gear_torque`]), so that a vehicle that tipped comes back level by turning, which its gyro
+            // sees, rather than by a jump no sensor could.
             state.velocity = Vector3::zeros();
-            state.body_rates = Vector3::zeros();
-            state.euler.x = 0.0;
-            state.euler.y = 0.0;
+            state.body_rates.z = 0.0;
         }
+    }
+
+    /// The landing gear's torque on the body (N m) while the vehicle is on the ground (z ≤ 0): its feet hold it
+    /// level with whatever part of the weight the rotors' lift `lift` (N) leaves them, and no more.
+    ///
+    /// The feet span ±[`GEAR_SPAN_OF_ARM`] × l about the rotors' centre, so about the centre of gravity (offset r)
+    /// the ground's reaction N = m g − lift can act at body x in [−a − r_x, a − r_x] and y in [−a − r_y, a − r_y],
+    /// and its torque τ = p × (0, 0, N) = (p_y N, −p_x N, 0) is bounded by those lever arms. Inside the bounds the
+    /// gear is a stiff, critically damped spring on roll and pitch (natural frequency [`GEAR_HZ`]), standing for
+    /// the legs' compliance; at a bound the vehicle tips about the feet on that side: with the centre of gravity
+    /// off by r, once lift > m g (a − r)/a. With the rotors carrying the whole weight the gear does nothing.
+    fn gear_torque(&self, euler: &Vector3<f64>, omega: &Vector3<f64>, lift: f64, env: &Env) -> Vector3<f64> {
+        let af = &self.airframe;
+        let n = self.mass_in(env) * af.gravity_m_s2 - lift;
+        if n <= 0.0 {
+            return Vector3::zeros();
+        }
+        let a = GEAR_SPAN_OF_ARM * af.arm_m;
+        let r = &env.cg_offset;
+        let w = std::f64::consts::TAU * GEAR_HZ;
+        let spring = |i: f64, angle: f64, rate: f64| -i * w * (w * angle + 2.0 * rate);
+        let tx = spring(self.inertia.x, euler.x, omega.x).clamp((-a - r.y) * n, (a - r.y) * n);
+        let ty = spring(self.inertia.y, euler.y, omega.y).clamp((-a + r.x) * n, (a + r.x) * n);
+        Vector3::new(tx, ty, 0.0)
     }
 
     /// The right-hand side of eq. (3) with the errata's corrections, plus the motor lag.
@@ -374,6 +410,9 @@ impl Plant {
         if env.cg_offset != Vector3::zeros() {
             let r = &env.cg_offset;
             torque += Vector3::new(-r.y * rotor_u[0], r.x * rotor_u[0], 0.0);
+        }
+        if x[2] <= 0.0 {
+            torque += self.gear_torque(&euler, &omega, u[0] * cf * ct, env);
         }
         let omega_dot = torque.component_mul(&self.inv_inertia);
 

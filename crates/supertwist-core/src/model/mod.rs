@@ -24,4 +24,4 @@ pub mod measure;
 
 pub use airframe::{Actuators, Airframe};
 pub use allocation::{mix, mix_inverse, mix_saturated};
-pub use dynamics::{Env, Plant, State, euler_rates, rotation_body_to_inertial};
+pub use dynamics::{Env, GEAR_HZ, GEAR_SPAN_OF_ARM, Plant, State, euler_rates, rotation_body_to_inertial};

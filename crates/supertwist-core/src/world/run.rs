@@ -118,6 +118,12 @@ pub struct World {
 /// (`BATTERY_SIMLATOR_SAMPLE_INTERVAL_US`).
 const BATTERY_PERIOD_S: f64 = 0.01;
 
+/// A vehicle that meets the ground falling faster than this (m/s) crashes: its legs break, as from a drop of
+/// 0.46 m. PX4 lands at MPC_LAND_SPEED, 0.7 m/s; a vehicle that loses a motor and falls from altitude hits at
+/// 5–8 m/s. Since yaw gives way to thrust in the allocation (`model/allocation.rs`) such a vehicle may fall level
+/// rather than flip on the way down, and this is what ends it.
+pub const IMPACT_SPEED_M_S: f64 = 3.0;
+
 /// |θ| at which the Z-Y-X Euler angles are too close to their singularity to integrate (85°, rad).
 const SINGULAR_PITCH_RAD: f64 = 85.0 * std::f64::consts::PI / 180.0;
 
@@ -373,7 +379,8 @@ impl World {
         }
         let before = *state;
         plant.step_in(state, u, dt, &self.env);
-        if state.is_finite() && state.euler.y.abs() < SINGULAR_PITCH_RAD {
+        let impact = before.position.z > 0.0 && state.position.z <= 0.0 && before.velocity.z < -IMPACT_SPEED_M_S;
+        if state.is_finite() && state.euler.y.abs() < SINGULAR_PITCH_RAD && !impact {
             return PlantStep::Flying;
         }
         *state = before;
