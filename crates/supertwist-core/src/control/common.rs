@@ -10,6 +10,40 @@ use crate::model::{Actuators, Airframe, mix, mix_saturated};
 pub struct Limits {
     /// Largest tilt of the thrust vector from vertical the outer loop may ask for (degrees).
     pub tilt_max_deg: f64,
+    /// The yaw at which the correction block (8) turns the outer loop's (U_x, U_y) into roll and pitch.
+    #[serde(default)]
+    pub correction_yaw: CorrectionYaw,
+}
+
+/// The yaw ψ the correction block, eq. (8), is evaluated at.
+///
+/// Eq. (8) inverts eq. (7), whose ψ is the vehicle's own: tilted by the (φ_d, θ_d) of (8) at ψ, the thrust points
+/// along (U_x, U_y) only while the vehicle flies at that ψ. The paper writes ψ_d, which is the same while yaw is
+/// tracked. When it is not (the allocation gives yaw up first, so a rotor at its limit, a weak motor or a heavy
+/// take-off with the centre of gravity off can leave ψ far from ψ_d), (8) at ψ_d points the thrust off by the yaw
+/// error, and past 90° the outer loop's feedback turns positive. PX4 avoids the same trap by building its
+/// attitude setpoint from the thrust vector and flying the reduced attitude (the thrust direction) before yaw
+/// (`src/modules/mc_att_control/AttitudeControl/AttitudeControl.cpp`, `AttitudeControl::update`); with the
+/// paper's Euler-angle inner loop the equivalent is (8) at the flown ψ.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CorrectionYaw {
+    /// ψ_d, as the paper prints (8): `sitl/paper.toml`, so that the paper's flights are the paper's.
+    Desired,
+    /// The flown (estimated) ψ: `sitl/x500.toml`, and any airframe file that does not say.
+    #[default]
+    Flown,
+}
+
+impl CorrectionYaw {
+    /// The yaw (rad) to evaluate (8) at, given the desired `psi_d` and the flown `psi`.
+    #[inline]
+    pub fn pick(self, psi_d: f64, psi: f64) -> f64 {
+        match self {
+            CorrectionYaw::Desired => psi_d,
+            CorrectionYaw::Flown => psi,
+        }
+    }
 }
 
 impl Limits {

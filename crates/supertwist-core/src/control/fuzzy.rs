@@ -35,7 +35,7 @@ use nalgebra::Vector3;
 use crate::model::{Airframe, State};
 use crate::reference::Sample;
 
-use super::common::{Limits, correction_block, saturate_inputs, wrap_angle};
+use super::common::{CorrectionYaw, Limits, correction_block, saturate_inputs, wrap_angle};
 use super::differentiator::Differentiator;
 use super::gains::{FuzzyAxis, FuzzyGains, Gains};
 use super::{AttitudeTarget, ControlOutput, Controller, ControllerKind};
@@ -134,6 +134,8 @@ pub fn it2_pd(e: f64, de: f64, footprint: f64, lower_height: f64) -> f64 {
 pub struct It2Fuzzy {
     airframe: Airframe,
     sin_tilt_max: f64,
+    /// The yaw the correction block is evaluated at.
+    correction_yaw: CorrectionYaw,
     axes: [FuzzyAxis; 6],
     footprint: f64,
     lower_height: f64,
@@ -152,6 +154,7 @@ impl It2Fuzzy {
         It2Fuzzy {
             airframe: airframe.clone(),
             sin_tilt_max: limits.sin_tilt_max(),
+            correction_yaw: limits.correction_yaw,
             axes: [g.x, g.y, g.z, g.roll, g.pitch, g.yaw],
             footprint: g.footprint,
             lower_height: g.lower_height,
@@ -228,7 +231,12 @@ impl Controller for It2Fuzzy {
             + kd[1] / m * x.velocity.y
             + self.axis(1, r.position.y - x.position.y, r.velocity.y - x.velocity.y);
         let uz_div = uz.max(0.1 * m * af.gravity_m_s2);
-        let (phi_d, theta_d, _) = correction_block(m * a_x / uz_div, m * a_y / uz_div, r.yaw, self.sin_tilt_max);
+        let (phi_d, theta_d, _) = correction_block(
+            m * a_x / uz_div,
+            m * a_y / uz_div,
+            self.correction_yaw.pick(r.yaw, x.euler.z),
+            self.sin_tilt_max,
+        );
         let [_, dphi_d, _] = self.diff_phi.update(phi_d, dt);
         let [_, dtheta_d, _] = self.diff_theta.update(theta_d, dt);
 
@@ -495,7 +503,7 @@ mod tests {
     }
 
     fn fly(airframe: Airframe, g: &FuzzyGains, seconds: f64) -> Flown {
-        let limits = Limits { tilt_max_deg: 35.0 };
+        let limits = Limits { tilt_max_deg: 35.0, ..Limits::default() };
         let mut ctl = It2Fuzzy::new(&airframe, g, &limits);
         let plant = Plant::new(airframe);
         let reference = Sample::hold(Vector3::new(1.0, -0.5, 2.0), 0.3);
@@ -522,7 +530,7 @@ mod tests {
 
     #[test]
     fn kind_and_outputs() {
-        let mut ctl = It2Fuzzy::new(&x500(), &gains(), &Limits { tilt_max_deg: 35.0 });
+        let mut ctl = It2Fuzzy::new(&x500(), &gains(), &Limits { tilt_max_deg: 35.0, ..Limits::default() });
         assert_eq!(ctl.kind(), ControllerKind::It2Fuzzy);
         let out = ctl.update(&State::at_rest(Vector3::zeros(), 0.0, 0.0), &Sample::hold(Vector3::zeros(), 0.0), 1e-3);
         assert!(out.sliding.iter().all(|s| s.is_nan()));

@@ -50,7 +50,7 @@ use nalgebra::Vector3;
 use crate::model::{Airframe, State};
 use crate::reference::Sample;
 
-use super::common::{Limits, correction_block, saturate_inputs, sign, wrap_angle};
+use super::common::{CorrectionYaw, Limits, correction_block, saturate_inputs, sign, wrap_angle};
 use super::gains::{Gains, PidAxis, PidGains};
 use super::{AttitudeTarget, ControlOutput, Controller, ControllerKind};
 
@@ -72,6 +72,8 @@ pub struct Pid {
     airframe: Airframe,
     g: PidGains,
     sin_tilt_max: f64,
+    /// The yaw the correction block is evaluated at.
+    correction_yaw: CorrectionYaw,
     tan_tilt_max: f64,
     inertia: Vector3<f64>,
     drag: Vector3<f64>,
@@ -105,6 +107,7 @@ impl Pid {
             airframe: airframe.clone(),
             g: *g,
             sin_tilt_max: tilt.sin(),
+            correction_yaw: limits.correction_yaw,
             tan_tilt_max: tilt.tan(),
             inertia: Vector3::new(ix, iy, iz),
             drag: Vector3::new(dx, dy, dz),
@@ -244,7 +247,8 @@ impl Controller for Pid {
         let f_norm = (fx * fx + fy * fy + fz * fz).sqrt();
         let uz = f_norm.clamp(0.0, thrust_max);
         let psi_d = r.yaw;
-        let (phi_d, theta_d, _) = correction_block(fx / f_norm, fy / f_norm, psi_d, self.sin_tilt_max);
+        let (phi_d, theta_d, _) =
+            correction_block(fx / f_norm, fy / f_norm, self.correction_yaw.pick(psi_d, x.euler.z), self.sin_tilt_max);
 
         // 4. Attitude P on Euler-angle errors.
         let (phi, theta, psi) = (x.euler.x, x.euler.y, x.euler.z);
@@ -378,7 +382,7 @@ mod tests {
     use crate::model::Plant;
 
     fn limits() -> Limits {
-        Limits { tilt_max_deg: 35.0 }
+        Limits { tilt_max_deg: 35.0, ..Limits::default() }
     }
 
     fn axis(p: f64, i: f64, d: f64, i_max: f64) -> PidAxis {

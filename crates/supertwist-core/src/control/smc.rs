@@ -21,7 +21,7 @@
 use crate::model::{Airframe, State};
 use crate::reference::Sample;
 
-use super::common::{Limits, correction_block, saturate_inputs, sign, wrap_angle};
+use super::common::{CorrectionYaw, Limits, correction_block, saturate_inputs, sign, wrap_angle};
 use super::differentiator::{Differentiator, DifferentiatorKind};
 use super::gains::{AxisSt, Discretization, Gains, SmcGains, StSmcGains};
 use super::{AttitudeTarget, ControlOutput, Controller, ControllerKind};
@@ -208,6 +208,8 @@ pub struct SlidingMode<S: Switching> {
     kind: ControllerKind,
     airframe: Airframe,
     sin_tilt_max: f64,
+    /// The yaw the correction block is evaluated at.
+    correction_yaw: CorrectionYaw,
     lambda: [f64; 6],
     law: [S; 6],
     diff_phi: Differentiator,
@@ -232,6 +234,7 @@ impl StSmc {
             kind: ControllerKind::StSmc,
             airframe: airframe.clone(),
             sin_tilt_max: limits.sin_tilt_max(),
+            correction_yaw: limits.correction_yaw,
             lambda: axes.map(|a| a.lambda),
             law: axes.map(|a| SuperTwist::new(&a, g.discretization)),
             diff_phi: Differentiator::new(g.differentiator, g.differentiator_lipschitz),
@@ -265,6 +268,7 @@ impl Smc {
             kind: ControllerKind::Smc,
             airframe: airframe.clone(),
             sin_tilt_max: limits.sin_tilt_max(),
+            correction_yaw: limits.correction_yaw,
             lambda: axes.map(|a| a.lambda),
             law: axes.map(|a| HardSign { k: a.k }),
             diff_phi: Differentiator::new(g.differentiator, g.differentiator_lipschitz),
@@ -378,7 +382,8 @@ impl<S: SlidingGains> Controller for SlidingMode<S> {
         let uy = m * a_y / uz_div;
 
         // Correction block, eq. (8), with the tilt limit.
-        let (phi_d, theta_d, k_tilt) = correction_block(ux, uy, r.yaw, self.sin_tilt_max);
+        let (phi_d, theta_d, k_tilt) =
+            correction_block(ux, uy, self.correction_yaw.pick(r.yaw, x.euler.z), self.sin_tilt_max);
         let tilt_limited = k_tilt < 1.0;
         let [_, dphi_d, ddphi_d] = self.diff_phi.update(phi_d, dt);
         let [_, dtheta_d, ddtheta_d] = self.diff_theta.update(theta_d, dt);
