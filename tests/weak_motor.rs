@@ -1,11 +1,11 @@
 //! A motor at half efficiency in cruise (`mission/worlds/weak-motor.toml`: motor 2 "wrong" at 25 s, the realistic
-//! world) on the helix: the airmode-off allocation keeps roll and pitch, so ST-SMC and the PID stay upright where
-//! the mixer of before let every controller flip within 0.5 s (`diverged: tilt` at 25.5 s). They do not hold the
-//! altitude: holding yaw within PX4's 15 % headroom takes the thrust the weak rotor's partner gives up, and the
-//! vehicle sinks to the ground (measured: down at 4.2 m/s, on the ground at 27.0 s), landing level. The fault's
-//! torque tilts the ST-SMC up to 0.59 rad with its calm roll and pitch design period (0.4 s; 0.30 rad with the
-//! 0.025 s of before), the PID up to 0.05 rad: the price of the slow linear band, asserted so that it cannot grow
-//! unseen.
+//! world) on the helix. The airmode-off allocation keeps roll and pitch, and once they cost thrust it gives yaw up
+//! to win the thrust back (`model/allocation.rs`, `raise_free_pair`): the vehicle spins about itself (12 rad/s
+//! measured), keeps its altitude, and with the correction block at the flown yaw keeps its track. Measured after
+//! the fault: ST-SMC never below 4.23 m (the helix flies at 4.4–7.8 m), tilted up to 0.51 rad, 0.75 m RMS; the PID
+//! 4.09 m, 0.14 rad, 0.17 m. Before, holding yaw out of PX4's 15 % headroom took the thrust and both sank to the
+//! ground at 4 m/s. The adaptive ST-SMC is not asserted here: spinning, its slow attitude loop (0.4 s design
+//! period) lets it tilt to 1.09 rad and touch the ground before it recovers (README, "Weak motor").
 
 use std::path::{Path, PathBuf};
 
@@ -18,23 +18,32 @@ fn repo(p: &str) -> PathBuf {
 }
 
 #[test]
-fn a_weak_motor_costs_thrust_not_attitude() {
-    for (kind, tilt_max) in [(ControllerKind::StSmc, 0.65), (ControllerKind::Pid, 0.1)] {
+fn a_weak_motor_costs_yaw_not_altitude() {
+    for (kind, tilt_max, rms_max) in [(ControllerKind::StSmc, 0.6, 1.0), (ControllerKind::Pid, 0.2, 0.3)] {
         let sc = load_scenario(&repo("mission/helix.toml"), None).unwrap();
         let world = load_world(&repo("mission/worlds/weak-motor.toml")).unwrap();
         let plant = supertwist::world::plant_for(&world, &sc.airframe.airframe);
         let ctrl = kind.build(&sc.airframe.airframe, &sc.airframe.gains);
         let on_crash = OnCrash::Diverge { position_bound_m: sc.position_bound_m };
         let mut sim = Sim::new(plant, &world, 0, ctrl, sc.rates, sc.initial_state(), on_crash);
-        let mut tilt_after: f64 = 0.0;
+        let (mut tilt_after, mut z_min, mut yaw_rate): (f64, f64, f64) = (0.0, f64::INFINITY, 0.0);
+        let (mut e2, mut n) = (0.0, 0u32);
         let out = sim.fly(&sc.reference, sc.duration_s, |r| {
             if r.t >= 25.0 {
                 tilt_after = tilt_after.max(r.state.tilt());
+                z_min = z_min.min(r.state.position.z);
+                yaw_rate = yaw_rate.max(r.state.body_rates.z.abs());
+                e2 += r.position_error().norm_squared();
+                n += 1;
             }
         });
         assert!(sim.diverged().is_none(), "{kind}: diverged ({:?})", sim.diverged());
         assert!(tilt_after < tilt_max, "{kind}: tilted {tilt_after:.3} rad after the fault");
-        let end = out.final_state;
-        assert!(end.tilt() < 0.05 && end.velocity.norm() < 0.1, "{kind}: not at rest level at the end: {end:?}");
+        assert!(z_min > 3.0, "{kind}: sank to {z_min:.2} m");
+        assert!(yaw_rate > 5.0, "{kind}: yaw was held ({yaw_rate:.1} rad/s at most): the thrust must have paid for it");
+        let rms = (e2 / f64::from(n)).sqrt();
+        assert!(rms < rms_max, "{kind}: {rms:.3} m RMS after the fault");
+        let end = out.final_state.position.z;
+        assert!(end > 7.0, "{kind}: ended at {end:.2} m, where the helix ends at 7.8 m");
     }
 }

@@ -116,6 +116,13 @@ const SCENARIOS: [(&str, Option<&str>); 5] =
 /// And again when the thrust feed-forward began to fly the hover-thrust estimate (MPC_USE_HTE) and the controllers
 /// the gyro filter chain (off here: the sensors are ideal), with the x500's gains of then (st-smc: mission time
 /// 139.6 s, path error RMS 0.372 m, max 1.741 m; pid 139.7 s, 0.370 m, 1.670 m).
+///
+/// And again, three of them, when the landing gear began to hold the attitude on the ground (it no longer jumps to
+/// level) and the allocation to give yaw up for thrust once roll and pitch have cost thrust (`model/allocation.rs`):
+/// the helix's smc, which sinks to the ground (above), and the survey's smc, which touches down tilted, meet the
+/// gear; the survey's pid saturates a rotor in its turns. With the shipped gains, `supertwist fly
+/// mission/survey.plan --controller pid`: mission time 139.7 s, path error RMS 0.370 → 0.364 m, max 1.670 →
+/// 1.666 m. The correction block flies ψ_d here, as it did then (`correction_yaw` in the gains of then).
 const GOLDEN: [(&str, &str, u64); 24] = [
     ("paper", "st-smc", 0xc27a17e2b3e6b786),
     ("paper", "smc", 0x1e701e7d399d03b8),
@@ -134,13 +141,13 @@ const GOLDEN: [(&str, &str, u64); 24] = [
     ("sinusoid", "it2-fuzzy", 0xf06e2b3590baaac4),
     ("sinusoid", "pid", 0x9b29b04a59477c34),
     ("helix", "st-smc", 0x8f3c117a22027ea0),
-    ("helix", "smc", 0xd8282042daae653c),
+    ("helix", "smc", 0x51580652d0c49cd9),
     ("helix", "it2-fuzzy", 0xa209f18e4e284f93),
     ("helix", "pid", 0xc86491ea603086e2),
     ("survey.plan", "st-smc", 0xb0b43bd1bc9374b5),
-    ("survey.plan", "smc", 0xf2e7255c19130aea),
+    ("survey.plan", "smc", 0x1ff16c69951ca769),
     ("survey.plan", "it2-fuzzy", 0x18ae69ece38e6d5f),
-    ("survey.plan", "pid", 0x5172de6e95069f8c),
+    ("survey.plan", "pid", 0xfc2ff05a3b957e85),
 ];
 
 #[test]

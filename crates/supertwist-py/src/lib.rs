@@ -1,11 +1,11 @@
 //! `supertwist._supertwist`: the Python package's native module, on the core's owned values.
 //!
-//! - [`sim::PySim`] is one [`Sim`](supertwist::sim::Sim): built as `supertwist fly` builds a scenario's vehicle, so
+//! - `sim::PySim` is one [`Sim`](supertwist::sim::Sim): built as `supertwist fly` builds a scenario's vehicle, so
 //!   that a flight flown from Python is the binary's, bit for bit; stepped with the GIL released.
-//! - [`batch::PyBatch`] is many, stepped in parallel on rayon's pool, their states one `(n, 17)` array that Python
+//! - `batch::PyBatch` is many, stepped in parallel on rayon's pool, their states one `(n, 17)` array that Python
 //!   sees without a copy.
-//! - [`sitl::PySitl`] runs the daemon's vehicles on threads inside the interpreter's process.
-//! - [`campaign::sweep`] flies a campaign and hands back its rows.
+//! - `sitl::PySitl` runs the daemon's vehicles on threads inside the interpreter's process.
+//! - `campaign::sweep` flies a campaign and hands back its rows.
 //!
 //! Nothing from Python can crash the interpreter: bad arguments raise `ValueError` or `supertwist.ConfigError`
 //! naming the key and what was expected, and every other failure is a Python exception.

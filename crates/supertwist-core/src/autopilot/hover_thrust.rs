@@ -183,7 +183,7 @@ impl HoverThrustEstimator {
     }
 
     /// One sample at time `t` (s): armed and in the air or not, the estimate's vertical velocity (m/s, up) and the
-    /// vertical thrust commanded (normalised, up). Call every control tick; the filter runs every [`PERIOD_S`].
+    /// vertical thrust commanded (normalised, up). Call every control tick; the filter runs every `PERIOD_S`.
     pub fn update(&mut self, t: f64, armed: bool, in_air: bool, vz: f64, thrust: f64) {
         if !armed {
             if self.last.is_some() || self.valid {

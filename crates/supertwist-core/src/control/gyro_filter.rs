@@ -98,7 +98,7 @@ impl Biquad {
     }
 }
 
-/// The chain of the three body axes ([module docs](self)).
+/// The chain of the three body axes (see the module documentation).
 #[derive(Debug, Clone, PartialEq)]
 pub struct GyroFilter {
     spec: GyroFilterSpec,

@@ -9,6 +9,8 @@
 //! taken out of the thrust alone. What is left out of range is clipped. Roll and pitch keep the vehicle upright;
 //! yaw is the cheapest axis to lose, and thrust gives way to attitude rather than the reverse (airmode off: thrust
 //! is never increased to make room, so a vehicle at idle on the ground cannot be lifted by a torque request).
+//! One departure from PX4 ([`YAW_HEADROOM`]): once roll and pitch have cost thrust, yaw is given up to win it back,
+//! up to the thrust asked and no further.
 //!
 //! PX4 works on normalised rotor thrusts in [0, 1] (`_actuator_min` 0, `_actuator_max` 1 for motors; spin-up idle
 //! is applied by the output driver after allocation). A rotor's thrust is k_F ω², so PX4's normalised thrust is
@@ -42,7 +44,16 @@ pub fn mix_inverse(airframe: &Airframe, u: &[f64; 4]) -> [f64; 4] {
 }
 
 /// PX4 `mixYaw`: the top of the range is raised by this fraction of its width while yaw is desaturated, and the
-/// excess then comes out of the thrust.
+/// excess then comes out of the thrust ("allow some yaw response at maximum thrust").
+///
+/// One departure from PX4: the headroom is given only while roll and pitch have left the thrust as asked. Once
+/// they have already cost thrust (a rotor at its limit holding the attitude: a weak motor, or a heavy vehicle with
+/// its centre of gravity off), the vehicle has no thrust to spare, and a yaw held out of it is a vehicle held on
+/// heading while it sinks. With one motor at half efficiency, PX4's rule holds yaw out of the whole thrust margin
+/// (yaw balanced, the other pair can give no more than the weak rotor's pair: 85 % of the x500's weight; measured,
+/// the vehicle sank at 4 m/s). Here yaw gives way: the pair of rotors that still has room is raised
+/// ([`raise_free_pair`]) until the thrust is the thrust asked, the vehicle spins about itself, and with the
+/// correction block at the flown yaw it keeps its track.
 const YAW_HEADROOM: f64 = 0.15;
 
 /// PX4 `computeDesaturationGain` skips rotors whose share of an axis is weak (below 0.2 in PX4's normalised
@@ -66,17 +77,45 @@ pub fn mix_saturated(airframe: &Airframe, u: &[f64; 4], w2_max: f64) -> [f64; 4]
     let (thrust, roll, pitch, yaw) = (axis(0), axis(1), axis(2), axis(3));
     // mixAirmodeDisabled: mix without yaw, lower the thrust only, then cut roll, then pitch.
     let mut w = mix_inverse(airframe, &[u[0], u[1], u[2], 0.0]);
+    let asked = w.iter().sum::<f64>();
     desaturate(&mut w, &thrust, w2_max, true);
     desaturate(&mut w, &roll, w2_max, false);
     desaturate(&mut w, &pitch, w2_max, false);
-    // mixYaw: add yaw, cut it to fit a range 15 % taller, then take the excess out of the thrust only.
+    // Where roll and pitch have cost thrust, yaw is given up to win it back (see YAW_HEADROOM).
+    let short = w.iter().sum::<f64>() < asked * (1.0 - 1e-12);
+    if short {
+        raise_free_pair(&mut w, &yaw, asked, w2_max);
+    }
+    // mixYaw: add yaw, cut it to fit a range 15 % taller (no taller once thrust was short), then take the excess
+    // out of the thrust only.
+    let headroom = if short { 0.0 } else { YAW_HEADROOM };
     for i in 0..4 {
         w[i] += u[3] * yaw[i];
     }
-    desaturate(&mut w, &yaw, w2_max * (1.0 + YAW_HEADROOM), false);
+    desaturate(&mut w, &yaw, w2_max * (1.0 + headroom), false);
     desaturate(&mut w, &thrust, w2_max, true);
     // ControlAllocation::clipActuatorSetpoint.
     w.map(|v| v.clamp(0.0, w2_max))
+}
+
+/// Gives yaw up for thrust: raises the pair of rotors that turn the same way (the yaw axis `yaw` raises one pair
+/// and lowers the other) and still have room, by as much as brings the sum of `w` back to `asked` or the pair's
+/// fullest rotor to `w2_max`. Raising a pair together changes neither roll nor pitch, only the thrust and the yaw
+/// torque.
+fn raise_free_pair(w: &mut [f64; 4], yaw: &[f64; 4], asked: f64, w2_max: f64) {
+    let need = 0.5 * (asked - w.iter().sum::<f64>());
+    let room = |side: f64| {
+        (0..4).filter(|&i| yaw[i] * side > 0.0).map(|i| w2_max - w[i]).fold(f64::INFINITY, f64::min).max(0.0)
+    };
+    let (up, down) = (room(1.0), room(-1.0));
+    let (side, lift) = if up >= down { (1.0, up.min(need)) } else { (-1.0, down.min(need)) };
+    if lift > 0.0 {
+        for i in 0..4 {
+            if yaw[i] * side > 0.0 {
+                w[i] += lift;
+            }
+        }
+    }
 }
 
 /// PX4 `desaturateActuators`: moves `w` along the axis `d` by the gain that relieves the saturation, then by half

@@ -6,7 +6,7 @@ use nalgebra::{Matrix3, Vector3};
 use super::{Actuators, Airframe, mix, mix_inverse, mix_saturated};
 
 /// Where the landing gear's feet stand, as a fraction of the arm l either side of the rotors' centre
-/// ([`Plant::gear_torque`]): the x500's legs stand about 12 cm out, half its 0.246 m arm.
+/// (`Plant::gear_torque`): the x500's legs stand about 12 cm out, half its 0.246 m arm.
 pub const GEAR_SPAN_OF_ARM: f64 = 0.5;
 
 /// The natural frequency of the landing gear's roll and pitch compliance (Hz), critically damped: stiff enough that

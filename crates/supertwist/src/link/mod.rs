@@ -70,7 +70,7 @@ pub enum LinkError {
     },
 }
 
-/// A bound UDP socket with what it was bound for: made in `main` (or a test) and handed to [`serve`].
+/// A bound UDP socket with what it was bound for: made in `main` (or a test) and handed to `serve`.
 #[derive(Debug)]
 pub struct BoundLink {
     spec: LinkSpec,

@@ -1,5 +1,5 @@
 //! The airmode-off allocation on the x500: what fits passes, what does not keeps roll and pitch, gives up yaw, and
-//! never gains thrust.
+//! never gains thrust beyond the thrust asked.
 
 use super::mix_saturated;
 use crate::control::tests::x500;
@@ -92,4 +92,34 @@ fn every_result_lies_inside_the_range() {
         }
     }
     assert!(worst_thrust_gain <= 1e-9, "thrust raised by {worst_thrust_gain} N");
+}
+
+#[test]
+fn once_roll_costs_thrust_yaw_is_given_up_to_win_it_back() {
+    let af = x500();
+    let max = w2_max(&af);
+    // Full thrust with a roll torque: the roll pair (rotors 2, 4) saturates, PX4's sequence lowers the thrust to
+    // t = max − d, and with yaw held the pitch pair (1, 3) would stay at t. Here it is raised to the top: the roll
+    // and pitch torques are kept exactly, and the thrust won back costs a yaw torque.
+    let u = [af.thrust_max(), 2.0, 0.0, 0.0];
+    let d = u[1] / (2.0 * af.arm_m * af.k_f);
+    let w = mix_saturated(&af, &u, max);
+    assert!(inside(&w, max));
+    let got = mix(&af, &w);
+    assert!((got[1] - u[1]).abs() < 1e-9 && got[2].abs() < 1e-9, "roll/pitch {:?}", &got[1..3]);
+    assert!((w[0] - max).abs() < 1e-6 * max && (w[2] - max).abs() < 1e-6 * max, "pitch pair not at the top: {w:?}");
+    let yaw_held = af.k_f * 4.0 * (max - d);
+    assert!(got[0] > yaw_held + 0.5, "thrust {} not above the {yaw_held} N of yaw held", got[0]);
+    assert!(got[3] < 0.0, "yaw {} : the raised pair turns the vehicle", got[3]);
+}
+
+#[test]
+fn a_yaw_command_never_takes_thrust_that_roll_and_pitch_already_cut() {
+    let af = x500();
+    let max = w2_max(&af);
+    // As above, with a yaw command that the 15 % headroom would pay for out of the thrust: no headroom here.
+    let u = [af.thrust_max(), 2.0, 0.0, 0.5];
+    let without = mix(&af, &mix_saturated(&af, &[u[0], u[1], u[2], 0.0], max))[0];
+    let got = mix(&af, &mix_saturated(&af, &u, max));
+    assert!(got[0] >= without - 1e-9 * without, "thrust {} below {without}: yaw took it", got[0]);
 }
