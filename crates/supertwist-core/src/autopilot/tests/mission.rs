@@ -244,3 +244,38 @@ fn a_loiter_holds_for_its_time() {
     let (a, l) = (arrived.unwrap(), left.expect("loiter item never reached"));
     assert!((l - a - 6.0).abs() < 0.05, "loitered {:.3} s", l - a);
 }
+
+/// The distance to the planned path, as the mission metrics take it (one square root, at the nearest segment), is
+/// the minimum of the distances to each segment to the last bit, on paths with repeated points and from points
+/// near and far.
+#[test]
+fn path_distance_is_the_nearest_segments_distance_bit_for_bit() {
+    fn by_segment(p: &Vector3<f64>, points: &[Vector3<f64>]) -> f64 {
+        points
+            .windows(2)
+            .map(|w| {
+                let ab = w[1] - w[0];
+                let t = if ab.norm_squared() > 0.0 {
+                    ((p - w[0]).dot(&ab) / ab.norm_squared()).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
+                (w[0] + ab * t - p).norm()
+            })
+            .fold(f64::INFINITY, f64::min)
+    }
+    let mut seed = 0x9e37_79b9_7f4a_7c15_u64;
+    let mut next = move || {
+        seed = seed.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+        (seed >> 11) as f64 / (1u64 << 53) as f64 * 200.0 - 100.0
+    };
+    for n in 2..12 {
+        let mut path: Vec<Vector3<f64>> = (0..n).map(|_| Vector3::new(next(), next(), next() * 0.1)).collect();
+        path.insert(n / 2, path[n / 2 - 1]);
+        for _ in 0..200 {
+            let p = Vector3::new(next(), next(), next());
+            assert_eq!(path_distance(&p, &path).to_bits(), by_segment(&p, &path).to_bits(), "{p:?} on {path:?}");
+        }
+    }
+    assert_eq!(path_distance(&Vector3::zeros(), &[]), f64::INFINITY);
+}

@@ -533,6 +533,10 @@ impl Vehicle {
 }
 
 /// Distance from `p` to the polyline through `points` (m); infinite for an empty polyline.
+///
+/// The nearest segment is found by squared distance and the square root taken once: the square root is monotonic
+/// and correctly rounded, so this is the minimum of the segments' distances to the last bit, without a square root
+/// per segment (a swarm's mission metrics ask this of every vehicle every tick).
 pub fn path_distance(p: &Vector3<f64>, points: &[Vector3<f64>]) -> f64 {
     if points.len() == 1 {
         return (points[0] - p).norm();
@@ -542,8 +546,10 @@ pub fn path_distance(p: &Vector3<f64>, points: &[Vector3<f64>]) -> f64 {
         .map(|w| {
             let (a, b) = (w[0], w[1]);
             let ab = b - a;
-            let t = if ab.norm_squared() > 0.0 { ((p - a).dot(&ab) / ab.norm_squared()).clamp(0.0, 1.0) } else { 0.0 };
-            (a + ab * t - p).norm()
+            let ab2 = ab.norm_squared();
+            let t = if ab2 > 0.0 { ((p - a).dot(&ab) / ab2).clamp(0.0, 1.0) } else { 0.0 };
+            (a + ab * t - p).norm_squared()
         })
         .fold(f64::INFINITY, f64::min)
+        .sqrt()
 }
