@@ -24,7 +24,7 @@ pub mod table;
 #[cfg(test)]
 pub(crate) mod tests;
 
-pub use common::{CorrectionYaw, GainError, Limits, correction_block, saturate_inputs, wrap_angle};
+pub use common::{AttitudeModel, CorrectionYaw, GainError, Limits, correction_block, saturate_inputs, wrap_angle};
 pub use differentiator::{Differentiator, DifferentiatorKind, ImplicitRed, Levant};
 pub use fuzzy::It2Fuzzy;
 pub use gains::{

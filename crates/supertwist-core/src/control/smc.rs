@@ -21,7 +21,9 @@
 use crate::model::{Airframe, State};
 use crate::reference::Sample;
 
-use super::common::{CorrectionYaw, Limits, correction_block, saturate_inputs, sign, wrap_angle};
+use super::common::{
+    AttitudeModel, CorrectionYaw, Limits, saturate_inputs, sign, tilt_reference, tilt_reference_follow, wrap_angle,
+};
 use super::differentiator::{Differentiator, DifferentiatorKind};
 use super::gains::{AxisSt, Discretization, Gains, SmcGains, StSmcGains};
 use super::{AttitudeTarget, ControlOutput, Controller, ControllerKind};
@@ -210,8 +212,12 @@ pub struct SlidingMode<S: Switching> {
     sin_tilt_max: f64,
     /// The yaw the correction block is evaluated at.
     correction_yaw: CorrectionYaw,
+    /// The rotational model the inner loops invert.
+    attitude_model: AttitudeModel,
     lambda: [f64; 6],
     law: [S; 6],
+    /// The differentiators of the roll and pitch references ([`tilt_reference`]: of φ_d and θ_d at ψ_d, of the
+    /// outer loop's (U_x, U_y) at the flown ψ).
     diff_phi: Differentiator,
     diff_theta: Differentiator,
     /// The mass the thrust feed-forward flies (kg): the airframe's, or the hover-thrust estimate's
@@ -235,6 +241,7 @@ impl StSmc {
             airframe: airframe.clone(),
             sin_tilt_max: limits.sin_tilt_max(),
             correction_yaw: limits.correction_yaw,
+            attitude_model: limits.attitude_model,
             lambda: axes.map(|a| a.lambda),
             law: axes.map(|a| SuperTwist::new(&a, g.discretization)),
             diff_phi: Differentiator::new(g.differentiator, g.differentiator_lipschitz),
@@ -269,6 +276,7 @@ impl Smc {
             airframe: airframe.clone(),
             sin_tilt_max: limits.sin_tilt_max(),
             correction_yaw: limits.correction_yaw,
+            attitude_model: limits.attitude_model,
             lambda: axes.map(|a| a.lambda),
             law: axes.map(|a| HardSign { k: a.k }),
             diff_phi: Differentiator::new(g.differentiator, g.differentiator_lipschitz),
@@ -382,17 +390,21 @@ impl<S: SlidingGains> Controller for SlidingMode<S> {
         let uy = m * a_y / uz_div;
 
         // Correction block, eq. (8), with the tilt limit.
-        let (phi_d, theta_d, k_tilt) =
-            correction_block(ux, uy, self.correction_yaw.pick(r.yaw, x.euler.z), self.sin_tilt_max);
+        let (phi_ref, theta_ref, k_tilt) = tilt_reference(
+            self.correction_yaw,
+            [&mut self.diff_phi, &mut self.diff_theta],
+            ux,
+            uy,
+            r.yaw,
+            x.euler.z,
+            x.euler_rates().z,
+            self.sin_tilt_max,
+            dt,
+        );
+        let (phi_d, theta_d) = (phi_ref[0], theta_ref[0]);
         let tilt_limited = k_tilt < 1.0;
-        let [_, dphi_d, ddphi_d] = self.diff_phi.update(phi_d, dt);
-        let [_, dtheta_d, ddtheta_d] = self.diff_theta.update(theta_d, dt);
 
-        let inner = Inner {
-            phi: [phi_d, dphi_d, ddphi_d],
-            theta: [theta_d, dtheta_d, ddtheta_d],
-            psi: [r.yaw, r.yaw_rate, r.yaw_acceleration],
-        };
+        let inner = Inner { phi: phi_ref, theta: theta_ref, psi: [r.yaw, r.yaw_rate, r.yaw_acceleration] };
         let (u_att, s_att, v_att) = self.attitude_loop(x, &inner, dt);
 
         let u_att = if self.landed { [0.0; 3] } else { u_att };
@@ -425,8 +437,14 @@ impl<S: SlidingGains> Controller for SlidingMode<S> {
         let uz = t.thrust_n.clamp(0.0, af.thrust_max());
         // The differentiators keep following the attitude flown, so that a return to position control does not
         // start them from a stale angle.
-        self.diff_phi.update(t.attitude.x, dt);
-        self.diff_theta.update(t.attitude.y, dt);
+        tilt_reference_follow(
+            self.correction_yaw,
+            [&mut self.diff_phi, &mut self.diff_theta],
+            t.attitude.x,
+            t.attitude.y,
+            x.euler.z,
+            dt,
+        );
         let inner = Inner {
             phi: [t.attitude.x, t.rate.x, t.acceleration.x],
             theta: [t.attitude.y, t.rate.y, t.acceleration.y],
@@ -486,24 +504,44 @@ impl<S: Switching> SlidingMode<S> {
         let de_phi = dphi_d - dphi;
         let s_phi = de_phi + lam[3] * e_phi;
         let v_phi = self.law[3].control(s_phi, dt);
-        let f4 = ((iy - iz) * dtheta * dpsi + ir * omega_bar * dtheta - ka[0] * dphi * dphi.abs()) / ix;
-        let u_phi = ix * (ddphi_d - f4 + lam[3] * de_phi + v_phi);
+        let ddphi = ddphi_d + lam[3] * de_phi + v_phi;
 
         // Pitch: f₅ = ((I_z − I_x) φ̇ψ̇ − I_r ω̄ φ̇ − k_aθ θ̇|θ̇|)/I_y, g₅ = 1/I_y.
         let e_theta = theta_d - theta;
         let de_theta = dtheta_d - dtheta;
         let s_theta = de_theta + lam[4] * e_theta;
         let v_theta = self.law[4].control(s_theta, dt);
-        let f5 = ((iz - ix) * dphi * dpsi - ir * omega_bar * dphi - ka[1] * dtheta * dtheta.abs()) / iy;
-        let u_theta = iy * (ddtheta_d - f5 + lam[4] * de_theta + v_theta);
+        let ddtheta = ddtheta_d + lam[4] * de_theta + v_theta;
 
         // Yaw, eqs. (20)–(24): f₆ = ((I_x − I_y) φ̇θ̇ − k_aψ ψ̇|ψ̇|)/I_z, g₆ = 1/I_z. The error is wrapped.
         let e_psi = wrap_angle(psi_d - eta.z);
         let de_psi = dpsi_d - dpsi;
         let s_psi = de_psi + lam[5] * e_psi;
         let v_psi = self.law[5].control(s_psi, dt);
-        let f6 = ((ix - iy) * dphi * dtheta - ka[2] * dpsi * dpsi.abs()) / iz;
-        let u_psi = iz * (ddpsi_d - f6 + lam[5] * de_psi + v_psi);
+        let ddpsi = ddpsi_d + lam[5] * de_psi + v_psi;
+
+        let (u_phi, u_theta, u_psi) = match self.attitude_model {
+            AttitudeModel::Paper => {
+                let f4 = ((iy - iz) * dtheta * dpsi + ir * omega_bar * dtheta - ka[0] * dphi * dphi.abs()) / ix;
+                let f5 = ((iz - ix) * dphi * dpsi - ir * omega_bar * dphi - ka[1] * dtheta * dtheta.abs()) / iy;
+                let f6 = ((ix - iy) * dphi * dtheta - ka[2] * dpsi * dpsi.abs()) / iz;
+                // In the order of operations of before the rigid-body model, so that the paper's flights stay
+                // bit for bit.
+                (
+                    ix * (ddphi_d - f4 + lam[3] * de_phi + v_phi),
+                    iy * (ddtheta_d - f5 + lam[4] * de_theta + v_theta),
+                    iz * (ddpsi_d - f6 + lam[5] * de_psi + v_psi),
+                )
+            }
+            AttitudeModel::RigidBody => {
+                // Each row takes its own axis's acceleration from its law and the other axes' from the
+                // references: one law's switching must not enter another axis (classical SMC's pitch switching
+                // would move its yaw), and yaw, the axis the allocation gives up first, must not ask roll and
+                // pitch for a yaw acceleration that will not come.
+                let t = rigid_body_torques(af, x, eta_dot, [ddphi, ddtheta, ddpsi], [ddphi_d, ddtheta_d, ddpsi_d], omega_bar);
+                (t[0], t[1], t[2])
+            }
+        };
 
         ([u_phi, u_theta, u_psi], [s_phi, s_theta, s_psi], [v_phi, v_theta, v_psi])
     }
@@ -517,6 +555,39 @@ impl<S: Switching> SlidingMode<S> {
             self.law[3 + i].commit(dt, blocked(u, u_sat, 1 + i), a);
         }
     }
+}
+
+/// The torques (U_φ, U_θ, U_ψ) (N m) that give the Euler accelerations `eta_ddot` (rad/s²) on the exact rigid body
+/// ([`AttitudeModel::RigidBody`]): Ω̇ = R_r(η) η̈ + Ṙ_r(η, η̇) η̇ from eq. (2), Ω = R_r η̇, and Euler's equations as
+/// `model/dynamics.rs` integrates them, τ = I Ω̇ + Ω × IΩ − (I_r ω̄ q, −I_r ω̄ p, 0) + k_a Ω|Ω|. Each row takes its
+/// own axis's acceleration from `eta_ddot` (the laws') and the other axes' from `cross` (the references'): the
+/// roll and pitch rows ψ̈ of `cross`, the yaw row θ̈ of `cross`.
+fn rigid_body_torques(
+    af: &Airframe,
+    x: &State,
+    eta_dot: nalgebra::Vector3<f64>,
+    eta_ddot: [f64; 3],
+    cross: [f64; 3],
+    omega_bar: f64,
+) -> [f64; 3] {
+    let [ix, iy, iz] = af.inertia_kg_m2;
+    let ka = af.angular_drag;
+    let ir = af.rotor_inertia_kg_m2;
+    let (sf, cf) = x.euler.x.sin_cos();
+    let (st, ct) = x.euler.y.sin_cos();
+    let (dphi, dtheta, dpsi) = (eta_dot.x, eta_dot.y, eta_dot.z);
+    let [ddphi, ddtheta, ddpsi] = eta_ddot;
+    let (ddtheta_cross, ddpsi_cross) = (cross[1], cross[2]);
+    let (p, q, r) = (x.body_rates.x, x.body_rates.y, x.body_rates.z);
+    // Ω̇ = R_r η̈ + Ṙ_r η̇, with p = φ̇ − sθ ψ̇, q = cφ θ̇ + sφ cθ ψ̇, r = −sφ θ̇ + cφ cθ ψ̇.
+    let dp = ddphi - st * ddpsi_cross - ct * dtheta * dpsi;
+    let dq = cf * ddtheta + sf * ct * ddpsi_cross - sf * dphi * dtheta + cf * ct * dphi * dpsi - sf * st * dtheta * dpsi;
+    let dr = -sf * ddtheta_cross + cf * ct * ddpsi - cf * dphi * dtheta - sf * ct * dphi * dpsi - cf * st * dtheta * dpsi;
+    [
+        ix * dp + (iz - iy) * q * r - ir * omega_bar * q + ka[0] * p * p.abs(),
+        iy * dq + (ix - iz) * r * p + ir * omega_bar * p + ka[1] * q * q.abs(),
+        iz * dr + (iy - ix) * p * q + ka[2] * r * r.abs(),
+    ]
 }
 
 #[cfg(test)]
@@ -589,6 +660,51 @@ mod tests {
         assert!(w_max_seen <= w_bound, "W_z reached {w_max_seen}, bound {w_bound}");
         assert!(z_max < 30.5, "overshoot to {z_max} m");
         assert!((x.position.z - 30.0).abs() < 0.01, "ended at {} m", x.position.z);
+    }
+
+    /// The rigid-body model inverts the plant: on the paper airframe (ideal actuators, so the torques reach the body
+    /// as asked), tilted and spinning at 12 rad/s, the torques of [`rigid_body_torques`] for an Euler acceleration
+    /// give that acceleration, to the finite difference's accuracy; eq. (4)'s small-angle torques are off by tens of
+    /// rad/s², the disturbance a spinning vehicle's inner loop would otherwise have to reject.
+    #[test]
+    fn the_rigid_body_torques_give_the_euler_accelerations_asked_in_a_spin() {
+        let file = paper();
+        let af = &file.airframe;
+        let plant = Plant::new(af.clone());
+        let mut x = State::at_rest(Vector3::new(0.0, 0.0, 5.0), 1.0, af.hover_rotor_speed());
+        x.euler = Vector3::new(0.2, -0.15, 1.0);
+        x.body_rates = Vector3::new(0.5, -0.3, -12.0);
+        let eta_dot = x.euler_rates();
+        let asked = [3.0, -2.0, 1.5];
+        let omega_bar = x.omega_bar();
+        let euler_accel = |tau: [f64; 3]| {
+            let dt = 1e-7;
+            let mut next = x.clone();
+            plant.step(&mut next, &[af.mass_kg * af.gravity_m_s2, tau[0], tau[1], tau[2]], dt);
+            (next.euler_rates() - eta_dot) / dt
+        };
+        // With ideal actuators the rotors turn at the speeds the command asks, so ω̄ depends on the torques: two
+        // passes settle it.
+        let mut tau = rigid_body_torques(af, &x, eta_dot, asked, asked, omega_bar);
+        for _ in 0..2 {
+            let w = plant.rotor_commands(&[af.mass_kg * af.gravity_m_s2, tau[0], tau[1], tau[2]]);
+            tau = rigid_body_torques(af, &x, eta_dot, asked, asked, -w[0] + w[1] - w[2] + w[3]);
+        }
+        let got = euler_accel(tau);
+        for i in 0..3 {
+            assert!((got[i] - asked[i]).abs() < 1e-3, "axis {i}: {} rad/s², asked {}", got[i], asked[i]);
+        }
+        // Eq. (4): U = I (η̈ − f(η̇)).
+        let [ix, iy, iz] = af.inertia_kg_m2;
+        let ka = af.angular_drag;
+        let ir = af.rotor_inertia_kg_m2;
+        let (dphi, dtheta, dpsi) = (eta_dot.x, eta_dot.y, eta_dot.z);
+        let f4 = ((iy - iz) * dtheta * dpsi + ir * omega_bar * dtheta - ka[0] * dphi * dphi.abs()) / ix;
+        let f5 = ((iz - ix) * dphi * dpsi - ir * omega_bar * dphi - ka[1] * dtheta * dtheta.abs()) / iy;
+        let f6 = ((ix - iy) * dphi * dtheta - ka[2] * dpsi * dpsi.abs()) / iz;
+        let small = euler_accel([ix * (asked[0] - f4), iy * (asked[1] - f5), iz * (asked[2] - f6)]);
+        let off = (0..3).map(|i| (small[i] - asked[i]).abs()).fold(0.0, f64::max);
+        assert!(off > 10.0, "eq. (4) is off by only {off} rad/s² in a 12 rad/s spin");
     }
 
     fn paper() -> crate::config::AirframeFile {

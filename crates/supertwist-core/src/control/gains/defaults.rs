@@ -13,7 +13,11 @@ impl Default for Limits {
     /// A 35° tilt limit: PX4's MPC_TILTMAX_AIR default, and both shipped airframes' value; the correction block at
     /// the flown yaw, as `sitl/x500.toml` says.
     fn default() -> Self {
-        Limits { tilt_max_deg: 35.0, correction_yaw: crate::control::CorrectionYaw::Flown }
+        Limits {
+            tilt_max_deg: 35.0,
+            correction_yaw: crate::control::CorrectionYaw::Flown,
+            attitude_model: crate::control::AttitudeModel::RigidBody,
+        }
     }
 }
 

@@ -210,6 +210,7 @@ impl AstSmc {
             airframe: airframe.clone(),
             sin_tilt_max: limits.sin_tilt_max(),
             correction_yaw: limits.correction_yaw,
+            attitude_model: limits.attitude_model,
             lambda: axes.map(|a| a.lambda),
             law: axes.map(|a| AdaptiveTwist::new(&a, g)),
             diff_phi: Differentiator::new(g.differentiator, g.differentiator_lipschitz),
