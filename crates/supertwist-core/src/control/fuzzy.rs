@@ -35,7 +35,7 @@ use nalgebra::Vector3;
 use crate::model::{Airframe, State};
 use crate::reference::Sample;
 
-use super::common::{CorrectionYaw, Limits, correction_block, saturate_inputs, wrap_angle};
+use super::common::{CorrectionYaw, Limits, saturate_inputs, tilt_reference, tilt_reference_follow, wrap_angle};
 use super::differentiator::Differentiator;
 use super::gains::{FuzzyAxis, FuzzyGains, Gains};
 use super::{AttitudeTarget, ControlOutput, Controller, ControllerKind};
@@ -231,14 +231,17 @@ impl Controller for It2Fuzzy {
             + kd[1] / m * x.velocity.y
             + self.axis(1, r.position.y - x.position.y, r.velocity.y - x.velocity.y);
         let uz_div = uz.max(0.1 * m * af.gravity_m_s2);
-        let (phi_d, theta_d, _) = correction_block(
+        let ([phi_d, dphi_d, _], [theta_d, dtheta_d, _], _) = tilt_reference(
+            self.correction_yaw,
+            [&mut self.diff_phi, &mut self.diff_theta],
             m * a_x / uz_div,
             m * a_y / uz_div,
-            self.correction_yaw.pick(r.yaw, x.euler.z),
+            r.yaw,
+            x.euler.z,
+            eta_dot.z,
             self.sin_tilt_max,
+            dt,
         );
-        let [_, dphi_d, _] = self.diff_phi.update(phi_d, dt);
-        let [_, dtheta_d, _] = self.diff_theta.update(theta_d, dt);
 
         // Attitude: I φ̈ = U_φ + …, likewise θ; yaw adds the reference's feed-forward and wraps the error.
         let u_phi = ix * self.axis(3, phi_d - phi, dphi_d - eta_dot.x);
@@ -263,8 +266,14 @@ impl Controller for It2Fuzzy {
         let eta_dot = x.euler_rates();
         let uz = t.thrust_n.clamp(0.0, af.thrust_max());
         // The differentiators keep following the attitude flown, for a smooth return to position control.
-        self.diff_phi.update(t.attitude.x, dt);
-        self.diff_theta.update(t.attitude.y, dt);
+        tilt_reference_follow(
+            self.correction_yaw,
+            [&mut self.diff_phi, &mut self.diff_theta],
+            t.attitude.x,
+            t.attitude.y,
+            x.euler.z,
+            dt,
+        );
         // The same three attitude axes as in position control, with the target's rates in the error rates and its
         // accelerations as feed-forward.
         let a = &t.attitude;
