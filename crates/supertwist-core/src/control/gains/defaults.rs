@@ -51,7 +51,8 @@ impl Default for StSmcGains {
 impl Default for AstSmcGains {
     /// The x500's: each axis starts from the ST-SMC's c₁, c₂, λ, w_max and design period (so ε = c₂/(2c₁)), with
     /// α_m about c₁/4 (which keeps α_m > 2ε on every axis), α_max about 4c₁, ω₁ about c₁ per second and γ₁ = 2 (α can
-    /// double in a second and fall to α_m in 0.75 s), η = ω₁/10, μ three RMS of the high-pass part of s averaged
+    /// double in a second and fall to α_m in 0.75 s) except roll and pitch at 5c₁ per second (a weak rotor's spin
+    /// needs the gain within a few tenths of a second), η = c₁/10 per second, μ three RMS of the high-pass part of s averaged
     /// over 1 s, with floors of 2 cm/s (x, y, z) and 0.01 rad/s (roll, pitch, yaw).
     fn default() -> Self {
         let axis = |lambda, c1, c2, w_max, period_s, [alpha_min, alpha_max, omega1, eta, mu_min]: [f64; 5]| AxisAst {
@@ -70,8 +71,8 @@ impl Default for AstSmcGains {
             x: axis(1.0, 1.78885, 0.4, 5.0, 0.1875, [0.45, 7.2, 1.8, 0.18, 0.02]),
             y: axis(1.0, 1.78885, 0.4, 5.0, 0.1875, [0.45, 7.2, 1.8, 0.18, 0.02]),
             z: axis(2.0, 4.0, 2.0, 5.0, 0.025, [1.0, 16.0, 4.0, 0.4, 0.02]),
-            roll: axis(8.0, 17.8885, 40.0, 200.0, 0.4, [4.5, 72.0, 18.0, 1.8, 0.01]),
-            pitch: axis(8.0, 17.8885, 40.0, 200.0, 0.4, [4.5, 72.0, 18.0, 1.8, 0.01]),
+            roll: axis(8.0, 17.8885, 40.0, 200.0, 0.4, [4.5, 72.0, 90.0, 1.8, 0.01]),
+            pitch: axis(8.0, 17.8885, 40.0, 200.0, 0.4, [4.5, 72.0, 90.0, 1.8, 0.01]),
             yaw: axis(3.0, 5.65685, 4.0, 20.0, 0.333, [1.4, 22.6, 5.7, 0.57, 0.01]),
             gamma1: 2.0,
             mu_factor: 3.0,
