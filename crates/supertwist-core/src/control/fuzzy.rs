@@ -35,9 +35,10 @@ use nalgebra::Vector3;
 use crate::model::{Airframe, State};
 use crate::reference::Sample;
 
-use super::common::{CorrectionYaw, Limits, saturate_inputs, tilt_reference, tilt_reference_follow, wrap_angle};
+use super::common::{CorrectionYaw, Limits, saturate_inputs, wrap_angle};
 use super::differentiator::Differentiator;
 use super::gains::{FuzzyAxis, FuzzyGains, Gains};
+use super::tilt::{tilt_reference, tilt_reference_follow};
 use super::{AttitudeTarget, ControlOutput, Controller, ControllerKind};
 
 /// The rules (index of E's set, index of D's set; 0 = N, 1 = Z, 2 = P), ordered by ascending consequent.
@@ -266,14 +267,8 @@ impl Controller for It2Fuzzy {
         let eta_dot = x.euler_rates();
         let uz = t.thrust_n.clamp(0.0, af.thrust_max());
         // The differentiators keep following the attitude flown, for a smooth return to position control.
-        tilt_reference_follow(
-            self.correction_yaw,
-            [&mut self.diff_phi, &mut self.diff_theta],
-            t.attitude.x,
-            t.attitude.y,
-            x.euler.z,
-            dt,
-        );
+        let flown = Vector3::new(t.attitude.x, t.attitude.y, x.euler.z);
+        tilt_reference_follow(self.correction_yaw, [&mut self.diff_phi, &mut self.diff_theta], &flown, dt);
         // The same three attitude axes as in position control, with the target's rates in the error rates and its
         // accelerations as feed-forward.
         let a = &t.attitude;

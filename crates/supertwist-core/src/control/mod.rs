@@ -20,6 +20,7 @@ mod gyro_filter;
 mod pid;
 mod smc;
 pub mod table;
+mod tilt;
 
 #[cfg(test)]
 pub(crate) mod tests;

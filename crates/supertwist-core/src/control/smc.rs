@@ -21,11 +21,10 @@
 use crate::model::{Airframe, State};
 use crate::reference::Sample;
 
-use super::common::{
-    AttitudeModel, CorrectionYaw, Limits, saturate_inputs, sign, tilt_reference, tilt_reference_follow, wrap_angle,
-};
+use super::common::{AttitudeModel, CorrectionYaw, Limits, saturate_inputs, sign, wrap_angle};
 use super::differentiator::{Differentiator, DifferentiatorKind};
 use super::gains::{AxisSt, Discretization, Gains, SmcGains, StSmcGains};
+use super::tilt::{tilt_reference, tilt_reference_follow};
 use super::{AttitudeTarget, ControlOutput, Controller, ControllerKind};
 
 mod adaptive;
@@ -437,14 +436,8 @@ impl<S: SlidingGains> Controller for SlidingMode<S> {
         let uz = t.thrust_n.clamp(0.0, af.thrust_max());
         // The differentiators keep following the attitude flown, so that a return to position control does not
         // start them from a stale angle.
-        tilt_reference_follow(
-            self.correction_yaw,
-            [&mut self.diff_phi, &mut self.diff_theta],
-            t.attitude.x,
-            t.attitude.y,
-            x.euler.z,
-            dt,
-        );
+        let flown = nalgebra::Vector3::new(t.attitude.x, t.attitude.y, x.euler.z);
+        tilt_reference_follow(self.correction_yaw, [&mut self.diff_phi, &mut self.diff_theta], &flown, dt);
         let inner = Inner {
             phi: [t.attitude.x, t.rate.x, t.acceleration.x],
             theta: [t.attitude.y, t.rate.y, t.acceleration.y],
@@ -538,7 +531,14 @@ impl<S: Switching> SlidingMode<S> {
                 // references: one law's switching must not enter another axis (classical SMC's pitch switching
                 // would move its yaw), and yaw, the axis the allocation gives up first, must not ask roll and
                 // pitch for a yaw acceleration that will not come.
-                let t = rigid_body_torques(af, x, eta_dot, [ddphi, ddtheta, ddpsi], [ddphi_d, ddtheta_d, ddpsi_d], omega_bar);
+                let t = rigid_body_torques(
+                    af,
+                    x,
+                    eta_dot,
+                    [ddphi, ddtheta, ddpsi],
+                    [ddphi_d, ddtheta_d, ddpsi_d],
+                    omega_bar,
+                );
                 (t[0], t[1], t[2])
             }
         };
@@ -581,8 +581,10 @@ fn rigid_body_torques(
     let (p, q, r) = (x.body_rates.x, x.body_rates.y, x.body_rates.z);
     // Ω̇ = R_r η̈ + Ṙ_r η̇, with p = φ̇ − sθ ψ̇, q = cφ θ̇ + sφ cθ ψ̇, r = −sφ θ̇ + cφ cθ ψ̇.
     let dp = ddphi - st * ddpsi_cross - ct * dtheta * dpsi;
-    let dq = cf * ddtheta + sf * ct * ddpsi_cross - sf * dphi * dtheta + cf * ct * dphi * dpsi - sf * st * dtheta * dpsi;
-    let dr = -sf * ddtheta_cross + cf * ct * ddpsi - cf * dphi * dtheta - sf * ct * dphi * dpsi - cf * st * dtheta * dpsi;
+    let dq =
+        cf * ddtheta + sf * ct * ddpsi_cross - sf * dphi * dtheta + cf * ct * dphi * dpsi - sf * st * dtheta * dpsi;
+    let dr =
+        -sf * ddtheta_cross + cf * ct * ddpsi - cf * dphi * dtheta - sf * ct * dphi * dpsi - cf * st * dtheta * dpsi;
     [
         ix * dp + (iz - iy) * q * r - ir * omega_bar * q + ka[0] * p * p.abs(),
         iy * dq + (ix - iz) * r * p + ir * omega_bar * p + ka[1] * q * q.abs(),
@@ -679,7 +681,7 @@ mod tests {
         let omega_bar = x.omega_bar();
         let euler_accel = |tau: [f64; 3]| {
             let dt = 1e-7;
-            let mut next = x.clone();
+            let mut next = x;
             plant.step(&mut next, &[af.mass_kg * af.gravity_m_s2, tau[0], tau[1], tau[2]], dt);
             (next.euler_rates() - eta_dot) / dt
         };
