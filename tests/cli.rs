@@ -460,3 +460,26 @@ fn a_plan_whose_fence_is_malformed_or_left_by_its_mission_is_refused() {
         assert!(!out.exists(), "a refused plan created {}", out.display());
     }
 }
+
+#[test]
+fn a_mission_flight_whose_vehicle_crashes_ends_when_the_wreck_is_down_and_says_so() {
+    // A motor that stops 20 s in cannot be flown (docs/world.md): the vehicle meets the ground faster than 3 m/s,
+    // its failure detector cuts it, and the flight ends there rather than writing an hour of a wreck at rest.
+    let dir = tempfile::tempdir().unwrap();
+    let world = write(
+        dir.path(),
+        "motor-off.toml",
+        "[world]\nbase = \"realistic\"\n\n[[world.faults]]\nat_s = 20.0\nunit = \"motor\"\ntype = \"off\"\ninstance = 1\n",
+    );
+    let out = dir.path().join("survey");
+    let mission = repo_file("mission/survey.plan");
+    let o =
+        run(&["fly", arg(&mission), "--world", arg(&world), "--controller", "pid", "--out", arg(&out), "--no-figures"]);
+    assert_eq!(o.status.code(), Some(4), "stderr:\n{}", stderr(&o));
+    let summary = String::from_utf8_lossy(&o.stdout);
+    assert!(summary.contains("NOT completed, crashed"), "{summary}");
+    let m = read_json(&out.join("metrics.json"));
+    assert_eq!(m["completed"], false, "{m}");
+    let flown = m["duration_s"].as_f64().unwrap();
+    assert!(flown > 20.0 && flown < 60.0, "the flight lasted {flown} s: {m}");
+}

@@ -510,7 +510,7 @@ fn fly_mission(
     let opts = FlyOptions { csv: true, figures: !no_figures, progress: true };
     match run::fly_mission(&name, &file, &airframe, kind, world, &dir, &opts) {
         Ok(r) => {
-            println!("{}", run::mission_summary(&r.metrics, &r.dir));
+            println!("{}", run::mission_summary(&r.metrics, r.crashed, &r.dir));
             if r.metrics.flight.diverged {
                 ExitCode::from(EXIT_DIVERGED)
             } else if !r.metrics.completed {

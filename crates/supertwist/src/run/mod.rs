@@ -306,6 +306,8 @@ const MISSION_BOUND_M: f64 = 5000.0;
 pub struct MissionFlightResult {
     /// The metrics (also in `metrics.json`).
     pub metrics: MissionMetrics,
+    /// The vehicle's failure detector declared a crash (its motors were cut).
+    pub crashed: bool,
     /// Every control tick, for figures.
     pub records: Vec<Record>,
     /// The directory written.
@@ -337,8 +339,8 @@ pub fn vehicle_for_mission(
 
 /// Flies the mission of `file` headless with `kind` on `airframe`: arms on the ground at home, starts
 /// AUTO.MISSION, and flies until the mission has ended (landed and disarmed, or its last item done), the flight
-/// diverges, or [`MISSION_TIME_LIMIT_S`] pass. Writes `flight.csv`, `flight.ulg`, `metrics.json` and figures into
-/// `dir`.
+/// diverges, the vehicle is down (disarmed on the ground after flying: a crash's wreck, or a failsafe landing), or
+/// [`MISSION_TIME_LIMIT_S`] pass. Writes `flight.csv`, `flight.ulg`, `metrics.json` and figures into `dir`.
 pub fn fly_mission(
     name: &str,
     file: &MissionFile,
@@ -353,7 +355,7 @@ pub fn fly_mission(
     let mut csv = partial_csv(dir, opts.csv)?;
     let mut ulog = partial_ulog(dir, opts.csv, &vehicle)?;
     let mut records = Vec::new();
-    let score = fly_mission_with(&mut vehicle, name, MISSION_TIME_LIMIT_S, false, |rec, tm| {
+    let score = fly_mission_with(&mut vehicle, name, MISSION_TIME_LIMIT_S, true, |rec, tm| {
         csv.write(|w| w.write(rec));
         ulog.write(|w| w.write(rec, Status::of(tm)));
         records.push(*rec);
@@ -366,14 +368,14 @@ pub fn fly_mission(
         let title = format!("mission {name} on {}: {}", airframe.airframe.name, kind.name());
         plot::figures(dir, &title, &[Series { label: kind.name(), records: &records }])?;
     }
-    Ok(MissionFlightResult { metrics, records, dir: dir.to_path_buf() })
+    Ok(MissionFlightResult { metrics, crashed: score.crashed, records, dir: dir.to_path_buf() })
 }
 
 /// A one-line summary of a mission flight for the terminal.
-pub fn mission_summary(m: &MissionMetrics, dir: &Path) -> String {
+pub fn mission_summary(m: &MissionMetrics, crashed: bool, dir: &Path) -> String {
     let time = m.mission_time_s.map_or("did not end".to_string(), |t| format!("{t:.1} s"));
     format!(
-        "{} on mission {} ({}): {} of {} items reached{}, mission time {time}, path error RMS {:.3} m max {:.3} m, \
+        "{} on mission {} ({}): {} of {} items reached{}{}, mission time {time}, path error RMS {:.3} m max {:.3} m, \
          reference error RMS {:.4} m -> {}",
         m.flight.controller,
         m.flight.scenario,
@@ -381,6 +383,7 @@ pub fn mission_summary(m: &MissionMetrics, dir: &Path) -> String {
         m.items_reached.len(),
         m.items_total,
         if m.completed { ", completed" } else { ", NOT completed" },
+        if crashed { ", crashed" } else { "" },
         m.path_rms_error_m,
         m.path_max_error_m,
         m.flight.rms_position_error_m,
