@@ -1,16 +1,20 @@
 //! A motor at half efficiency in cruise (`mission/worlds/weak-motor.toml`: motor 2 "wrong" at 25 s, the realistic
 //! world) on the helix. The airmode-off allocation keeps roll and pitch, and once they cost thrust it gives yaw up
 //! to win the thrust back (`model/allocation.rs`, `raise_free_pair`): the vehicle spins about itself (12 rad/s
-//! measured), keeps its altitude, and with the correction block at the flown yaw keeps its track. Measured after
-//! the fault: ST-SMC never below 4.23 m (the helix flies at 4.4–7.8 m), tilted up to 0.51 rad, 0.75 m RMS; the PID
-//! 4.09 m, 0.14 rad, 0.17 m. Before, holding yaw out of PX4's 15 % headroom took the thrust and both sank to the
-//! ground at 4 m/s. The adaptive ST-SMC is not asserted here: spinning, its slow attitude loop (0.4 s design
-//! period) lets it tilt to 1.09 rad and touch the ground before it recovers (README, "Weak motor").
+//! measured), keeps its altitude, and with the correction block at the flown yaw keeps its track. Spinning, the
+//! roll and pitch targets turn at the spin rate: the x500's inner loops take their rates by the chain rule
+//! (`control::tilt::tilt_reference`) and the sliding-mode ones invert the exact rigid body
+//! (`AttitudeModel::RigidBody`). Measured after the fault: ST-SMC never below 4.25 m (the helix flies at
+//! 4.4–7.8 m), tilted up to 0.53 rad, 0.53 m RMS; the adaptive ST-SMC, whose gains rise only once the fault
+//! strikes, 3.17 m, 0.85 rad, 0.62 m; the PID 4.09 m, 0.14 rad, 0.17 m. Before the rigid-body model and the
+//! chain rule ST-SMC flew 0.75 m RMS and the adaptive ST-SMC touched the ground; before yaw was given up, holding
+//! it out of PX4's 15 % headroom took the thrust and every controller sank to the ground at 4 m/s.
 
 use std::path::{Path, PathBuf};
 
-use supertwist::config::{load_scenario, load_world};
+use supertwist::config::{AirframeSource, load_scenario, load_world};
 use supertwist::control::ControllerKind;
+use supertwist::run::fly_mission_scored;
 use supertwist::sim::{OnCrash, Sim};
 
 fn repo(p: &str) -> PathBuf {
@@ -19,7 +23,9 @@ fn repo(p: &str) -> PathBuf {
 
 #[test]
 fn a_weak_motor_costs_yaw_not_altitude() {
-    for (kind, tilt_max, rms_max) in [(ControllerKind::StSmc, 0.6, 1.0), (ControllerKind::Pid, 0.2, 0.3)] {
+    for (kind, tilt_max, rms_max) in
+        [(ControllerKind::StSmc, 0.6, 1.0), (ControllerKind::AstSmc, 0.95, 0.8), (ControllerKind::Pid, 0.2, 0.3)]
+    {
         let sc = load_scenario(&repo("mission/helix.toml"), None).unwrap();
         let world = load_world(&repo("mission/worlds/weak-motor.toml")).unwrap();
         let plant = supertwist::world::plant_for(&world, &sc.airframe.airframe);
@@ -45,5 +51,30 @@ fn a_weak_motor_costs_yaw_not_altitude() {
         assert!(rms < rms_max, "{kind}: {rms:.3} m RMS after the fault");
         let end = out.final_state.position.z;
         assert!(end > 7.0, "{kind}: ended at {end:.2} m, where the helix ends at 7.8 m");
+    }
+}
+
+/// The survey mission with the same fault: the adaptive ST-SMC, the PID and the fuzzy PD complete it, yaw lost, and land without
+/// a crash. The spinning vehicle's roll and pitch targets turn at the spin rate; the x500's inner loops invert the
+/// exact rigid body and take those targets' rates by the chain rule (`AttitudeModel::RigidBody`,
+/// `control::tilt::tilt_reference`), and the adaptive law raises its roll and pitch gains within a fraction of a
+/// second when the fault strikes (ω₁ = 90/s). ST-SMC is not asserted: with its fixed gains it either rejects the
+/// fault's onset (a step of about 44 rad/s² in roll) or stays stable in the spin's corners, not both (docs/world.md,
+/// "Allocation with priorities, and a weak motor").
+#[test]
+fn a_weak_motor_on_the_survey_is_flown_to_the_end() {
+    let file = supertwist::mission::load(&repo("mission/survey.plan")).unwrap();
+    let airframe = AirframeSource::BuiltIn.load().unwrap();
+    let world = load_world(&repo("mission/worlds/weak-motor.toml")).unwrap();
+    for kind in [ControllerKind::AstSmc, ControllerKind::Pid, ControllerKind::It2Fuzzy] {
+        let score = fly_mission_scored("survey", &file, &airframe, kind, &world, 600.0, None).unwrap();
+        let m = &score.metrics;
+        assert!(
+            !score.crashed && m.flight.divergence.is_none(),
+            "{kind}: crashed or diverged ({:?})",
+            m.flight.divergence
+        );
+        assert!(m.completed, "{kind}: {} of {} items reached", m.items_reached.len(), m.items_total);
+        assert!(m.path_rms_error_m < 2.0, "{kind}: path error RMS {:.3} m", m.path_rms_error_m);
     }
 }
