@@ -105,17 +105,38 @@ pub fn wrap_angle(a: f64) -> f64 {
 /// factor k ∈ (0, 1] is that scaling, 1 when the vector was inside the limit), which also keeps both arcsin arguments
 /// inside [−1, 1]; they are clamped anyway against rounding.
 pub fn correction_block(ux: f64, uy: f64, psi_d: f64, sin_tilt_max: f64) -> (f64, f64, f64) {
-    let norm = ux.hypot(uy);
-    let (ux, uy, k) = if norm > sin_tilt_max {
-        let k = sin_tilt_max / norm;
-        (ux * k, uy * k, k)
-    } else {
-        (ux, uy, 1.0)
-    };
-    let (sp, cp) = psi_d.sin_cos();
-    let phi = (ux * sp - uy * cp).clamp(-1.0, 1.0).asin();
-    let theta = ((ux * cp + uy * sp) / phi.cos()).clamp(-1.0, 1.0).asin();
-    (phi, theta, k)
+    let c = Correction::new(ux, uy, psi_d, sin_tilt_max);
+    (c.phi, c.theta, c.k)
+}
+
+/// [`correction_block`] with the sines and cosines it went through, for the chain rule of
+/// [`tilt_reference`](super::tilt::tilt_reference), which would otherwise take them again.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Correction {
+    pub phi: f64,
+    pub theta: f64,
+    pub k: f64,
+    /// (sin φ, cos φ), (sin θ, cos θ), (sin ψ, cos ψ).
+    pub trig: [(f64, f64); 3],
+}
+
+impl Correction {
+    pub fn new(ux: f64, uy: f64, psi: f64, sin_tilt_max: f64) -> Self {
+        let norm = ux.hypot(uy);
+        let (ux, uy, k) = if norm > sin_tilt_max {
+            let k = sin_tilt_max / norm;
+            (ux * k, uy * k, k)
+        } else {
+            (ux, uy, 1.0)
+        };
+        let (sp, cp) = psi.sin_cos();
+        let sf = (ux * sp - uy * cp).clamp(-1.0, 1.0);
+        let phi = sf.asin();
+        let cf = phi.cos();
+        let st = ((ux * cp + uy * sp) / cf).clamp(-1.0, 1.0);
+        let theta = st.asin();
+        Correction { phi, theta, k, trig: [(sf, cf), (st, (1.0 - st * st).sqrt()), (sp, cp)] }
+    }
 }
 
 /// The control inputs the actuators can actually produce for the command `u` (U_z N, U_φ U_θ U_ψ N m): with rotors,

@@ -5,7 +5,7 @@
 use nalgebra::Vector3;
 
 use super::Differentiator;
-use super::common::{CorrectionYaw, correction_block};
+use super::common::{Correction, CorrectionYaw};
 
 /// The roll and pitch references of the inner loops, each as (angle (rad), rate (rad/s), acceleration (rad/s²)),
 /// and the tilt limit's factor k of [`correction_block`], from the outer loop's virtual inputs (U_x, U_y).
@@ -34,7 +34,8 @@ pub fn tilt_reference(
     dt: f64,
 ) -> ([f64; 3], [f64; 3], f64) {
     let [d_phi, d_theta] = diff;
-    let (phi_d, theta_d, k) = correction_block(ux, uy, yaw.pick(psi_d, psi), sin_tilt_max);
+    let c = Correction::new(ux, uy, yaw.pick(psi_d, psi), sin_tilt_max);
+    let (phi_d, theta_d, k) = (c.phi, c.theta, c.k);
     match yaw {
         CorrectionYaw::Desired => {
             let [_, dphi_d, ddphi_d] = d_phi.update(phi_d, dt);
@@ -44,18 +45,17 @@ pub fn tilt_reference(
         CorrectionYaw::Flown => {
             let [_, dux, ddux] = d_phi.update(k * ux, dt);
             let [_, duy, dduy] = d_theta.update(k * uy, dt);
-            let (phi, theta) = tilt_rates(phi_d, theta_d, [dux, ddux], [duy, dduy], psi, dpsi);
+            let (phi, theta) = tilt_rates(&c, [dux, ddux], [duy, dduy], dpsi);
             (phi, theta, k)
         }
     }
 }
 
-/// The chain rule of [`tilt_reference`]: (φ_d, θ_d) = eq. (8) at ψ, their rates and accelerations from those of
-/// (U_x, U_y) (`du` = (U̇_x, Ü_x), `dv` = (U̇_y, Ü_y)) and the yaw rate ψ̇ (ψ̈ = 0).
-fn tilt_rates(phi: f64, theta: f64, du: [f64; 2], dv: [f64; 2], psi: f64, dpsi: f64) -> ([f64; 3], [f64; 3]) {
-    let (sp, cp) = psi.sin_cos();
-    let (sf, cf) = phi.sin_cos();
-    let (st, ct) = theta.sin_cos();
+/// The chain rule of [`tilt_reference`]: (φ_d, θ_d) = eq. (8) at ψ (`c`, with its sines and cosines), their rates
+/// and accelerations from those of (U_x, U_y) (`du` = (U̇_x, Ü_x), `dv` = (U̇_y, Ü_y)) and the yaw rate ψ̇ (ψ̈ = 0).
+fn tilt_rates(c: &Correction, du: [f64; 2], dv: [f64; 2], dpsi: f64) -> ([f64; 3], [f64; 3]) {
+    let (phi, theta) = (c.phi, c.theta);
+    let [(sf, cf), (st, ct), (sp, cp)] = c.trig;
     let (cf, ct) = (cf.max(1e-3), ct.max(1e-3));
     let (h1, h2) = (sf, cf * st);
     // The inertial rates seen in the yawed frame: a = U̇ along h₁'s direction, b along h₂'s.
@@ -115,8 +115,8 @@ mod tests {
         let psi = |t: f64| 0.3 - 12.0 * t;
         let angles = |t: f64| {
             let (ux, uy) = u(t);
-            let (p, th, _) = correction_block(ux, uy, psi(t), 1.0);
-            (p, th)
+            let c = Correction::new(ux, uy, psi(t), 1.0);
+            (c.phi, c.theta)
         };
         let h = 1e-4;
         for &t in &[0.0, 0.37, 1.1, 2.9] {
@@ -125,7 +125,8 @@ mod tests {
             let (dp, dth) = ((pp - pm) / (2.0 * h), (thp - thm) / (2.0 * h));
             let (ddp, ddth) = ((pp - 2.0 * p + pm) / (h * h), (thp - 2.0 * th + thm) / (h * h));
             let ((dux, duy), (ddux, dduy)) = (du(t), ddu(t));
-            let (phi, theta) = tilt_rates(p, th, [dux, ddux], [duy, dduy], psi(t), -12.0);
+            let (ux, uy) = u(t);
+            let (phi, theta) = tilt_rates(&Correction::new(ux, uy, psi(t), 1.0), [dux, ddux], [duy, dduy], -12.0);
             assert!(
                 (phi[1] - dp).abs() < 1e-6 && (theta[1] - dth).abs() < 1e-6,
                 "rates {phi:?} {theta:?} vs {dp} {dth}"
