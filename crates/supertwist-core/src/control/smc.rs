@@ -362,6 +362,7 @@ impl<S: SlidingGains> Controller for SlidingMode<S> {
         let kd = af.drag_kg_s;
         let lam = self.lambda;
         let (phi, theta) = (x.euler.x, x.euler.y);
+        let eta_dot = x.euler_rates();
 
         // Altitude, from ż = cφcθ U_z/m − g − k_dz ż/m: f₃ = −g − k_dz ż/m, g₃ = cφcθ/m.
         let e_z = r.position.z - x.position.z;
@@ -396,7 +397,7 @@ impl<S: SlidingGains> Controller for SlidingMode<S> {
             uy,
             r.yaw,
             x.euler.z,
-            x.euler_rates().z,
+            eta_dot.z,
             self.sin_tilt_max,
             dt,
         );
@@ -404,7 +405,7 @@ impl<S: SlidingGains> Controller for SlidingMode<S> {
         let tilt_limited = k_tilt < 1.0;
 
         let inner = Inner { phi: phi_ref, theta: theta_ref, psi: [r.yaw, r.yaw_rate, r.yaw_acceleration] };
-        let (u_att, s_att, v_att) = self.attitude_loop(x, &inner, dt);
+        let (u_att, s_att, v_att) = self.attitude_loop(x, eta_dot, &inner, dt);
 
         let u_att = if self.landed { [0.0; 3] } else { u_att };
         let u = [uz, u_att[0], u_att[1], u_att[2]];
@@ -443,7 +444,7 @@ impl<S: SlidingGains> Controller for SlidingMode<S> {
             theta: [t.attitude.y, t.rate.y, t.acceleration.y],
             psi: [t.attitude.z, t.rate.z, t.acceleration.z],
         };
-        let (u_att, s_att, v_att) = self.attitude_loop(x, &inner, dt);
+        let (u_att, s_att, v_att) = self.attitude_loop(x, x.euler_rates(), &inner, dt);
         let u_att = if self.landed { [0.0; 3] } else { u_att };
         let u = [uz, u_att[0], u_att[1], u_att[2]];
         let u_sat = saturate_inputs(&self.airframe, &u);
@@ -475,14 +476,20 @@ fn blocked(u: &[f64; 4], u_sat: &[f64; 4], i: usize) -> f64 {
 
 impl<S: Switching> SlidingMode<S> {
     /// The roll, pitch and yaw loops (eqs. (4), (20)–(24)) for the references `r`: the torques (U_φ, U_θ, U_ψ)
-    /// (N m), the sliding variables (s_φ, s_θ, s_ψ) and the switching terms v of the three laws.
-    fn attitude_loop(&mut self, x: &State, r: &Inner, dt: f64) -> ([f64; 3], [f64; 3], [f64; 3]) {
+    /// (N m), the sliding variables (s_φ, s_θ, s_ψ) and the switching terms v of the three laws; `eta_dot` is the
+    /// state's Euler rates ([`State::euler_rates`]), which the caller has already taken.
+    fn attitude_loop(
+        &mut self,
+        x: &State,
+        eta_dot: nalgebra::Vector3<f64>,
+        r: &Inner,
+        dt: f64,
+    ) -> ([f64; 3], [f64; 3], [f64; 3]) {
         let af = &self.airframe;
         let [ix, iy, iz] = af.inertia_kg_m2;
         let ka = af.angular_drag;
         let lam = self.lambda;
         let eta = x.euler;
-        let eta_dot = x.euler_rates();
         let (phi, theta) = (eta.x, eta.y);
         let (dphi, dtheta, dpsi) = (eta_dot.x, eta_dot.y, eta_dot.z);
         let omega_bar = x.omega_bar();
