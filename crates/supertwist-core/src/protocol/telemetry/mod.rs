@@ -189,6 +189,9 @@ struct Slot {
 pub struct Schedule {
     set: StreamSet,
     slots: [Slot; Stream::ALL.len()],
+    /// The earliest `next_due_us` of the streams that are on (`u64::MAX`: none): a tick before it has nothing to
+    /// send, and at 1 kHz most ticks are such, so [`Schedule::due`] answers them without reading every slot.
+    next_due_us: u64,
 }
 
 impl Default for Schedule {
@@ -205,7 +208,14 @@ impl Schedule {
         for (slot, s) in slots.iter_mut().zip(Stream::ALL) {
             slot.interval_us = set.interval_us(*s);
         }
-        Schedule { set, slots }
+        let mut schedule = Schedule { set, slots, next_due_us: 0 };
+        schedule.next_due_us = schedule.earliest_due_us();
+        schedule
+    }
+
+    /// The earliest due time of the streams that are on (`u64::MAX`: none).
+    fn earliest_due_us(&self) -> u64 {
+        (self.slots.iter()).filter(|s| s.interval_us.is_some()).map(|s| s.next_due_us).min().unwrap_or(u64::MAX)
     }
 
     /// The set this schedule started from.
@@ -226,6 +236,7 @@ impl Schedule {
         slot.next_due_us = now_us;
         slot.last_wall_us = None;
         slot.credit_us = 0;
+        self.next_due_us = self.earliest_due_us();
     }
 
     /// A stream's interval (µs), `None` when off.
@@ -237,6 +248,10 @@ impl Schedule {
     /// catches up), except those whose wall-time bucket ([`WALL_BURST`]) is empty at the wall clock `wall_us`.
     pub fn due(&mut self, now_us: u64, wall_us: u64, out: &mut Vec<Stream>) {
         const FULL_US: u64 = WALL_BURST * MIN_WALL_GAP_US;
+        if now_us < self.next_due_us {
+            return;
+        }
+        let mut earliest = u64::MAX;
         for (slot, s) in self.slots.iter_mut().zip(Stream::ALL) {
             let Some(interval) = slot.interval_us else { continue };
             if now_us >= slot.next_due_us {
@@ -255,7 +270,9 @@ impl Schedule {
                     slot.next_due_us += behind * interval;
                 }
             }
+            earliest = earliest.min(slot.next_due_us);
         }
+        self.next_due_us = earliest;
     }
 }
 
@@ -715,6 +732,37 @@ mod tests {
         }
         // 40 s simulated, both ends included.
         assert_eq!(attitude, 2001);
+    }
+
+    #[test]
+    fn a_stream_turned_on_between_the_others_due_times_is_due_at_once() {
+        // Only HEARTBEAT on (1 Hz): after t = 0 nothing is due before 1 s, and a tick in between returns early.
+        let mut s = Schedule::default();
+        for stream in Stream::ALL {
+            if *stream != Stream::Heartbeat {
+                s.set_interval(*stream, None, 0);
+            }
+        }
+        let mut out = Vec::new();
+        s.due(0, 0, &mut out);
+        assert_eq!(out, [Stream::Heartbeat]);
+        out.clear();
+        s.due(300_000, 300_000, &mut out);
+        assert!(out.is_empty());
+        s.set_interval(Stream::Attitude, Some(10_000), 300_000);
+        s.due(300_000, 300_000, &mut out);
+        assert_eq!(out, [Stream::Attitude]);
+        out.clear();
+        s.due(310_000, 310_000, &mut out);
+        assert_eq!(out, [Stream::Attitude]);
+        // Off again: only the heartbeat is left, due at 1 s.
+        s.set_interval(Stream::Attitude, None, 310_000);
+        out.clear();
+        s.due(320_000, 320_000, &mut out);
+        s.due(999_000, 999_000, &mut out);
+        assert!(out.is_empty());
+        s.due(1_000_000, 1_000_000, &mut out);
+        assert_eq!(out, [Stream::Heartbeat]);
     }
 
     #[test]
