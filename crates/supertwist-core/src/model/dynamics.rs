@@ -59,12 +59,17 @@ impl State {
     }
 
     /// True when every component is a finite number.
+    ///
+    /// Asked of every plant step, so without a branch per component: `v · 0` is ±0 for a finite `v` and NaN for an
+    /// infinite or NaN one, and a sum of zeros is zero.
     pub fn is_finite(&self) -> bool {
-        self.position.iter().all(|v| v.is_finite())
-            && self.velocity.iter().all(|v| v.is_finite())
-            && self.euler.iter().all(|v| v.is_finite())
-            && self.body_rates.iter().all(|v| v.is_finite())
-            && self.rotor_speeds.iter().all(|v| v.is_finite())
+        let zeros = |v: &[f64]| v.iter().fold(0.0, |acc, v| acc + v * 0.0);
+        zeros(self.position.as_slice())
+            + zeros(self.velocity.as_slice())
+            + zeros(self.euler.as_slice())
+            + zeros(self.body_rates.as_slice())
+            + zeros(&self.rotor_speeds)
+            == 0.0
     }
 
     fn to_array(self) -> [f64; N] {
@@ -444,4 +449,25 @@ fn axpy(x: &[f64; N], h: f64, k: &[f64; N]) -> [f64; N] {
         out[i] = x[i] + h * k[i];
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_state_is_finite_unless_one_component_is_infinite_or_nan() {
+        let mut a = [1.0; N];
+        a[4] = -3.5e307;
+        a[7] = -0.0;
+        a[13] = f64::MAX;
+        assert!(State::from_array(&a).is_finite(), "large and negative-zero components are finite");
+        for i in 0..N {
+            for bad in [f64::INFINITY, f64::NEG_INFINITY, f64::NAN] {
+                let mut b = a;
+                b[i] = bad;
+                assert!(!State::from_array(&b).is_finite(), "component {i} = {bad}");
+            }
+        }
+    }
 }

@@ -96,6 +96,14 @@ pub(super) struct Leg {
     hold_s: f64,
 }
 
+/// The mission's items projected, and for each whether the carrot comes to rest there ([`Vehicle::stops_at`],
+/// asked every tick of a mission and the same until the mission changes).
+#[derive(Debug, Clone, PartialEq)]
+pub(super) struct Legs {
+    items: Vec<Option<Leg>>,
+    stops: Vec<bool>,
+}
+
 impl Vehicle {
     /// The local NWU position of an item's coordinates (altitude relative to home or to mean sea level per frame).
     pub(super) fn item_position(&self, item: &MissionItem) -> Vector3<f64> {
@@ -139,7 +147,7 @@ impl Vehicle {
     /// (the executor asks for a few items several times every tick), or projected now if there is none.
     fn leg(&self, i: usize) -> Option<Leg> {
         match &self.legs {
-            Some(legs) => legs.get(i).copied().flatten(),
+            Some(legs) => legs.items.get(i).copied().flatten(),
             None => self.project_leg(i),
         }
     }
@@ -148,7 +156,12 @@ impl Vehicle {
     /// drops the result again.
     fn refresh_legs(&mut self) {
         if self.legs.is_none() {
-            self.legs = Some((0..self.mission.len()).map(|i| self.project_leg(i)).collect());
+            let items = (0..self.mission.len()).map(|i| self.project_leg(i)).collect();
+            self.legs = Some(Legs { items, stops: Vec::new() });
+            let stops = (0..self.mission.len()).map(|i| self.stops_here(i)).collect();
+            if let Some(legs) = self.legs.as_mut() {
+                legs.stops = stops;
+            }
         }
     }
 
@@ -181,6 +194,14 @@ impl Vehicle {
 
     /// True when the carrot must come to rest at item `i` (it does not fly through it).
     fn stops_at(&self, i: usize) -> bool {
+        match &self.legs {
+            Some(legs) => legs.stops.get(i).copied().unwrap_or(true),
+            None => self.stops_here(i),
+        }
+    }
+
+    /// [`Vehicle::stops_at`] worked out from the items.
+    fn stops_here(&self, i: usize) -> bool {
         let Some(leg) = self.leg(i) else { return true };
         match leg.nav {
             NavCommand::Waypoint => {

@@ -126,7 +126,7 @@ pub struct Vehicle {
     /// Items reached since the mission last started, in order.
     mission_reached: Vec<u16>,
     /// The mission's items in the local frame, while nothing they depend on changes (`None`: to be projected).
-    legs: Option<Vec<Option<auto::Leg>>>,
+    legs: Option<auto::Legs>,
     /// The geofence stored (as uploaded) and its zones in the local frame.
     fence: Fence,
     fence_local: Vec<fence::LocalZone>,
