@@ -387,6 +387,7 @@ async def fly_px4_swarm(daemon):
     return await asyncio.gather(*(fly_px4_vehicle(i, daemon) for i in range(PX4_N)))
 
 
+@pytest.mark.xdist_group("px4-ports")
 def test_four_vehicles_in_the_px4_layout_one_mavsdk_each(start_sitl):
     assert_udp_free([p for i in range(PX4_N) for p in px4_ports(i)])
     daemon = start_sitl(

@@ -460,6 +460,7 @@ def sim_rates(m, types, sim_seconds, daemon_check):
     return {t: (len(s) - 1) / ((s[-1] - s[0]) / 1000.0) if len(s) > 2 else 0.0 for t, s in stamps.items()}
 
 
+@pytest.mark.xdist_group("px4-ports")
 def test_the_api_link_streams_px4s_onboard_set_and_the_gcs_link_its_normal_set(default_links):
     # --speed 2: ATTITUDE's 100 Hz is 200 Hz of wall time, under the 250 Hz cap per stream.
     d = default_links(speed=2)
@@ -483,6 +484,7 @@ def test_the_api_link_streams_px4s_onboard_set_and_the_gcs_link_its_normal_set(d
         assert gcs[kind] == pytest.approx(rate, rel=0.1, abs=0.3), f"GCS {kind}: {gcs[kind]:.1f} Hz, PX4's {rate}"
 
 
+@pytest.mark.xdist_group("px4-ports")
 def test_qgroundcontrols_connect_sequence_is_answered_within_a_second_each(default_links, extra):
     """QGroundControl's InitialConnectStateMachine on the GCS link, each step timed on the wall clock:
     AUTOPILOT_VERSION, PROTOCOL_VERSION, the standard modes (AVAILABLE_MODES: answered, or refused at once), every
