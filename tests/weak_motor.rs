@@ -54,19 +54,19 @@ fn a_weak_motor_costs_yaw_not_altitude() {
     }
 }
 
-/// The survey mission with the same fault: the adaptive ST-SMC, the PID and the fuzzy PD complete it, yaw lost, and land without
-/// a crash. The spinning vehicle's roll and pitch targets turn at the spin rate; the x500's inner loops invert the
-/// exact rigid body and take those targets' rates by the chain rule (`AttitudeModel::RigidBody`,
-/// `control::tilt::tilt_reference`), and the adaptive law raises its roll and pitch gains within a fraction of a
-/// second when the fault strikes (ω₁ = 90/s). ST-SMC is not asserted: with its fixed gains it either rejects the
-/// fault's onset (a step of about 44 rad/s² in roll) or stays stable in the spin's corners, not both (docs/world.md,
+/// The survey mission with the same fault: ST-SMC, the adaptive ST-SMC, the PID and the fuzzy PD complete it, yaw
+/// lost, and land without a crash. The spinning vehicle's roll and pitch targets turn at the spin rate; the x500's
+/// inner loops invert the exact rigid body and take those targets' rates by the chain rule
+/// (`AttitudeModel::RigidBody`, `control::tilt::tilt_reference`), and the adaptive law raises its roll and pitch
+/// gains within a fraction of a second when the fault strikes (ω₁ = 90/s). ST-SMC flies it on its slower outer bands
+/// (x, y λ = 2, T = 0.75 s; z T = 0.2 s); with the bands of before it crashed every such survey (docs/world.md,
 /// "Allocation with priorities, and a weak motor").
 #[test]
 fn a_weak_motor_on_the_survey_is_flown_to_the_end() {
     let file = supertwist::mission::load(&repo("mission/survey.plan")).unwrap();
     let airframe = AirframeSource::BuiltIn.load().unwrap();
     let world = load_world(&repo("mission/worlds/weak-motor.toml")).unwrap();
-    for kind in [ControllerKind::AstSmc, ControllerKind::Pid, ControllerKind::It2Fuzzy] {
+    for kind in [ControllerKind::StSmc, ControllerKind::AstSmc, ControllerKind::Pid, ControllerKind::It2Fuzzy] {
         let score = fly_mission_scored("survey", &file, &airframe, kind, &world, 600.0, None).unwrap();
         let m = &score.metrics;
         assert!(
