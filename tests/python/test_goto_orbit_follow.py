@@ -18,7 +18,7 @@ from mavsdk.asyncio.plugins.action import ActionAsync
 from mavsdk.asyncio.plugins.follow_me import FollowMeAsync
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 from mavsdk.plugins.action import OrbitYawBehavior
-from mavsdk.plugins.follow_me import Config, TargetLocation
+from mavsdk.plugins.follow_me import Config, FollowMeError, TargetLocation
 from mavsdk.plugins.telemetry import FlightMode as FlightMode4
 
 
@@ -140,10 +140,18 @@ async def follow_me(udp_port, daemon):
         def north_now():
             return start + speed * MAVSDK_SPEED * (time.monotonic() - t0)
 
+        refused = []
+
         async def walk():
+            # MAVSDK refuses a target (FollowMeError) until its FollowMe plugin has itself seen the vehicle in
+            # FOLLOW_TARGET, which may come a moment after the telemetry plugin saw it: a client tries again at the
+            # next fix rather than stop walking (an uncaught error would end this task silently).
             while True:
                 lat, lon = geo(north_now(), 0.0)
-                await follow.set_target_location(TargetLocation(lat, lon, 488.0, math.nan, math.nan, math.nan))
+                try:
+                    await follow.set_target_location(TargetLocation(lat, lon, 488.0, math.nan, math.nan, math.nan))
+                except FollowMeError as e:
+                    refused.append(str(e))
                 await asyncio.sleep(0.1)
 
         run = [0]
@@ -164,6 +172,8 @@ async def follow_me(udp_port, daemon):
         walker = asyncio.create_task(walk())
         try:
             pv = await first(telemetry.subscribe_position_velocity_ned(), behind, wall(40), "following 5 m behind")
+        except AssertionError as e:
+            raise AssertionError(f"{e}; MAVSDK refused {len(refused)} targets (the last: {refused[-1:]})") from None
         finally:
             walker.cancel()
         p = pv.position
