@@ -145,12 +145,37 @@ impl Correction {
 /// ideal actuators the thrust is clamped to [0, thrust_max] and the torques pass unchanged. Controllers use the
 /// difference for anti-windup.
 pub fn saturate_inputs(airframe: &Airframe, u: &[f64; 4]) -> [f64; 4] {
+    saturate_inputs_at(airframe, u, 1.0)
+}
+
+/// [`saturate_inputs`] with the highest rotor speed scaled by `supply`, the share of it the sagging battery allows
+/// ([`Controller::set_supply`](super::Controller::set_supply)).
+pub fn saturate_inputs_at(airframe: &Airframe, u: &[f64; 4], supply: f64) -> [f64; 4] {
     match airframe.actuators {
         Actuators::Ideal { thrust_max_n } => [u[0].clamp(0.0, thrust_max_n), u[1], u[2], u[3]],
         Actuators::Rotors { omega_max_rad_s, .. } => {
-            mix(airframe, &mix_saturated(airframe, u, omega_max_rad_s * omega_max_rad_s))
+            let w = omega_max_rad_s * supply;
+            mix(airframe, &mix_saturated(airframe, u, w * w))
         }
     }
+}
+
+/// The largest collective thrust (N) at the supply `supply` ([`saturate_inputs_at`]): with rotors, the airframe's
+/// [`thrust_max`](Airframe::thrust_max) times `supply²` (thrust goes with the square of the rotor speed); ideal
+/// actuators have no supply.
+#[inline]
+pub fn thrust_max_at(airframe: &Airframe, supply: f64) -> f64 {
+    match airframe.actuators {
+        Actuators::Ideal { thrust_max_n } => thrust_max_n,
+        Actuators::Rotors { .. } => airframe.thrust_max() * (supply * supply),
+    }
+}
+
+/// What [`Controller::set_supply`](super::Controller::set_supply) keeps of the factor it is given: a finite
+/// factor in (0, 1], else 1.
+#[inline]
+pub(crate) fn valid_supply(omega_max_factor: f64) -> f64 {
+    if omega_max_factor.is_finite() && omega_max_factor > 0.0 { omega_max_factor.min(1.0) } else { 1.0 }
 }
 
 /// sign(x) with sign(0) = 0, as sliding-mode laws use it.

@@ -35,7 +35,7 @@ use nalgebra::Vector3;
 use crate::model::{Airframe, State};
 use crate::reference::Sample;
 
-use super::common::{CorrectionYaw, Limits, saturate_inputs, wrap_angle};
+use super::common::{CorrectionYaw, Limits, saturate_inputs_at, thrust_max_at, valid_supply, wrap_angle};
 use super::differentiator::Differentiator;
 use super::gains::{FuzzyAxis, FuzzyGains, Gains};
 use super::tilt::{tilt_reference, tilt_reference_follow};
@@ -147,6 +147,8 @@ pub struct It2Fuzzy {
     thrust_mass_kg: f64,
     /// In ground contact ([`Controller::set_landed`]).
     landed: bool,
+    /// The share of the highest rotor speed the supply allows ([`Controller::set_supply`]).
+    supply: f64,
 }
 
 impl It2Fuzzy {
@@ -163,14 +165,15 @@ impl It2Fuzzy {
             diff_theta: Differentiator::new(g.differentiator, g.differentiator_lipschitz),
             thrust_mass_kg: airframe.mass_kg,
             landed: false,
+            supply: 1.0,
         }
     }
 
     /// Takes new gains, keeping the differentiators' states (the fuzzy PD has no other).
     pub fn retune_fuzzy(&mut self, airframe: &Airframe, g: &FuzzyGains, limits: &Limits) {
-        let (diff_phi, diff_theta, thrust_mass_kg, landed) =
-            (self.diff_phi, self.diff_theta, self.thrust_mass_kg, self.landed);
-        *self = It2Fuzzy { diff_phi, diff_theta, thrust_mass_kg, landed, ..It2Fuzzy::new(airframe, g, limits) };
+        let (diff_phi, diff_theta, thrust_mass_kg, landed, supply) =
+            (self.diff_phi, self.diff_theta, self.thrust_mass_kg, self.landed, self.supply);
+        *self = It2Fuzzy { diff_phi, diff_theta, thrust_mass_kg, landed, supply, ..It2Fuzzy::new(airframe, g, limits) };
         self.diff_phi.retune(g.differentiator, g.differentiator_lipschitz);
         self.diff_theta.retune(g.differentiator, g.differentiator_lipschitz);
     }
@@ -208,6 +211,10 @@ impl Controller for It2Fuzzy {
         }
     }
 
+    fn set_supply(&mut self, omega_max_factor: f64) {
+        self.supply = valid_supply(omega_max_factor);
+    }
+
     fn update(&mut self, x: &State, r: &Sample, dt: f64) -> ControlOutput {
         let af = &self.airframe;
         let m = self.thrust_mass_kg;
@@ -222,7 +229,7 @@ impl Controller for It2Fuzzy {
         let kd = af.drag_kg_s;
         let a_z = r.acceleration.z + af.gravity_m_s2 + kd[2] / m * x.velocity.z + fz;
         let cc = (phi.cos() * theta.cos()).max(0.5);
-        let uz = (m * a_z / cc).clamp(0.0, af.thrust_max());
+        let uz = (m * a_z / cc).clamp(0.0, thrust_max_at(af, self.supply));
 
         // Outer loop: ẍ = U_z U_x/m + …, so the virtual inputs of eq. (7) are U_x = m a_x/U_z.
         let a_x = r.acceleration.x
@@ -250,7 +257,7 @@ impl Controller for It2Fuzzy {
         let u_psi = iz * (r.yaw_acceleration + self.axis(5, wrap_angle(r.yaw - eta.z), r.yaw_rate - eta_dot.z));
 
         let [u_phi, u_theta, u_psi] = if self.landed { [0.0; 3] } else { [u_phi, u_theta, u_psi] };
-        let u = saturate_inputs(af, &[uz, u_phi, u_theta, u_psi]);
+        let u = saturate_inputs_at(af, &[uz, u_phi, u_theta, u_psi], self.supply);
         ControlOutput {
             u,
             sliding: [f64::NAN; 6],
@@ -265,7 +272,7 @@ impl Controller for It2Fuzzy {
         let [ix, iy, iz] = af.inertia_kg_m2;
         let eta = x.euler;
         let eta_dot = x.euler_rates();
-        let uz = t.thrust_n.clamp(0.0, af.thrust_max());
+        let uz = t.thrust_n.clamp(0.0, thrust_max_at(af, self.supply));
         // The differentiators keep following the attitude flown, for a smooth return to position control.
         let flown = Vector3::new(t.attitude.x, t.attitude.y, x.euler.z);
         tilt_reference_follow(self.correction_yaw, [&mut self.diff_phi, &mut self.diff_theta], &flown, dt);
@@ -276,7 +283,7 @@ impl Controller for It2Fuzzy {
         let u_theta = iy * (t.acceleration.y + self.axis(4, a.y - eta.y, t.rate.y - eta_dot.y));
         let u_psi = iz * (t.acceleration.z + self.axis(5, wrap_angle(a.z - eta.z), t.rate.z - eta_dot.z));
         let [u_phi, u_theta, u_psi] = if self.landed { [0.0; 3] } else { [u_phi, u_theta, u_psi] };
-        let u = saturate_inputs(&self.airframe, &[uz, u_phi, u_theta, u_psi]);
+        let u = saturate_inputs_at(&self.airframe, &[uz, u_phi, u_theta, u_psi], self.supply);
         ControlOutput {
             u,
             sliding: [f64::NAN; 6],

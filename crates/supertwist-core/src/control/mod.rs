@@ -125,6 +125,16 @@ pub trait Controller: Send {
     /// (PX4 `PositionControl::updateHoverThrust`). A value that is not finite and positive is ignored. The
     /// attitude loops keep the airframe's inertia. Never called, a controller flies the airframe's mass exactly.
     fn set_hover_thrust(&mut self, _hover_thrust_n: f64) {}
+    /// The share of its highest rotor speed the supply allows now: the battery's loaded voltage over its full
+    /// voltage ([`omega_max_factor`](crate::world::battery::Battery::omega_max_factor), 1 with no battery). The
+    /// controller's thrust limit and its allocation's saturation are taken at it from now on, as PX4's are: PX4
+    /// commands normalised throttle, whose full scale is whatever speed the sagging pack gives, so its position
+    /// controller's MPC_THR_MAX and its allocator's saturation are always the motors' real limit. Without it a
+    /// controller that believes in the full pack's thrust asks for more than the motors can give; the plant's
+    /// allocation takes the difference out of the thrust (roll and pitch first), and neither the altitude loop's
+    /// anti-windup nor a vertical priority knows. A value that is not finite and positive counts as 1; above 1 it
+    /// is 1. [`Sim`](crate::sim::Sim) calls it every tick.
+    fn set_supply(&mut self, _omega_max_factor: f64) {}
 }
 
 /// The mass the thrust feed-forward flies after [`Controller::set_hover_thrust`] asked for `hover_thrust_n` (N), and

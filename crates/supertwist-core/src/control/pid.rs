@@ -50,7 +50,9 @@ use nalgebra::Vector3;
 use crate::model::{Airframe, State};
 use crate::reference::Sample;
 
-use super::common::{CorrectionYaw, Limits, correction_block, saturate_inputs, sign, wrap_angle};
+use super::common::{
+    CorrectionYaw, Limits, correction_block, saturate_inputs_at, sign, thrust_max_at, valid_supply, wrap_angle,
+};
 use super::gains::{Gains, PidAxis, PidGains};
 use super::{AttitudeTarget, ControlOutput, Controller, ControllerKind};
 
@@ -95,6 +97,8 @@ pub struct Pid {
     thrust_mass_kg: f64,
     /// In ground contact ([`Controller::set_landed`]).
     landed: bool,
+    /// The share of the highest rotor speed the supply allows ([`Controller::set_supply`]).
+    supply: f64,
 }
 
 impl Pid {
@@ -119,6 +123,7 @@ impl Pid {
             chain_rate_dot: None,
             thrust_mass_kg: airframe.mass_kg,
             landed: false,
+            supply: 1.0,
         }
     }
 
@@ -134,6 +139,7 @@ impl Pid {
             chain_rate_dot: self.chain_rate_dot,
             thrust_mass_kg: self.thrust_mass_kg,
             landed: self.landed,
+            supply: self.supply,
             ..Pid::new(airframe, g, limits)
         };
     }
@@ -198,13 +204,17 @@ impl Controller for Pid {
         self.landed = landed;
     }
 
+    fn set_supply(&mut self, omega_max_factor: f64) {
+        self.supply = valid_supply(omega_max_factor);
+    }
+
     fn update(&mut self, x: &State, r: &Sample, dt: f64) -> ControlOutput {
         self.measure(x, dt);
         let g = self.g;
         let af = &self.airframe;
         let m = self.thrust_mass_kg;
         let gravity = af.gravity_m_s2;
-        let thrust_max = af.thrust_max();
+        let thrust_max = thrust_max_at(af, self.supply);
 
         // 1. Position P with reference velocity feed-forward; horizontal magnitude and vertical speed clamped.
         let e_p = r.position - x.position;
@@ -262,7 +272,7 @@ impl Controller for Pid {
 
         // 6. What the actuators can do.
         let u = [uz, tau.x, tau.y, tau.z];
-        let u_sat = saturate_inputs(&self.airframe, &u);
+        let u_sat = saturate_inputs_at(&self.airframe, &u, self.supply);
 
         // Anti-windup: integrate only where the actuators are not saturated in the direction the error pushes.
         if dt > 0.0 {
@@ -301,8 +311,8 @@ impl Controller for Pid {
         // 5. and 6.: the rate PID and the actuators, as in position control.
         let (tau, e_w) = self.rate_loop(x, Vector3::new(dphi_sp, dtheta_sp, dpsi_sp));
         let tau = if self.landed { Vector3::zeros() } else { tau };
-        let u = [t.thrust_n.clamp(0.0, self.airframe.thrust_max()), tau.x, tau.y, tau.z];
-        let u_sat = saturate_inputs(&self.airframe, &u);
+        let u = [t.thrust_n.clamp(0.0, thrust_max_at(&self.airframe, self.supply)), tau.x, tau.y, tau.z];
+        let u_sat = saturate_inputs_at(&self.airframe, &u, self.supply);
         if !self.landed {
             self.integrate_rates(&u, &u_sat, &e_w, dt);
         }

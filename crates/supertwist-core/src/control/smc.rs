@@ -21,7 +21,9 @@
 use crate::model::{Airframe, State};
 use crate::reference::Sample;
 
-use super::common::{AttitudeModel, CorrectionYaw, Limits, saturate_inputs, sign, wrap_angle};
+use super::common::{
+    AttitudeModel, CorrectionYaw, Limits, saturate_inputs_at, sign, thrust_max_at, valid_supply, wrap_angle,
+};
 use super::differentiator::{Differentiator, DifferentiatorKind};
 use super::gains::{AxisSt, Discretization, Gains, SmcGains, StSmcGains};
 use super::tilt::{tilt_reference, tilt_reference_follow};
@@ -224,6 +226,8 @@ pub struct SlidingMode<S: Switching> {
     thrust_mass_kg: f64,
     /// In ground contact ([`Controller::set_landed`]).
     landed: bool,
+    /// The share of the highest rotor speed the supply allows ([`Controller::set_supply`]).
+    supply: f64,
 }
 
 /// The paper's super-twisting controller.
@@ -247,6 +251,7 @@ impl StSmc {
             diff_theta: Differentiator::new(g.differentiator, g.differentiator_lipschitz),
             thrust_mass_kg: airframe.mass_kg,
             landed: false,
+            supply: 1.0,
         }
     }
 
@@ -282,6 +287,7 @@ impl Smc {
             diff_theta: Differentiator::new(g.differentiator, g.differentiator_lipschitz),
             thrust_mass_kg: airframe.mass_kg,
             landed: false,
+            supply: 1.0,
         }
     }
 
@@ -301,6 +307,7 @@ impl<S: Switching> SlidingMode<S> {
         fresh.diff_theta = self.diff_theta;
         fresh.thrust_mass_kg = self.thrust_mass_kg;
         fresh.landed = self.landed;
+        fresh.supply = self.supply;
         fresh.diff_phi.retune(kind, lipschitz);
         fresh.diff_theta.retune(kind, lipschitz);
     }
@@ -356,6 +363,10 @@ impl<S: SlidingGains> Controller for SlidingMode<S> {
         self.landed = landed;
     }
 
+    fn set_supply(&mut self, omega_max_factor: f64) {
+        self.supply = valid_supply(omega_max_factor);
+    }
+
     fn update(&mut self, x: &State, r: &Sample, dt: f64) -> ControlOutput {
         let af = &self.airframe;
         let m = self.thrust_mass_kg;
@@ -372,7 +383,7 @@ impl<S: SlidingGains> Controller for SlidingMode<S> {
         let a_z = r.acceleration.z + af.gravity_m_s2 + kd[2] / m * x.velocity.z + lam[2] * de_z + v_z;
         let cc = (phi.cos() * theta.cos()).max(0.5);
         let uz = m * a_z / cc;
-        let uz_avail = uz.clamp(0.0, af.thrust_max());
+        let uz_avail = uz.clamp(0.0, thrust_max_at(af, self.supply));
 
         // Outer loop, from ẍ = U_z U_x/m − k_dx ẋ/m: the virtual inputs of eq. (7) are U_x = m a_x / U_z.
         let e_x = r.position.x - x.position.x;
@@ -409,7 +420,7 @@ impl<S: SlidingGains> Controller for SlidingMode<S> {
 
         let u_att = if self.landed { [0.0; 3] } else { u_att };
         let u = [uz, u_att[0], u_att[1], u_att[2]];
-        let u_sat = saturate_inputs(&self.airframe, &u);
+        let u_sat = saturate_inputs_at(&self.airframe, &u, self.supply);
         let s = [s_x, s_y, s_z, s_att[0], s_att[1], s_att[2]];
         let xy_block = |v: f64| if tilt_limited { sign(v) } else { 0.0 };
         // What the actuators could produce, in each law's units of ṡ (v − g·(U − U_saturated), g the axis's input
@@ -434,7 +445,7 @@ impl<S: SlidingGains> Controller for SlidingMode<S> {
 
     fn update_attitude(&mut self, x: &State, t: &AttitudeTarget, dt: f64) -> ControlOutput {
         let af = &self.airframe;
-        let uz = t.thrust_n.clamp(0.0, af.thrust_max());
+        let uz = t.thrust_n.clamp(0.0, thrust_max_at(af, self.supply));
         // The differentiators keep following the attitude flown, so that a return to position control does not
         // start them from a stale angle.
         let flown = nalgebra::Vector3::new(t.attitude.x, t.attitude.y, x.euler.z);
@@ -447,7 +458,7 @@ impl<S: SlidingGains> Controller for SlidingMode<S> {
         let (u_att, s_att, v_att) = self.attitude_loop(x, x.euler_rates(), &inner, dt);
         let u_att = if self.landed { [0.0; 3] } else { u_att };
         let u = [uz, u_att[0], u_att[1], u_att[2]];
-        let u_sat = saturate_inputs(&self.airframe, &u);
+        let u_sat = saturate_inputs_at(&self.airframe, &u, self.supply);
         if !self.landed {
             self.commit_attitude(&u, &u_sat, v_att, dt);
         }
@@ -669,6 +680,44 @@ mod tests {
         assert!(w_max_seen <= w_bound, "W_z reached {w_max_seen}, bound {w_bound}");
         assert!(z_max < 30.5, "overshoot to {z_max} m");
         assert!((x.position.z - 30.0).abs() < 0.01, "ended at {} m", x.position.z);
+    }
+
+    /// With the pack sagged to 90 % of the highest rotor speed ([`Controller::set_supply`]), the thrust asked never
+    /// exceeds what that speed gives (81 % of the full pack's), the climb saturates there, and the altitude W does not
+    /// wind up against it. The supply survives a retune; a value that cannot be flown counts as the full pack.
+    #[test]
+    fn a_sagging_supply_lowers_the_thrust_limit_and_the_altitude_term_does_not_wind_up_against_it() {
+        let file = x500();
+        let plant = Plant::new(file.airframe.clone());
+        let mut c = StSmc::new(&file.airframe, &file.gains.st_smc, &file.gains.limits);
+        c.set_supply(0.9);
+        let limit = 0.81 * file.airframe.thrust_max();
+        let r = Sample::hold(Vector3::new(0.0, 0.0, 30.0), 0.0);
+        let mut x = State::at_rest(Vector3::zeros(), 0.0, 0.0);
+        let (mut at_limit, mut w_max_seen, mut z_max): (u32, f64, f64) = (0, 0.0, 0.0);
+        for _ in 0..30_000 {
+            let out = c.update(&x, &r, 1e-3);
+            assert!(out.u[0] <= limit * (1.0 + 1e-12), "asked {} N past the supply's {limit} N", out.u[0]);
+            if out.u[0] >= 0.999 * limit {
+                at_limit += 1;
+            }
+            w_max_seen = w_max_seen.max(c.integrals()[2].abs());
+            plant.step(&mut x, &out.u, 1e-3);
+            z_max = z_max.max(x.position.z);
+        }
+        assert!(at_limit > 100, "the climb never reached the supply's limit ({at_limit} ticks)");
+        assert!(w_max_seen <= file.gains.st_smc.z.w_max, "W_z reached {w_max_seen}");
+        assert!(
+            z_max < 30.5 && (x.position.z - 30.0).abs() < 0.01,
+            "overshoot to {z_max} m, ended at {}",
+            x.position.z
+        );
+
+        let far = Sample::hold(Vector3::new(0.0, 0.0, 60.0), 0.0);
+        c.retune(&file.airframe, &file.gains);
+        assert!(c.update(&x, &far, 1e-3).u[0] <= limit * (1.0 + 1e-12), "the retune forgot the supply");
+        c.set_supply(f64::NAN);
+        assert!(c.update(&x, &far, 1e-3).u[0] > limit, "a NaN supply should leave the full pack's limit");
     }
 
     /// The rigid-body model inverts the plant: on the paper airframe (ideal actuators, so the torques reach the body

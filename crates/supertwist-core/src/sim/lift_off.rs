@@ -74,6 +74,9 @@ impl Controller for LiftOff {
     fn set_hover_thrust(&mut self, hover_thrust_n: f64) {
         self.inner.set_hover_thrust(hover_thrust_n);
     }
+    fn set_supply(&mut self, omega_max_factor: f64) {
+        self.inner.set_supply(omega_max_factor);
+    }
     fn retune(&mut self, airframe: &Airframe, gains: &Gains) {
         self.inner.retune(airframe, gains);
     }

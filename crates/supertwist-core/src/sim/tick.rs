@@ -255,6 +255,9 @@ impl Sim {
             }
             None => &self.estimate,
         };
+        // The controller's limits at the supply the battery gives now (PX4's normalised throttle), every tick, so
+        // that a controller swapped in flight has it too.
+        self.controller.set_supply(self.world.env().omega_max_factor);
         self.output = match control {
             Control::Track => self.controller.update(flown, reference, dt),
             Control::Attitude(target) => self.controller.update_attitude(flown, target, dt),

@@ -217,6 +217,7 @@ impl AstSmc {
             diff_theta: Differentiator::new(g.differentiator, g.differentiator_lipschitz),
             thrust_mass_kg: airframe.mass_kg,
             landed: false,
+            supply: 1.0,
         }
     }
 
