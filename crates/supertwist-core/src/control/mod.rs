@@ -25,7 +25,10 @@ mod tilt;
 #[cfg(test)]
 pub(crate) mod tests;
 
-pub use common::{AttitudeModel, CorrectionYaw, GainError, Limits, correction_block, saturate_inputs, wrap_angle};
+pub use common::{
+    AttitudeModel, CorrectionYaw, GainError, Limits, correction_block, saturate_inputs, saturate_inputs_at,
+    thrust_max_at, wrap_angle,
+};
 pub use differentiator::{Differentiator, DifferentiatorKind, ImplicitRed, Levant};
 pub use fuzzy::It2Fuzzy;
 pub use gains::{
@@ -133,7 +136,7 @@ pub trait Controller: Send {
     /// controller that believes in the full pack's thrust asks for more than the motors can give; the plant's
     /// allocation takes the difference out of the thrust (roll and pitch first), and neither the altitude loop's
     /// anti-windup nor a vertical priority knows. A value that is not finite and positive counts as 1; above 1 it
-    /// is 1. [`Sim`](crate::sim::Sim) calls it every tick.
+    /// is 1. [`Sim`](crate::sim::Sim) calls it whenever the factor changes and once for every controller it is given.
     fn set_supply(&mut self, _omega_max_factor: f64) {}
 }
 

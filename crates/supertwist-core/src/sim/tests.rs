@@ -2,6 +2,7 @@
 
 mod gps_loss;
 mod gyro_filter;
+mod supply;
 
 /// The tilt test without cosines decides as `cos φ cos θ <= 0` does, at the edges (π/2 and the doubles beside it,
 /// π, 0, signs) and on a sweep of angles well past ±2π.

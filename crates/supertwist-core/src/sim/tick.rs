@@ -58,6 +58,9 @@ pub struct Sim {
     /// The gyro filter chain between the estimate and the controller (`None` when the sensors are ideal).
     gyro: Option<GyroFilter>,
     controller: Box<dyn Controller>,
+    /// The supply the controller was last told ([`Controller::set_supply`]); NaN until it has been, and again
+    /// once another controller is set, so that the next tick tells it.
+    supply_told: f64,
     rates: Rates,
     /// The control period, the plant step (s) and the plant steps per tick, from `rates` (computed once: a tick
     /// should not divide).
@@ -107,6 +110,7 @@ impl Sim {
             estimator_spec: world.estimator.clone(),
             gyro: world.sensors.as_ref().map(|_| GyroFilter::new(&world.gyro_filter, rates.control_dt())),
             controller,
+            supply_told: f64::NAN,
             rates,
             dt: rates.control_dt(),
             dt_p: rates.physics_dt(),
@@ -200,6 +204,7 @@ impl Sim {
     /// Flies another controller from the next tick on.
     pub fn set_controller(&mut self, controller: Box<dyn Controller>) {
         self.controller = controller;
+        self.supply_told = f64::NAN;
     }
 
     /// Tells whether the motors draw power (the vehicle is armed); a headless flight is armed throughout.
@@ -255,9 +260,13 @@ impl Sim {
             }
             None => &self.estimate,
         };
-        // The controller's limits at the supply the battery gives now (PX4's normalised throttle), every tick, so
-        // that a controller swapped in flight has it too.
-        self.controller.set_supply(self.world.env().omega_max_factor);
+        // The controller's limits at the supply the battery gives now (PX4's normalised throttle), told when it
+        // changes (the battery steps at 100 Hz) and to every controller set.
+        let supply = self.world.env().omega_max_factor;
+        if supply != self.supply_told {
+            self.controller.set_supply(supply);
+            self.supply_told = supply;
+        }
         self.output = match control {
             Control::Track => self.controller.update(flown, reference, dt),
             Control::Attitude(target) => self.controller.update_attitude(flown, target, dt),
