@@ -30,7 +30,7 @@
 use std::io::{self, IoSliceMut};
 use std::net::{SocketAddr, UdpSocket as StdUdpSocket};
 use std::os::fd::AsFd;
-use std::sync::atomic::{AtomicBool, AtomicU8, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU8, AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, mpsc as std_mpsc};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
@@ -155,7 +155,46 @@ impl Link {
 struct Shared {
     links: Vec<Link>,
     ports: Vec<Port>,
+    /// The ports the reader queued a message for since the simulation thread last looked.
+    arrivals: Arrivals,
     stop: AtomicBool,
+}
+
+/// One bit per port, set by the reader after it queues a message for that port and cleared by the simulation
+/// thread when it looks ([`HubSender::take_arrivals`]), so that a tick reads only the queues that have something.
+/// Looking into an empty queue is cheap but touches the queue's memory: with hundreds of vehicles, a cache miss
+/// each per tick (`perf record` of a 500-vehicle swarm: 4–6 % of the simulation thread in the queues' `try_recv`).
+///
+/// The reader sets a bit after its message is in the queue (release), and the simulation thread clears it before
+/// it reads the queue (acquire): a message is never in a queue whose bit is clear. A message queued while its
+/// vehicle's queue is being read may be read at once and leave its bit set: the next tick finds the queue empty.
+struct Arrivals {
+    words: Vec<AtomicU64>,
+}
+
+impl Arrivals {
+    fn new(ports: usize) -> Arrivals {
+        Arrivals { words: (0..ports.div_ceil(64)).map(|_| AtomicU64::new(0)).collect() }
+    }
+
+    fn ring(&self, port: usize) {
+        if let Some(w) = self.words.get(port / 64) {
+            w.fetch_or(1 << (port % 64), Ordering::Release);
+        }
+    }
+
+    fn take(&self, mut arrived: impl FnMut(usize)) {
+        for (i, w) in self.words.iter().enumerate() {
+            if w.load(Ordering::Relaxed) == 0 {
+                continue;
+            }
+            let mut bits = w.swap(0, Ordering::Acquire);
+            while bits != 0 {
+                arrived(i * 64 + bits.trailing_zeros() as usize);
+                bits &= bits - 1;
+            }
+        }
+    }
 }
 
 /// Messages of one tick: each for a port (its index in [`Hub::port`]'s numbering).
@@ -177,6 +216,12 @@ pub struct HubSender {
 }
 
 impl HubSender {
+    /// Calls `arrived(port)` for every port the reader has queued a message for since the last call. A port not
+    /// named has nothing in its queue, unless the message is being queued right now (then the next call names it).
+    pub fn take_arrivals(&self, arrived: impl FnMut(usize)) {
+        self.shared.arrivals.take(arrived);
+    }
+
     /// Hands `batch` to the writer. A message for a port that already has [`OUTBOUND_QUEUE`] messages waiting is
     /// dropped and `dropped(port)` is called for it; so is one for a port that does not exist.
     pub fn send(&self, mut batch: Batch, mut dropped: impl FnMut(usize)) {
@@ -246,7 +291,8 @@ impl Hub {
                 ports: indices,
             });
         }
-        let shared = Arc::new(Shared { links, ports, stop: AtomicBool::new(false) });
+        let arrivals = Arrivals::new(ports.len());
+        let shared = Arc::new(Shared { links, ports, arrivals, stop: AtomicBool::new(false) });
         let (tx, rx) = std_mpsc::channel();
         let reader = {
             let shared = Arc::clone(&shared);
@@ -601,8 +647,10 @@ impl Reader {
         }
         for (p, msg) in queued.drain(..) {
             // A closed queue is a vehicle that has stopped (the run is ending), not a message lost to a full one.
-            if let Err(mpsc::error::TrySendError::Full(_)) = shared.ports[p].inbound.try_send(msg) {
-                LinkCounters::add(&c.inbound_dropped, 1);
+            match shared.ports[p].inbound.try_send(msg) {
+                Ok(()) => shared.arrivals.ring(p),
+                Err(mpsc::error::TrySendError::Full(_)) => LinkCounters::add(&c.inbound_dropped, 1),
+                Err(mpsc::error::TrySendError::Closed(_)) => {}
             }
         }
         for (p, ack) in acks.drain(..) {
@@ -641,6 +689,23 @@ mod tests {
         assert!(Route::of(Some(3)).takes(3));
         assert!(!Route::of(Some(3)).takes(4));
         assert!(Route::All.takes(7));
+    }
+
+    #[test]
+    fn arrivals_name_each_rung_port_once_and_are_cleared_by_the_look() {
+        let a = Arrivals::new(128);
+        let look = |a: &Arrivals| {
+            let mut seen = Vec::new();
+            a.take(|p| seen.push(p));
+            seen
+        };
+        assert!(look(&a).is_empty(), "nothing rung");
+        for p in [127, 0, 64, 63, 0] {
+            a.ring(p);
+        }
+        a.ring(128); // past the last word: ignored
+        assert_eq!(look(&a), vec![0, 63, 64, 127]);
+        assert!(look(&a).is_empty(), "a look clears what it saw");
     }
 
     #[test]

@@ -7,8 +7,9 @@
 //!
 //! ```text
 //!   hub reader ──── Inbound per (vehicle, link) (bounded, try_send) ──▶ sim thread, each tick, for each node:
-//!   (every socket)                                                      drain its links' inbound → node.handle,
-//!                                                                       node.tick (vehicle step, logs, protocol)
+//!   (every socket)  + a bit per port: "queued"                          drain its links' inbound (if a bit says
+//!                                                                       so) → node.handle, node.tick (vehicle
+//!                                                                       step, logs, protocol)
 //!   hub writer ◀─── one batch of the tick's messages (per port bound) ── ; then the swarm's separation check
 //! ```
 //!
@@ -786,6 +787,8 @@ struct Running {
     dropped: Vec<u64>,
     /// Which link's queue is read next.
     turn: usize,
+    /// The hub has queued a message for one of its links since its last tick ([`HubSender::take_arrivals`]).
+    arrived: bool,
     /// The node stops the run when it is done (`--exit-on-land`).
     exits: bool,
     /// Its home in the swarm's frame (NWU, m) and its rotor disc's radius (m).
@@ -799,8 +802,10 @@ struct Running {
 impl Running {
     /// One tick: the messages that came in, handled in turn across its links, then the node's step.
     fn step(&mut self, now: Now) {
-        while let Some(m) = next_inbound(&mut self.inbound, &mut self.turn) {
-            self.node.handle(&m, now, &mut self.out);
+        if std::mem::take(&mut self.arrived) {
+            while let Some(m) = next_inbound(&mut self.inbound, &mut self.turn) {
+                self.node.handle(&m, now, &mut self.out);
+            }
         }
         self.node.tick(now, &mut self.out);
     }
@@ -831,6 +836,7 @@ fn sim_loop(
                 ports: m.ports,
                 dropped,
                 turn: 0,
+                arrived: false,
                 exits,
                 offset: Vector3::new(n, -e, 0.0),
                 radius_m,
@@ -850,7 +856,7 @@ fn sim_loop(
                 .ok()
         })
         .flatten();
-    // Which (vehicle, link) each port is, for the drops the sender reports.
+    // Which (vehicle, link) each port is, for the drops the sender reports and the arrivals the reader rings.
     let owners: std::collections::HashMap<usize, (usize, usize)> = (nodes.iter().enumerate())
         .flat_map(|(v, r)| r.ports.iter().enumerate().map(move |(l, &p)| (p, (v, l))))
         .collect();
@@ -873,6 +879,11 @@ fn sim_loop(
         pacer.wait(k, k as f64 * control_dt, stop);
         let now = Now { wall_us: pacer.wall_us(), unix_us: link::unix_time_us() };
         let mut batch: Batch = Vec::new();
+        sender.take_arrivals(|port| {
+            if let Some(&(v, _)) = owners.get(&port) {
+                nodes[v].arrived = true;
+            }
+        });
         match &pool {
             Some(p) => p.install(|| nodes.par_iter_mut().for_each(|r| r.step(now))),
             None => nodes.iter_mut().for_each(|r| r.step(now)),
