@@ -138,8 +138,17 @@ fn own_links(n: usize) -> (Links, Vec<std::net::SocketAddr>) {
     (Links::PerVehicle(sets), addrs)
 }
 
+/// Whether two `flight.csv` logs hold the same rows for as long as both ran, and that is more than the take-off. A
+/// swarm ends with its last vehicle, and a vehicle that landed before logs on, idle on the ground, until then: when
+/// vehicle 0 crashes early, the others' logs end when the last of them lands, not when vehicle 0 would have.
+fn same_rows_while_both_ran(a: &[u8], b: &[u8]) -> bool {
+    let rows = |x: &[u8]| x.split(|c| *c == b'\n').filter(|r| !r.is_empty()).count();
+    let n = rows(a).min(rows(b));
+    n > 10_000 && a.split(|c| *c == b'\n').take(n).eq(b.split(|c| *c == b'\n').take(n))
+}
+
 /// A flood of malformed datagrams on one vehicle's port, or one vehicle crashing, leaves every other vehicle's
-/// flight as it was: the same `flight.csv` rows.
+/// flight as it was: the same `flight.csv` rows (while both swarms flew, when one vehicle crashed; below).
 #[test]
 fn a_flood_or_a_crash_stays_with_its_vehicle() {
     let tmp = tempfile::tempdir().unwrap();
@@ -200,7 +209,8 @@ fn a_flood_or_a_crash_stays_with_its_vehicle() {
     assert!(!m0.completed, "vehicle 0 lost a motor and did not complete");
     assert!(csv(&calm, 0) != csv(&crashed, 0));
     for v in 1..n {
-        assert!(csv(&calm, v) == csv(&crashed, v), "vehicle {v}'s flight changed when vehicle 0 crashed");
+        let (a, b) = (csv(&calm, v), csv(&crashed, v));
+        assert!(same_rows_while_both_ran(&a, &b), "vehicle {v}'s flight changed when vehicle 0 crashed");
         assert!(crash_run.vehicles[v].mission.as_ref().unwrap().completed);
     }
 }

@@ -123,6 +123,12 @@ const SCENARIOS: [(&str, Option<&str>); 5] =
 /// gear; the survey's pid saturates a rotor in its turns. With the shipped gains, `supertwist fly
 /// mission/survey.plan --controller pid`: mission time 139.7 s, path error RMS 0.370 → 0.364 m, max 1.670 →
 /// 1.666 m. The correction block flies ψ_d here, as it did then (`correction_yaw` in the gains of then).
+///
+/// And again, the survey's four, when the mission's carrot began to wait for a vehicle behind its reference (PX4's
+/// MPC_XY_ERR_MAX time stretch, `autopilot/vehicle/auto.rs`). A controller that tracks its reference within
+/// centimetres barely meets it; the PID, which lags by half a metre at cruise, waits. With the shipped gains,
+/// `supertwist fly mission/survey.plan --controller …`: st-smc mission time 139.6 → 139.7 s, path error RMS
+/// 0.372 m either way; pid 139.7 → 144.4 s, path error RMS 0.364 → 0.369 m, reference error RMS 0.520 → 0.248 m.
 const GOLDEN: [(&str, &str, u64); 24] = [
     ("paper", "st-smc", 0xc27a17e2b3e6b786),
     ("paper", "smc", 0x1e701e7d399d03b8),
@@ -144,10 +150,10 @@ const GOLDEN: [(&str, &str, u64); 24] = [
     ("helix", "smc", 0x51580652d0c49cd9),
     ("helix", "it2-fuzzy", 0xa209f18e4e284f93),
     ("helix", "pid", 0xc86491ea603086e2),
-    ("survey.plan", "st-smc", 0xb0b43bd1bc9374b5),
-    ("survey.plan", "smc", 0x1ff16c69951ca769),
-    ("survey.plan", "it2-fuzzy", 0x18ae69ece38e6d5f),
-    ("survey.plan", "pid", 0xfc2ff05a3b957e85),
+    ("survey.plan", "st-smc", 0x889d77dc28df6fec),
+    ("survey.plan", "smc", 0xb1df0148c242ec0e),
+    ("survey.plan", "it2-fuzzy", 0x80b13af32d2ce2fe),
+    ("survey.plan", "pid", 0x84b13742a64664a5),
 ];
 
 #[test]

@@ -83,6 +83,8 @@ pub(super) fn base_params() -> Vec<ParamValue> {
         p("FD_FAIL_P_TTRI", 0.3, 0.02, 5.0, "time the pitch must exceed FD_FAIL_P to be a failure (s, simulated)"),
         // PX4 `mc_pos_control_params`: the speed of a go-to (DO_REPOSITION without one) and of an orbit's approach.
         p("MPC_XY_CRUISE", 5.0, 3.0, 20.0, "horizontal cruise speed of a go-to and an orbit's approach (m/s)"),
+        // PX4 `mc_pos_control_params` (PositionSmoothing): how far a mission's trajectory runs ahead of the vehicle.
+        p("MPC_XY_ERR_MAX", 2.0, 0.1, 10.0, "horizontal lag at which a mission's trajectory waits for the vehicle (m)"),
         // PX4 `flight_task_orbit_params.yaml`.
         p("MC_ORBIT_RAD_MAX", 1000.0, 1.0, 10000.0, "largest orbit radius (m)"),
         i("MC_ORBIT_YAW_MOD", 0.0, 0.0, 4.0, "orbit yaw: 0 to centre, 1 initial heading, 2 free, 3 tangent, 4 sticks"),

@@ -5,6 +5,7 @@ use nalgebra::Vector3;
 
 use super::vehicle;
 use crate::autopilot::*;
+use crate::control::ControllerKind;
 use crate::geo::GeoHome;
 use crate::mission::{Mission, MissionItem, cmd, frame};
 
@@ -278,4 +279,45 @@ fn path_distance_is_the_nearest_segments_distance_bit_for_bit() {
         }
     }
     assert_eq!(path_distance(&Vector3::zeros(), &[]), f64::INFINITY);
+}
+
+/// PX4's mission trajectory waits for a vehicle that falls behind it (MPC_XY_ERR_MAX): flown by the PID, whose
+/// position loop lags the reference by up to a metre at cruise speed, a smaller MPC_XY_ERR_MAX holds the lag
+/// near it and the mission takes longer; 0 turns the wait off, and the lag is the controller's alone. ST-SMC,
+/// which tracks its reference within centimetres, flies the same mission in the same time either way.
+#[test]
+fn the_mission_trajectory_waits_for_a_vehicle_behind_it() {
+    let fly = |kind: ControllerKind, err_max: f32| {
+        let mut v = super::vehicle_with(kind);
+        v.set_param("MPC_XY_ERR_MAX", err_max).unwrap();
+        v.set_mission(Mission { items: vec![takeoff(5.0), wp(40.0, 0.0, 5.0), wp(40.0, -30.0, 5.0), land_here()] })
+            .unwrap();
+        v.start_mission(None).unwrap();
+        v.arm(false).unwrap();
+        let (mut lag, mut finished_at) = (0.0_f64, None);
+        for _ in 0..90_000 {
+            v.step();
+            let tm = v.telemetry();
+            if v.take_events().iter().any(|e| matches!(e, Event::MissionFinished)) {
+                finished_at = Some(v.time_s());
+            }
+            if tm.landed == LandedState::InAir && tm.state.position.z > 4.5 {
+                lag = lag.max((tm.reference.position - tm.state.position).xy().norm());
+            }
+            if !tm.armed {
+                break;
+            }
+        }
+        (lag, finished_at.expect("the mission finishes"))
+    };
+    let (lag_free, t_free) = fly(ControllerKind::Pid, 10.0);
+    let (lag_def, t_def) = fly(ControllerKind::Pid, 2.0);
+    let (lag_wait, t_wait) = fly(ControllerKind::Pid, 0.5);
+    assert!(lag_wait < lag_def && lag_def < lag_free, "PID lag {lag_free:.3} / {lag_def:.3} / {lag_wait:.3} m");
+    assert!(lag_wait < 0.55, "the trajectory stops at MPC_XY_ERR_MAX 0.5 m: lag {lag_wait:.3} m");
+    assert!(t_wait > t_def && t_def > t_free, "PID mission ends at {t_free:.2} / {t_def:.2} / {t_wait:.2} s");
+    let (st_free, st_t_free) = fly(ControllerKind::StSmc, 10.0);
+    let (st_wait, st_t_wait) = fly(ControllerKind::StSmc, 0.5);
+    assert!(st_free < 0.05 && st_wait < 0.05, "ST-SMC lag {st_free:.3} / {st_wait:.3} m");
+    assert!((st_t_wait - st_t_free).abs() < 0.1, "ST-SMC mission ends at {st_t_free:.2} / {st_t_wait:.2} s");
 }

@@ -19,11 +19,16 @@ use crate::sim::Rates;
 
 /// An x500 flying ST-SMC at 1 kHz, on the ground at home.
 pub(super) fn vehicle() -> Vehicle {
+    vehicle_with(ControllerKind::StSmc)
+}
+
+/// An x500 flying `controller` at 1 kHz in the ideal world, on the ground at home.
+pub(super) fn vehicle_with(controller: ControllerKind) -> Vehicle {
     let airframe =
         load_airframe(&Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../..")).join("sitl/x500.toml")).unwrap();
     Vehicle::new(VehicleConfig {
         airframe,
-        controller: ControllerKind::StSmc,
+        controller,
         rates: Rates { physics_hz: 1000, control_hz: 1000 },
         world: crate::world::WorldSpec::ideal(),
     })

@@ -395,6 +395,25 @@ impl Vehicle {
         }
     }
 
+    /// How fast the carrot's clock runs, as a fraction of the vehicle's: PX4's mission trajectory waits for a
+    /// vehicle that is behind it (`PositionSmoothing::_generateTrajectory`, src/lib/motion_planning in
+    /// PX4-Autopilot). With e_xy the horizontal distance from the vehicle's estimate to the reference it tracks,
+    /// the trajectory's time runs at 1 − min(e_xy / MPC_XY_ERR_MAX, 1) of the clock while the reference is ahead
+    /// of the vehicle (the lag has no component against the reference's velocity), and at the clock's rate when
+    /// the vehicle is ahead, or when MPC_XY_ERR_MAX is 0.
+    ///
+    /// PX4's trajectory is what its position controller tracks; here that is the shaper's output, which follows
+    /// the carrot. So the lag is measured from the shaper, not from the carrot: the shaper's own lag behind the
+    /// carrot, which rounds every corner by design, is part of the trajectory and does not slow it. The horizontal
+    /// lag stretches the carrot's whole 3-D line, as PX4's stretched all three axes before its vertical axis was
+    /// given a stretch of its own from the vertical lag (not flown here).
+    fn carrot_time_stretch(&self) -> f64 {
+        let err_max = self.every_tick.xy_err_max_m;
+        let lag = self.shaper.p - self.sim.estimate().position;
+        let behind = lag.x * self.shaper.v.x + lag.y * self.shaper.v.y >= 0.0;
+        if err_max > 0.0 && behind { 1.0 - (lag.x.hypot(lag.y) / err_max).clamp(0.0, 1.0) } else { 1.0 }
+    }
+
     /// Moves the carrot along its line and makes it the target.
     fn move_carrot(&mut self, dt: f64) {
         let lim = self.limits();
@@ -427,10 +446,11 @@ impl Vehicle {
         let v_cap = segment_speed_cap(&dir, self.auto.cruise, &lim);
         let v_brake = (v_end * v_end + 2.0 * acc * d).sqrt();
         let current = usize::from(self.mission_current());
+        let dt_carrot = dt * self.carrot_time_stretch();
         let c = &mut self.auto.carrot;
         let speed_before = c.speed;
-        c.speed = (c.speed + acc * dt).min(v_cap).min(v_brake);
-        let step = c.speed * dt;
+        c.speed = (c.speed + acc * dt_carrot).min(v_cap).min(v_brake);
+        let step = c.speed * dt_carrot;
         if step >= d {
             c.p = goal;
             if stop {

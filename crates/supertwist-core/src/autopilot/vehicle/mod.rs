@@ -721,6 +721,8 @@ pub(super) struct TickParams {
     pub(super) yawrauto_max_rad_s: f64,
     /// COM_DL_LOSS_T (s).
     pub(super) dl_loss_s: f64,
+    /// MPC_XY_ERR_MAX (m).
+    pub(super) xy_err_max_m: f64,
 }
 
 impl TickParams {
@@ -733,6 +735,7 @@ impl TickParams {
             spin_arm: f64::from(p.get("MOT_SPIN_ARM")),
             yawrauto_max_rad_s: f64::from(p.get("MPC_YAWRAUTO_MAX")).to_radians(),
             dl_loss_s: f64::from(p.get("COM_DL_LOSS_T")),
+            xy_err_max_m: f64::from(p.get("MPC_XY_ERR_MAX")),
         }
     }
 }
