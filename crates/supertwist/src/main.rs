@@ -581,9 +581,9 @@ fn swarm_exit(summary: &Summary) -> ExitCode {
     let completed = judged.iter().filter(|m| m.completed).count();
     let sep = summary.separation;
     println!(
-        "swarm: {n} vehicles, {:.2}x real time, {} collisions, minimum separation {}{}",
+        "swarm: {n} vehicles, {:.2}x real time, {}, minimum separation {}{}",
         summary.real_time_factor(),
-        sep.collisions,
+        sitl::collisions_text(sep.collisions),
         sep.min_separation_m.map_or("-".into(), |d| format!("{d:.2} m")),
         if judged.is_empty() {
             String::new()

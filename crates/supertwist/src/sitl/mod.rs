@@ -597,10 +597,10 @@ fn write_swarm_records(dir: &Path, s: &Summary) -> Result<(), SitlError> {
     write_json(&dir.join("metrics.json"), &metrics)?;
     let path = dir.join("tracks.png");
     let title = format!(
-        "{} vehicles, {:.0} s: {} collisions, closest approach {}",
+        "{} vehicles, {:.0} s: {}, closest approach {}",
         s.vehicles.len(),
         s.sim_time_s,
-        sep.collisions,
+        collisions_text(sep.collisions),
         sep.min_separation_m.map_or("-".into(), |d| format!("{d:.2} m"))
     );
     if let Err(e) = swarm_plot::tracks(&path, &title, &s.tracks) {
@@ -697,6 +697,11 @@ fn finish_vehicle(
     })
 }
 
+/// "1 collision", "0 collisions", "3 collisions": how the swarm's summary line and figure count them.
+pub fn collisions_text(n: u64) -> String {
+    if n == 1 { "1 collision".into() } else { format!("{n} collisions") }
+}
+
 /// Writes `value` as pretty JSON to `path`, through a temporary file renamed over it.
 ///
 /// # Errors
@@ -730,9 +735,9 @@ fn log_summary(s: &Summary) {
     if swarm {
         let sep = s.separation;
         tracing::info!(
-            "swarm of {}: {} collisions, minimum separation {}",
+            "swarm of {}: {}, minimum separation {}",
             s.vehicles.len(),
-            sep.collisions,
+            collisions_text(sep.collisions),
             sep.min_separation_m.map_or("- (never two in the air)".into(), |d| format!("{d:.2} m"))
         );
     }

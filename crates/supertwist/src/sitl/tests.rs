@@ -227,3 +227,10 @@ mod node {
         assert_eq!(b.node.vehicle().ticks(), 39_500, "the node ticked once per tick it was asked");
     }
 }
+
+#[test]
+fn the_summary_counts_one_collision_in_the_singular() {
+    assert_eq!(super::collisions_text(0), "0 collisions");
+    assert_eq!(super::collisions_text(1), "1 collision");
+    assert_eq!(super::collisions_text(3), "3 collisions");
+}
