@@ -129,6 +129,10 @@ const SCENARIOS: [(&str, Option<&str>); 5] =
 /// centimetres barely meets it; the PID, which lags by half a metre at cruise, waits. With the shipped gains,
 /// `supertwist fly mission/survey.plan --controller …`: st-smc mission time 139.6 → 139.7 s, path error RMS
 /// 0.372 m either way; pid 139.7 → 144.4 s, path error RMS 0.364 → 0.369 m, reference error RMS 0.520 → 0.248 m.
+///
+/// And again, the survey's four, when the carrot began to be held to the take-off ramp the shaper follows, so that
+/// the reference no longer stalls half a metre below the take-off altitude and crawls up the rest: st-smc 139.7 →
+/// 137.7 s, path error RMS 0.372 → 0.376 m; pid 144.4 → 142.4 s, 0.369 → 0.372 m.
 const GOLDEN: [(&str, &str, u64); 24] = [
     ("paper", "st-smc", 0xc27a17e2b3e6b786),
     ("paper", "smc", 0x1e701e7d399d03b8),
@@ -150,10 +154,10 @@ const GOLDEN: [(&str, &str, u64); 24] = [
     ("helix", "smc", 0x51580652d0c49cd9),
     ("helix", "it2-fuzzy", 0xa209f18e4e284f93),
     ("helix", "pid", 0xc86491ea603086e2),
-    ("survey.plan", "st-smc", 0x889d77dc28df6fec),
-    ("survey.plan", "smc", 0xb1df0148c242ec0e),
-    ("survey.plan", "it2-fuzzy", 0x80b13af32d2ce2fe),
-    ("survey.plan", "pid", 0x84b13742a64664a5),
+    ("survey.plan", "st-smc", 0xc3b1b13a5cd48248),
+    ("survey.plan", "smc", 0x85d63faa82c072c0),
+    ("survey.plan", "it2-fuzzy", 0x2080e10089d22442),
+    ("survey.plan", "pid", 0x52a113621cff2d12),
 ];
 
 #[test]

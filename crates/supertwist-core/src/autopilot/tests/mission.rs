@@ -321,3 +321,32 @@ fn the_mission_trajectory_waits_for_a_vehicle_behind_it() {
     assert!(st_free < 0.05 && st_wait < 0.05, "ST-SMC lag {st_free:.3} / {st_wait:.3} m");
     assert!((st_t_wait - st_t_free).abs() < 0.1, "ST-SMC mission ends at {st_t_free:.2} / {st_t_wait:.2} s");
 }
+
+/// A mission's take-off climbs to its altitude without a creep at the end: the carrot is held to the take-off ramp
+/// the shaper follows, so the reference leaves the ramp where the carrot is, and does not stop short of the altitude
+/// and crawl up its last half-metre (as it did when the carrot climbed away during the ramp: the reference stalled
+/// at 9.55 m, and the survey's take-off was done 2 s later than now).
+#[test]
+fn a_mission_take_off_climbs_to_its_altitude_without_creeping() {
+    for kind in [ControllerKind::StSmc, ControllerKind::Pid] {
+        let mut v = super::vehicle_with(kind);
+        v.set_mission(Mission { items: vec![takeoff(10.0), wp(30.0, 0.0, 10.0), land_here()] }).unwrap();
+        v.start_mission(None).unwrap();
+        v.arm(false).unwrap();
+        let (mut done, mut slowest) = (None, f64::INFINITY);
+        while done.is_none() && v.time_s() < 30.0 {
+            v.step();
+            let r = v.telemetry().reference;
+            if (2.0..9.7).contains(&r.position.z) {
+                slowest = slowest.min(r.velocity.z);
+            }
+            if v.take_events().iter().any(|e| matches!(e, Event::MissionItemReached(0))) {
+                done = Some(v.time_s());
+            }
+        }
+        let done = done.expect("the take-off was done");
+        assert!(slowest > 0.5, "{kind}: the reference climbed at {slowest:.3} m/s at its slowest below 9.7 m");
+        // Spool-up 1 s, the 3 s ramp, 10 m at up to 3 m/s and the carrot's braking: about 6 s.
+        assert!(done < 7.0, "{kind}: take-off done at {done:.2} s");
+    }
+}

@@ -414,6 +414,21 @@ impl Vehicle {
         if err_max > 0.0 && behind { 1.0 - (lag.x.hypot(lag.y) / err_max).clamp(0.0, 1.0) } else { 1.0 }
     }
 
+    /// While the vehicle takes off, the shaper follows PX4's take-off ramp rather than the carrot
+    /// (`takeoff_ceiling`); the carrot is held to the ramp too, its climb rate to the ramp's. Left to climb at the
+    /// mission's rate from the spool-up on, it was a metre or more above the reference when the vehicle left the
+    /// ramp, and the shaper, already at MPC_Z_VEL_MAX_UP, could not close that lag before the carrot stopped at the
+    /// take-off altitude: the reference then crept up its last half-metre for two seconds, and the take-off was
+    /// done (within 0.3 m) one to two seconds later than it needed, by an amount the sensor noise decided.
+    fn hold_carrot_to_the_takeoff_ramp(&mut self) {
+        let Some([z, v, _]) = self.takeoff_ceiling(self.time_s()) else { return };
+        let c = &mut self.auto.carrot;
+        if c.p.z > z {
+            c.p.z = z;
+            c.speed = c.speed.min(v);
+        }
+    }
+
     /// Moves the carrot along its line and makes it the target.
     fn move_carrot(&mut self, dt: f64) {
         let lim = self.limits();
@@ -471,6 +486,7 @@ impl Vehicle {
         } else {
             c.p += dir * step;
         }
+        self.hold_carrot_to_the_takeoff_ramp();
         let c = self.auto.carrot;
         self.target = c.p;
         self.target_vel = if c.speed > 0.0 { dir * c.speed } else { Vector3::zeros() };
