@@ -138,7 +138,8 @@ fn own_links(n: usize) -> (Links, Vec<std::net::SocketAddr>) {
     (Links::PerVehicle(sets), addrs)
 }
 
-/// Whether two `flight.csv` logs hold the same rows for as long as both ran, and that is more than the take-off. A
+/// Whether two `flight.csv` logs hold the same rows for as long as both ran, and that is more than 10 000 rows (10 s
+/// of the log's 1 kHz; the short mission's flight lasts 16 s, its take-off 6 s). A
 /// swarm ends with its last vehicle, and a vehicle that landed before logs on, idle on the ground, until then: when
 /// vehicle 0 crashes early, the others' logs end when the last of them lands, not when vehicle 0 would have.
 fn same_rows_while_both_ran(a: &[u8], b: &[u8]) -> bool {

@@ -282,9 +282,9 @@ fn path_distance_is_the_nearest_segments_distance_bit_for_bit() {
 }
 
 /// PX4's mission trajectory waits for a vehicle that falls behind it (MPC_XY_ERR_MAX): flown by the PID, whose
-/// position loop lags the reference by up to a metre at cruise speed, a smaller MPC_XY_ERR_MAX holds the lag
-/// near it and the mission takes longer; 0 turns the wait off, and the lag is the controller's alone. ST-SMC,
-/// which tracks its reference within centimetres, flies the same mission in the same time either way.
+/// position loop lags the reference by up to 0.8 m at cruise speed, a smaller MPC_XY_ERR_MAX holds the lag near
+/// it and the mission takes longer (10 m, the largest PX4 allows, waits least: a clock at 0.9 for 1 m of lag).
+/// ST-SMC, which tracks its reference within centimetres, flies the same mission in the same time either way.
 #[test]
 fn the_mission_trajectory_waits_for_a_vehicle_behind_it() {
     let fly = |kind: ControllerKind, err_max: f32| {
@@ -310,16 +310,16 @@ fn the_mission_trajectory_waits_for_a_vehicle_behind_it() {
         }
         (lag, finished_at.expect("the mission finishes"))
     };
-    let (lag_free, t_free) = fly(ControllerKind::Pid, 10.0);
+    let (lag_loose, t_loose) = fly(ControllerKind::Pid, 10.0);
     let (lag_def, t_def) = fly(ControllerKind::Pid, 2.0);
     let (lag_wait, t_wait) = fly(ControllerKind::Pid, 0.5);
-    assert!(lag_wait < lag_def && lag_def < lag_free, "PID lag {lag_free:.3} / {lag_def:.3} / {lag_wait:.3} m");
+    assert!(lag_wait < lag_def && lag_def < lag_loose, "PID lag {lag_loose:.3} / {lag_def:.3} / {lag_wait:.3} m");
     assert!(lag_wait < 0.55, "the trajectory stops at MPC_XY_ERR_MAX 0.5 m: lag {lag_wait:.3} m");
-    assert!(t_wait > t_def && t_def > t_free, "PID mission ends at {t_free:.2} / {t_def:.2} / {t_wait:.2} s");
-    let (st_free, st_t_free) = fly(ControllerKind::StSmc, 10.0);
+    assert!(t_wait > t_def && t_def > t_loose, "PID mission ends at {t_loose:.2} / {t_def:.2} / {t_wait:.2} s");
+    let (st_loose, st_t_loose) = fly(ControllerKind::StSmc, 10.0);
     let (st_wait, st_t_wait) = fly(ControllerKind::StSmc, 0.5);
-    assert!(st_free < 0.05 && st_wait < 0.05, "ST-SMC lag {st_free:.3} / {st_wait:.3} m");
-    assert!((st_t_wait - st_t_free).abs() < 0.1, "ST-SMC mission ends at {st_t_free:.2} / {st_t_wait:.2} s");
+    assert!(st_loose < 0.05 && st_wait < 0.05, "ST-SMC lag {st_loose:.3} / {st_wait:.3} m");
+    assert!((st_t_wait - st_t_loose).abs() < 0.1, "ST-SMC mission ends at {st_t_loose:.2} / {st_t_wait:.2} s");
 }
 
 /// A mission's take-off climbs to its altitude without a creep at the end: the carrot is held to the take-off ramp
@@ -346,7 +346,7 @@ fn a_mission_take_off_climbs_to_its_altitude_without_creeping() {
         }
         let done = done.expect("the take-off was done");
         assert!(slowest > 0.5, "{kind}: the reference climbed at {slowest:.3} m/s at its slowest below 9.7 m");
-        // Spool-up 1 s, the 3 s ramp, 10 m at up to 3 m/s and the carrot's braking: about 6 s.
+        // The 1 s spool-up, the take-off ramp's first half-metre, 10 m at up to 3 m/s and the carrot's braking: 6.1 s.
         assert!(done < 7.0, "{kind}: take-off done at {done:.2} s");
     }
 }

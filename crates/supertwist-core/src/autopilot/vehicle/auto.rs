@@ -2,7 +2,9 @@
 //! "carrot" runs along the straight lines between waypoints at the cruise speed, slowing for corners and stopping
 //! only where an item asks for it (a hold time, a loiter, take-off, landing, the last item), and the vehicle's
 //! jerk-limited shaper turns the carrot into the reference the controller tracks (continuous velocity, bounded
-//! acceleration and jerk).
+//! acceleration and jerk). The carrot waits for a vehicle that falls behind that reference, as PX4's trajectory
+//! does (MPC_XY_ERR_MAX, `carrot_time_stretch`), and is held to the take-off ramp while the vehicle
+//! takes off.
 //!
 //! Two indices move along the mission: the carrot's (the item it is heading for, which may run ahead through
 //! items that need no stop) and the current item's (MISSION_CURRENT), which advances only when the vehicle has
@@ -400,13 +402,20 @@ impl Vehicle {
     /// PX4-Autopilot). With e_xy the horizontal distance from the vehicle's estimate to the reference it tracks,
     /// the trajectory's time runs at 1 − min(e_xy / MPC_XY_ERR_MAX, 1) of the clock while the reference is ahead
     /// of the vehicle (the lag has no component against the reference's velocity), and at the clock's rate when
-    /// the vehicle is ahead, or when MPC_XY_ERR_MAX is 0.
+    /// the vehicle is ahead (MPC_XY_ERR_MAX is at least 0.1 m, PX4's range; 0 would be read as no wait). At
+    /// MPC_XY_ERR_MAX the carrot stops until the vehicle comes back within it, with no timeout, as PX4's
+    /// trajectory does: a vehicle that cannot return to its reference is not led further.
     ///
     /// PX4's trajectory is what its position controller tracks; here that is the shaper's output, which follows
     /// the carrot. So the lag is measured from the shaper, not from the carrot: the shaper's own lag behind the
     /// carrot, which rounds every corner by design, is part of the trajectory and does not slow it. The horizontal
     /// lag stretches the carrot's whole 3-D line, as PX4's stretched all three axes before its vertical axis was
     /// given a stretch of its own from the vertical lag (not flown here).
+    ///
+    /// The velocity fed forward stays the carrot's unstretched speed, as PX4 leaves its trajectory's velocity
+    /// unstretched and its position controller flies it. Through the shaper (bandwidth ω) that becomes a lead:
+    /// while the clock runs at s, the reference settles 3 (1 − s) v / ω ahead of the carrot, at most 3 v / ω when
+    /// the carrot stops (12.5 m at 5 m/s), and it falls back onto the carrot as the vehicle catches up.
     fn carrot_time_stretch(&self) -> f64 {
         let err_max = self.every_tick.xy_err_max_m;
         let lag = self.shaper.p - self.sim.estimate().position;
@@ -417,15 +426,21 @@ impl Vehicle {
     /// While the vehicle takes off, the shaper follows PX4's take-off ramp rather than the carrot
     /// (`takeoff_ceiling`); the carrot is held to the ramp too, its climb rate to the ramp's. Left to climb at the
     /// mission's rate from the spool-up on, it was a metre or more above the reference when the vehicle left the
-    /// ramp, and the shaper, already at MPC_Z_VEL_MAX_UP, could not close that lag before the carrot stopped at the
-    /// take-off altitude: the reference then crept up its last half-metre for two seconds, and the take-off was
-    /// done (within 0.3 m) one to two seconds later than it needed, by an amount the sensor noise decided.
-    fn hold_carrot_to_the_takeoff_ramp(&mut self) {
+    /// ramp, and the shaper, capped at MPC_Z_VEL_MAX_UP like the carrot, could not close that lag before the
+    /// carrot stopped at the take-off altitude: the reference then crept up its last half-metre for two seconds,
+    /// and the take-off was done (within 0.3 m) one to two seconds later than it needed, by an amount the sensor
+    /// noise decided. Only a rising line is held (`dir` the carrot's unit direction), its speed so that its climb
+    /// rate is the ramp's: a take-off done before the vehicle has left the ramp (a take-off altitude below it)
+    /// does not hold the next leg.
+    fn hold_carrot_to_the_takeoff_ramp(&mut self, dir: &Vector3<f64>) {
+        if dir.z <= 1e-9 {
+            return;
+        }
         let Some([z, v, _]) = self.takeoff_ceiling(self.time_s()) else { return };
         let c = &mut self.auto.carrot;
         if c.p.z > z {
             c.p.z = z;
-            c.speed = c.speed.min(v);
+            c.speed = c.speed.min(v / dir.z);
         }
     }
 
@@ -486,7 +501,7 @@ impl Vehicle {
         } else {
             c.p += dir * step;
         }
-        self.hold_carrot_to_the_takeoff_ramp();
+        self.hold_carrot_to_the_takeoff_ramp(&dir);
         let c = self.auto.carrot;
         self.target = c.p;
         self.target_vel = if c.speed > 0.0 { dir * c.speed } else { Vector3::zeros() };
