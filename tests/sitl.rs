@@ -259,7 +259,9 @@ async fn log_dir_gets_a_tlog_and_a_flight_csv() {
     for seq in 0..3 {
         sock.send_to(&frame(&gcs_heartbeat(), seq), d.addr).await.unwrap();
     }
-    d.wait_for("three messages", |s| s.messages_in >= 3).await;
+    // And something sent: a tick has run, so `flight.csv` has a row (on a loaded machine the three can all arrive
+    // before the first tick).
+    d.wait_for("three messages and telemetry", |s| s.messages_in >= 3 && s.messages_out >= 1).await;
     let s = d.stop().await;
     let t1 = link::unix_time_us();
 
