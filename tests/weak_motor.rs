@@ -9,7 +9,10 @@
 //! strikes, 3.17 m, 0.85 rad, 0.62 m; the PID 4.09 m, 0.14 rad, 0.17 m. Since the sliding-mode controllers' command
 //! filter on the tilt references, and the adaptive ST-SMC's flying ST-SMC's outer bands, the adaptive ST-SMC keeps
 //! 4.15 m and 0.61 rad (`supertwist fly mission/helix.toml --controller ast-smc --world
-//! mission/worlds/weak-motor.toml`). Before the rigid-body model and the
+//! mission/worlds/weak-motor.toml`). Since their faster roll and pitch band (T 0.4 → 0.125 s, C 20 → 100), which
+//! catches the fault's torque step before it tilts the vehicle, both fly it better than the PID: ST-SMC 4.34 m,
+//! 0.16 rad, 0.08 m RMS; the adaptive ST-SMC 4.29 m, 0.13 rad, 0.09 m; the PID 4.18 m, 0.14 rad, 0.11 m; the
+//! bounds below keep that. Before the rigid-body model and the
 //! chain rule ST-SMC flew 0.75 m RMS and the adaptive ST-SMC touched the ground; before yaw was given up, holding
 //! it out of PX4's 15 % headroom took the thrust and every controller sank to the ground at 4 m/s.
 
@@ -27,7 +30,7 @@ fn repo(p: &str) -> PathBuf {
 #[test]
 fn a_weak_motor_costs_yaw_not_altitude() {
     for (kind, tilt_max, rms_max) in
-        [(ControllerKind::StSmc, 0.6, 1.0), (ControllerKind::AstSmc, 0.95, 0.8), (ControllerKind::Pid, 0.2, 0.3)]
+        [(ControllerKind::StSmc, 0.25, 0.15), (ControllerKind::AstSmc, 0.25, 0.15), (ControllerKind::Pid, 0.2, 0.3)]
     {
         let sc = load_scenario(&repo("mission/helix.toml"), None).unwrap();
         let world = load_world(&repo("mission/worlds/weak-motor.toml")).unwrap();

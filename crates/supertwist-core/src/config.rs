@@ -563,11 +563,11 @@ mod tests {
         );
         // A gain, the airframe and the world each name their key below the table they are in.
         let af = "sitl/x500.toml (edited)";
-        let gains = BUILT_IN_AIRFRAME_TEXT.replace("c1 = 17.8885", "c1 = 1.0");
+        let gains = BUILT_IN_AIRFRAME_TEXT.replace("c1 = 40.0", "c1 = 1.0");
         let e = parse_airframe(Path::new(af), &gains).unwrap_err();
         let ConfigError::Invalid { key, expected, .. } = &e else { panic!("{e:?}") };
         assert_eq!(key, "gains.st_smc.roll.c1");
-        assert!(expected.starts_with("c1 > 7.7460 = sqrt(c2 + C) for C = 20, c2 = 40"), "{expected}");
+        assert!(expected.starts_with("c1 > 17.3205 = sqrt(c2 + C) for C = 100, c2 = 200"), "{expected}");
         let heavy = BUILT_IN_AIRFRAME_TEXT.replace("mass_kg = 2.064", "mass_kg = -2.064");
         let e = parse_airframe(Path::new(af), &heavy).unwrap_err();
         assert!(matches!(&e, ConfigError::Invalid { key, .. } if key == "airframe.mass_kg"), "{e:?}");

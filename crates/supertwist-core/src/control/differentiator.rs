@@ -32,7 +32,7 @@ pub enum DifferentiatorKind {
 }
 
 /// The default bandwidth of [`CommandFilter`] (rad/s), for a `[gains.*]` table that names none.
-pub const DEFAULT_BANDWIDTH_RAD_S: f64 = 40.0;
+pub const DEFAULT_BANDWIDTH_RAD_S: f64 = 30.0;
 
 /// A differentiator of either kind.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -23,9 +23,8 @@ impl Default for Limits {
 
 impl Default for StSmcGains {
     /// The x500's: c₂ = 2C and c₁ ≥ 3.46 √C on every axis (eq. (17)), the implicit law, the command filter at
-    /// 40 rad/s on the tilt references, and design periods of 1/λ (yaw), for x, y (with λ = 2.5) and z the
-    /// robustness campaign's choice for a calm attitude, and for roll and pitch the tuner's choice with the gyro
-    /// filter chain (`sitl/x500.toml` says how).
+    /// 30 rad/s on the tilt references, a design period of 1/λ for yaw, and for x, y (with λ = 2.5), z, roll and
+    /// pitch (with C = 100) the robustness campaign's choice for a calm attitude (`sitl/x500.toml` says how).
     fn default() -> Self {
         let axis = |lambda, c1, c2, perturbation_bound, w_max, period_s| AxisSt {
             lambda,
@@ -39,8 +38,8 @@ impl Default for StSmcGains {
             x: axis(2.5, 1.78885, 0.4, 0.2, 5.0, 0.75),
             y: axis(2.5, 1.78885, 0.4, 0.2, 5.0, 0.75),
             z: axis(2.0, 4.0, 2.0, 1.0, 5.0, 0.2),
-            roll: axis(8.0, 17.8885, 40.0, 20.0, 200.0, 0.4),
-            pitch: axis(8.0, 17.8885, 40.0, 20.0, 200.0, 0.4),
+            roll: axis(8.0, 40.0, 200.0, 100.0, 200.0, 0.125),
+            pitch: axis(8.0, 40.0, 200.0, 100.0, 200.0, 0.125),
             yaw: axis(3.0, 5.65685, 4.0, 2.0, 20.0, 0.333),
             differentiator_lipschitz: 200.0,
             differentiator: DifferentiatorKind::Linear,
@@ -74,8 +73,8 @@ impl Default for AstSmcGains {
             x: axis(2.5, 1.78885, 0.4, 5.0, 0.75, [0.45, 7.2, 1.8, 0.18, 0.02]),
             y: axis(2.5, 1.78885, 0.4, 5.0, 0.75, [0.45, 7.2, 1.8, 0.18, 0.02]),
             z: axis(2.0, 4.0, 2.0, 5.0, 0.2, [1.0, 16.0, 4.0, 0.4, 0.02]),
-            roll: axis(8.0, 17.8885, 40.0, 200.0, 0.4, [4.5, 72.0, 90.0, 1.8, 0.01]),
-            pitch: axis(8.0, 17.8885, 40.0, 200.0, 0.4, [4.5, 72.0, 90.0, 1.8, 0.01]),
+            roll: axis(8.0, 40.0, 200.0, 200.0, 0.125, [10.0, 160.0, 200.0, 4.0, 0.01]),
+            pitch: axis(8.0, 40.0, 200.0, 200.0, 0.125, [10.0, 160.0, 200.0, 4.0, 0.01]),
             yaw: axis(3.0, 5.65685, 4.0, 20.0, 0.333, [1.4, 22.6, 5.7, 0.57, 0.01]),
             gamma1: 2.0,
             mu_factor: 3.0,

@@ -32,15 +32,15 @@ fn hover_torque_variation(kind: ControllerKind, world: &WorldSpec) -> (f64, bool
 
 /// In the realistic world every controller flies the filtered rates: with PX4's defaults (40 Hz, 20 Hz) the PID's
 /// torques move far less than with the chain off (every frequency 0; its D term differentiates the rate: measured
-/// 6 against 562 N m/s), and the ST-SMC's, whose linear band (T = 0.4 s) passes little rate noise, no more (11.4
-/// against 12.0). In the ideal world there is no chain at all: the controllers fly the true state.
+/// 3.1 against 535 N m/s), and the ST-SMC's, whose linear band (T = 0.125 s) passes rate noise with gain 2/T, by
+/// a seventh (1.7 against 11.8). In the ideal world there is no chain at all: the controllers fly the true state.
 #[test]
 fn the_chain_runs_on_real_sensors_and_calms_the_torques() {
     assert!(!hover_torque_variation(ControllerKind::Pid, &WorldSpec::ideal()).1);
     let on = WorldSpec::realistic();
     let mut off = WorldSpec::realistic();
     off.gyro_filter = GyroFilterSpec { cutoff_hz: 0.0, d_cutoff_hz: 0.0, notch_hz: 0.0, notch_bandwidth_hz: 20.0 };
-    for (kind, at_most) in [(ControllerKind::Pid, 0.1), (ControllerKind::StSmc, 1.0)] {
+    for (kind, at_most) in [(ControllerKind::Pid, 0.1), (ControllerKind::StSmc, 0.3)] {
         let (filtered, has) = hover_torque_variation(kind, &on);
         let (raw, _) = hover_torque_variation(kind, &off);
         assert!(has);
