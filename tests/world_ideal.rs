@@ -133,6 +133,12 @@ const SCENARIOS: [(&str, Option<&str>); 5] =
 /// And again, the survey's four, when the carrot began to be held to the take-off ramp the shaper follows, so that
 /// the reference no longer stalls half a metre below the take-off altitude and crawls up the rest: st-smc 139.7 →
 /// 137.7 s, path error RMS 0.372 → 0.376 m; pid 144.4 → 142.4 s, 0.369 → 0.372 m.
+///
+/// And again, the helix's and the survey's smc, when the sliding-mode family began to fly PX4's vertical priority
+/// with its horizontal margin (MPC_THR_XY_MARG, `control::common::vertical_force_kept`): the SMC of then is the one
+/// controller here whose torques take its rotors to their limit (above), where the priority now cuts its tilt. The
+/// other 22 are the digests of before: their thrust never meets the bound, and below it the limit passes bit for
+/// bit.
 const GOLDEN: [(&str, &str, u64); 24] = [
     ("paper", "st-smc", 0xc27a17e2b3e6b786),
     ("paper", "smc", 0x1e701e7d399d03b8),
@@ -151,11 +157,11 @@ const GOLDEN: [(&str, &str, u64); 24] = [
     ("sinusoid", "it2-fuzzy", 0xf06e2b3590baaac4),
     ("sinusoid", "pid", 0x9b29b04a59477c34),
     ("helix", "st-smc", 0x8f3c117a22027ea0),
-    ("helix", "smc", 0x51580652d0c49cd9),
+    ("helix", "smc", 0xa4eda6be2f2cba6b),
     ("helix", "it2-fuzzy", 0xa209f18e4e284f93),
     ("helix", "pid", 0xc86491ea603086e2),
     ("survey.plan", "st-smc", 0xc3b1b13a5cd48248),
-    ("survey.plan", "smc", 0x85d63faa82c072c0),
+    ("survey.plan", "smc", 0x25526a9a4edeece5),
     ("survey.plan", "it2-fuzzy", 0x2080e10089d22442),
     ("survey.plan", "pid", 0x52a113621cff2d12),
 ];

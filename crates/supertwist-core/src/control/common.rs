@@ -16,6 +16,51 @@ pub struct Limits {
     /// The rotational model the sliding-mode inner loops invert.
     #[serde(default)]
     pub attitude_model: AttitudeModel,
+    /// PX4's MPC_THR_XY_MARG: the share of the thrust limit kept for horizontal control when the vertical force has
+    /// priority ([`vertical_force_kept`]), in [0, 1]. The PID, SMC, ST-SMC and the adaptive ST-SMC fly it.
+    #[serde(default = "default_thrust_xy_margin")]
+    pub thrust_xy_margin: f64,
+}
+
+/// The x500's [`Limits::thrust_xy_margin`], for a `[gains.limits]` table that names none: 0.15, the robustness
+/// campaign's choice (`sitl/x500.toml` says how); PX4's default is 0.3.
+pub const DEFAULT_THRUST_XY_MARGIN: f64 = 0.15;
+
+fn default_thrust_xy_margin() -> f64 {
+    DEFAULT_THRUST_XY_MARGIN
+}
+
+/// Vertical priority with a horizontal margin: of the vertical force `fz_n` asked (N), what is kept when the
+/// horizontal force `fxy_n` is asked too and the thrust is limited to `thrust_max_n`.
+///
+/// PX4's position controller (`src/modules/mc_pos_control/PositionControl/PositionControl.cpp`,
+/// `PositionControl::_velocityControl`, "Prioritize vertical control while keeping a horizontal margin") sets aside
+/// min(|F_xy|, MPC_THR_XY_MARG·T_max) of the thrust for the horizontal and saturates the vertical to what is left,
+/// √(T_max² − allocated²); the horizontal then gets whatever the saturated vertical leaves of T_max. Below that
+/// bound the vertical force passes unchanged, bit for bit.
+#[inline]
+pub fn vertical_force_kept(fz_n: f64, fxy_n: f64, thrust_max_n: f64, margin: f64) -> f64 {
+    let allocated = fxy_n.min(margin * thrust_max_n);
+    let bound = (thrust_max_n * thrust_max_n - allocated * allocated).max(0.0).sqrt();
+    if fz_n > bound { bound } else { fz_n }
+}
+
+/// The largest |(U_x, U_y)| of eq. (7), the sine of the thrust's tilt, under PX4's vertical priority
+/// ([`vertical_force_kept`]): tilted by α with the thrust at most T_max, the vertical force T cos α can be the
+/// F_z kept only while sin α ≤ √(1 − (F_z/T_max)²). `fz_n` is the world-vertical force the altitude loop asks
+/// (m·a_z, before eq. (5)'s division by cφcθ), `fxy_n` the horizontal force the outer loop asks (m·|a_xy|).
+/// Returns `sin_tilt_max` itself, bit for bit, wherever that is the tighter bound.
+///
+/// Without it a vehicle at its thrust limit that tilts to follow the horizontal reference loses height it cannot
+/// win back: on the survey carrying 1 kg (the robustness campaign's payload condition), ST-SMC tilted 0.17–0.26
+/// rad through the corners at 5 m/s and sank from 10 m to the ground, where the PID, limited this way, fell behind
+/// a carrot that waits for it and held its height.
+#[inline]
+pub fn sin_tilt_vertical_priority(fz_n: f64, fxy_n: f64, thrust_max_n: f64, margin: f64, sin_tilt_max: f64) -> f64 {
+    let kept = vertical_force_kept(fz_n, fxy_n, thrust_max_n, margin).max(0.0);
+    let r = (kept / thrust_max_n).min(1.0);
+    let sin_kept = (1.0 - r * r).sqrt();
+    if sin_kept < sin_tilt_max { sin_kept } else { sin_tilt_max }
 }
 
 /// The rotational dynamics the sliding-mode inner loops (SMC, ST-SMC, adaptive ST-SMC) invert for their equivalent
@@ -76,6 +121,12 @@ impl Limits {
     pub fn validate(&self) -> Result<(), GainError> {
         if !(self.tilt_max_deg.is_finite() && self.tilt_max_deg > 0.0 && self.tilt_max_deg < 90.0) {
             return Err(GainError::new("tilt_max_deg", format!("degrees in (0, 90), found {}", self.tilt_max_deg)));
+        }
+        if !(self.thrust_xy_margin.is_finite() && (0.0..=1.0).contains(&self.thrust_xy_margin)) {
+            return Err(GainError::new(
+                "thrust_xy_margin",
+                format!("a share of the thrust in [0, 1], found {}", self.thrust_xy_margin),
+            ));
         }
         Ok(())
     }
@@ -223,6 +274,36 @@ impl GainError {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// PX4's vertical priority with its margin (`PositionControl::_velocityControl`): below the bound the vertical
+    /// force and the tilt limit pass bit for bit; at the thrust limit the margin's share is what is left of the tilt.
+    #[test]
+    fn vertical_priority_keeps_the_margin_and_nothing_else() {
+        let (t, sin35) = (40.0, 35f64.to_radians().sin());
+        // Far from the limit: untouched, for any margin.
+        for margin in [0.0, 0.15, 0.3, 1.0] {
+            assert_eq!(vertical_force_kept(20.0, 5.0, t, margin).to_bits(), 20f64.to_bits());
+            assert_eq!(sin_tilt_vertical_priority(20.0, 5.0, t, margin, sin35).to_bits(), sin35.to_bits());
+        }
+        // Asked for more than the limit with a large horizontal demand: the vertical keeps √(T² − (mT)²), and the
+        // tilt's sine is the margin itself.
+        for margin in [0.1, 0.15, 0.3] {
+            let kept = vertical_force_kept(45.0, 30.0, t, margin);
+            assert!((kept - t * (1.0 - margin * margin).sqrt()).abs() < 1e-12, "{margin}: {kept}");
+            let s = sin_tilt_vertical_priority(45.0, 30.0, t, margin, sin35);
+            assert!((s - margin).abs() < 1e-12, "{margin}: {s}");
+        }
+        // A horizontal demand smaller than the margin is all that is set aside.
+        let kept = vertical_force_kept(45.0, 2.0, t, 0.3);
+        assert!((kept - (t * t - 4.0_f64).sqrt()).abs() < 1e-12);
+        // No margin: at the limit the vertical takes all of it and no tilt is left.
+        assert_eq!(vertical_force_kept(45.0, 30.0, t, 0.0), t);
+        assert_eq!(sin_tilt_vertical_priority(45.0, 30.0, t, 0.0, sin35), 0.0);
+        // A margin outside [0, 1] is refused by name.
+        let bad = Limits { thrust_xy_margin: 1.5, ..Limits::default() };
+        assert_eq!(bad.validate().unwrap_err().key, "thrust_xy_margin");
+        assert!(Limits { thrust_xy_margin: f64::NAN, ..Limits::default() }.validate().is_err());
+    }
 
     #[test]
     fn wrap_angle_stays_in_range() {

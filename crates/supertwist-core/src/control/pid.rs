@@ -20,9 +20,11 @@
 //!    magnitude) and frozen while the thrust vector is saturated in the direction the error pushes.
 //! 3. **Thrust vector**: `F = m (a_sp + g e_z) + k_d ⊙ v`, the last term compensating the plant's translational
 //!    drag (the model information the sliding-mode controllers use too). The vertical component has priority, as in
-//!    PX4: it is kept within `MIN_THRUST_FRACTION`·T_max (MPC_THR_MIN) … T_max, then the horizontal component is
-//!    shortened until the tilt is within `tilt_max_deg` (MPC_TILTMAX_AIR) and |F| within T_max. `U_z = |F|`, and the
-//!    correction block of eq. (8) turns the direction F/|F| at ψ_d = ψ_ref into (φ_d, θ_d).
+//!    PX4: it is kept within `MIN_THRUST_FRACTION`·T_max (MPC_THR_MIN) … T_max, and below
+//!    √(T_max² − min(|F_xy|, m T_max)²) with m = `thrust_xy_margin` (MPC_THR_XY_MARG, [`vertical_force_kept`]), then
+//!    the horizontal component is shortened until the tilt is within `tilt_max_deg` (MPC_TILTMAX_AIR) and |F| within
+//!    T_max. `U_z = |F|`, and the correction block of eq. (8) turns the direction F/|F| at ψ_d = ψ_ref into
+//!    (φ_d, θ_d).
 //! 4. **Attitude P** (MC_ROLL_P, MC_PITCH_P, MC_YAW_P) on Euler-angle errors: `φ̇_sp = K_att (φ_d − φ)` and
 //!    `θ̇_sp = K_att (θ_d − θ)`, clamped to ±`rate_max` (MC_ROLLRATE_MAX, MC_PITCHRATE_MAX), and
 //!    `ψ̇_sp = ψ̇_ref + K_yaw wrap(ψ_d − ψ)`. The Euler-rate setpoint becomes a body-rate setpoint through the
@@ -51,7 +53,8 @@ use crate::model::{Airframe, State};
 use crate::reference::Sample;
 
 use super::common::{
-    CorrectionYaw, Limits, correction_block, saturate_inputs_at, sign, thrust_max_at, valid_supply, wrap_angle,
+    CorrectionYaw, Limits, correction_block, saturate_inputs_at, sign, thrust_max_at, valid_supply,
+    vertical_force_kept, wrap_angle,
 };
 use super::gains::{Gains, PidAxis, PidGains};
 use super::{AttitudeTarget, ControlOutput, Controller, ControllerKind};
@@ -77,6 +80,8 @@ pub struct Pid {
     /// The yaw the correction block is evaluated at.
     correction_yaw: CorrectionYaw,
     tan_tilt_max: f64,
+    /// [`Limits::thrust_xy_margin`].
+    thrust_xy_margin: f64,
     inertia: Vector3<f64>,
     drag: Vector3<f64>,
     /// Velocity integral term (m/s²), inertial.
@@ -113,6 +118,7 @@ impl Pid {
             sin_tilt_max: tilt.sin(),
             correction_yaw: limits.correction_yaw,
             tan_tilt_max: tilt.tan(),
+            thrust_xy_margin: limits.thrust_xy_margin,
             inertia: Vector3::new(ix, iy, iz),
             drag: Vector3::new(dx, dy, dz),
             vel_int: Vector3::zeros(),
@@ -247,6 +253,7 @@ impl Controller for Pid {
             0.0
         };
         let fxy_req = f_req.x.hypot(f_req.y);
+        let fz = vertical_force_kept(fz, fxy_req, thrust_max, self.thrust_xy_margin);
         let fxy_max = (fz * self.tan_tilt_max).min((thrust_max * thrust_max - fz * fz).max(0.0).sqrt());
         let (fx, fy, xy_limited) = if fxy_req > fxy_max {
             let k = fxy_max / fxy_req;

@@ -22,7 +22,8 @@ use crate::model::{Airframe, State};
 use crate::reference::Sample;
 
 use super::common::{
-    AttitudeModel, CorrectionYaw, Limits, saturate_inputs_at, sign, thrust_max_at, valid_supply, wrap_angle,
+    AttitudeModel, CorrectionYaw, Limits, saturate_inputs_at, sign, sin_tilt_vertical_priority, thrust_max_at,
+    valid_supply, wrap_angle,
 };
 use super::differentiator::{Differentiator, DifferentiatorKind};
 use super::gains::{AxisSt, Discretization, Gains, SmcGains, StSmcGains};
@@ -211,6 +212,8 @@ pub struct SlidingMode<S: Switching> {
     kind: ControllerKind,
     airframe: Airframe,
     sin_tilt_max: f64,
+    /// [`Limits::thrust_xy_margin`]: the outer loop's tilt under PX4's vertical priority.
+    thrust_xy_margin: f64,
     /// The yaw the correction block is evaluated at.
     correction_yaw: CorrectionYaw,
     /// The rotational model the inner loops invert.
@@ -244,6 +247,7 @@ impl StSmc {
             kind: ControllerKind::StSmc,
             airframe: airframe.clone(),
             sin_tilt_max: limits.sin_tilt_max(),
+            thrust_xy_margin: limits.thrust_xy_margin,
             correction_yaw: limits.correction_yaw,
             attitude_model: limits.attitude_model,
             lambda: axes.map(|a| a.lambda),
@@ -281,6 +285,7 @@ impl Smc {
             kind: ControllerKind::Smc,
             airframe: airframe.clone(),
             sin_tilt_max: limits.sin_tilt_max(),
+            thrust_xy_margin: limits.thrust_xy_margin,
             correction_yaw: limits.correction_yaw,
             attitude_model: limits.attitude_model,
             lambda: axes.map(|a| a.lambda),
@@ -402,7 +407,15 @@ impl<S: SlidingGains> Controller for SlidingMode<S> {
         let ux = m * a_x / uz_div;
         let uy = m * a_y / uz_div;
 
-        // Correction block, eq. (8), with the tilt limit.
+        // Correction block, eq. (8), with the tilt limit, tightened by the vertical force's priority (PX4's; the
+        // PID's step 3): at the thrust limit the outer loop tilts only as far as the altitude loop leaves room for.
+        let sin_tilt = sin_tilt_vertical_priority(
+            m * a_z,
+            m * a_x.hypot(a_y),
+            thrust_max_at(af, self.supply),
+            self.thrust_xy_margin,
+            self.sin_tilt_max,
+        );
         let (phi_ref, theta_ref, k_tilt) = tilt_reference(
             self.correction_yaw,
             [&mut self.diff_phi, &mut self.diff_theta],
@@ -411,7 +424,7 @@ impl<S: SlidingGains> Controller for SlidingMode<S> {
             r.yaw,
             x.euler.z,
             eta_dot.z,
-            self.sin_tilt_max,
+            sin_tilt,
             dt,
         );
         let (phi_d, theta_d) = (phi_ref[0], theta_ref[0]);

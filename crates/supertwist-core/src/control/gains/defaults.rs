@@ -17,6 +17,7 @@ impl Default for Limits {
             tilt_max_deg: 35.0,
             correction_yaw: crate::control::CorrectionYaw::Flown,
             attitude_model: crate::control::AttitudeModel::RigidBody,
+            thrust_xy_margin: crate::control::common::DEFAULT_THRUST_XY_MARGIN,
         }
     }
 }

@@ -210,6 +210,7 @@ impl AstSmc {
             kind: ControllerKind::AstSmc,
             airframe: airframe.clone(),
             sin_tilt_max: limits.sin_tilt_max(),
+            thrust_xy_margin: limits.thrust_xy_margin,
             correction_yaw: limits.correction_yaw,
             attitude_model: limits.attitude_model,
             lambda: axes.map(|a| a.lambda),
