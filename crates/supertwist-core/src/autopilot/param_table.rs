@@ -39,6 +39,13 @@ pub(super) fn base_params() -> Vec<ParamValue> {
         p("MPC_LAND_SPEED", 0.7, 0.2, 3.0, "landing descent rate (m/s)"),
         p("MPC_YAWRAUTO_MAX", 45.0, 5.0, 360.0, "largest yaw rate of shaped setpoints (deg/s)"),
         p("MPC_TILTMAX_AIR", 35.0, 5.0, 80.0, "largest tilt the controllers may ask for (deg)"),
+        p(
+            "MPC_THR_XY_MARG",
+            0.15,
+            0.0,
+            0.5,
+            "at the thrust limit, the share of it kept for horizontal control (the x500's; PX4's default is 0.3)",
+        ),
         p("MPC_VEL_MANUAL", 10.0, 1.0, 20.0, "POSCTL: horizontal speed at full pitch or roll stick (m/s)"),
         p("MPC_HOLD_DZ", 0.1, 0.0, 1.0, "stick dead zone of the manual modes (fraction of full stick)"),
         p("MPC_MAN_Y_MAX", 150.0, 0.0, 400.0, "manual modes: yaw rate at full yaw stick (deg/s)"),

@@ -203,6 +203,11 @@ fn parameters_are_range_checked_and_switch_the_controller() {
     let c1 = v.params().get("ST_ROLL_C1");
     assert!(v.set_param("ST_ROLL_C1", 0.01).is_err());
     assert_eq!(v.params().get("ST_ROLL_C1"), c1);
+    // The vertical priority's margin: the airframe's (0.15 on the x500), set live within PX4's range [0, 0.5].
+    assert_eq!(v.params().get("MPC_THR_XY_MARG"), 0.15);
+    assert_eq!(v.set_param("MPC_THR_XY_MARG", 0.3).unwrap(), 0.3);
+    assert!(v.set_param("MPC_THR_XY_MARG", 0.8).is_err());
+    assert_eq!(v.params().get("MPC_THR_XY_MARG"), 0.3);
     // CTRL_TYPE 3 flies the PID.
     assert_eq!(v.set_param("CTRL_TYPE", 3.0).unwrap(), 3.0);
     assert_eq!(v.telemetry().controller, ControllerKind::Pid);

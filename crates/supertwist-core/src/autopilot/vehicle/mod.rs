@@ -166,6 +166,11 @@ impl Vehicle {
         params.set("CTRL_TYPE", controller_code(cfg.controller)).expect("in range");
         params.set("MPC_TILTMAX_AIR", gains.limits.tilt_max_deg as f32).ok();
         gains.limits.tilt_max_deg = f64::from(params.get("MPC_TILTMAX_AIR"));
+        // The airframe's margin as it is (0.15 has no exact f32): the parameter shows it, and only a margin outside
+        // the parameter's range is replaced by what the parameter holds.
+        if params.set("MPC_THR_XY_MARG", gains.limits.thrust_xy_margin as f32).is_err() {
+            gains.limits.thrust_xy_margin = f64::from(params.get("MPC_THR_XY_MARG"));
+        }
         let controller = cfg.controller.build(&cfg.airframe.airframe, &gains);
         let mut sim = Sim::new(plant, &cfg.world, seed, controller, cfg.rates, state, OnCrash::Fall);
         sim.set_armed(false);
@@ -548,11 +553,16 @@ impl Vehicle {
             return Ok(v);
         }
         let gain = gain_params().into_iter().find(|(n, ..)| *n == name);
-        let touches_gains = gain.is_some() || name == "MPC_TILTMAX_AIR";
+        let touches_gains = gain.is_some() || name == "MPC_TILTMAX_AIR" || name == "MPC_THR_XY_MARG";
         if touches_gains {
             let mut g = self.gains.clone();
             if let Some((_, get, ..)) = gain {
                 *get(&mut g) = f64::from(v);
+            } else if name == "MPC_THR_XY_MARG" {
+                // The value in force, sent back unchanged (as a GCS writes a whole table), keeps its f64 bits.
+                if v != g.limits.thrust_xy_margin as f32 {
+                    g.limits.thrust_xy_margin = f64::from(v);
+                }
             } else {
                 g.limits.tilt_max_deg = f64::from(v);
             }
