@@ -41,7 +41,7 @@ pub(super) fn base_params() -> Vec<ParamValue> {
         p("MPC_TILTMAX_AIR", 35.0, 5.0, 80.0, "largest tilt the controllers may ask for (deg)"),
         p(
             "MPC_THR_XY_MARG",
-            0.15,
+            crate::control::DEFAULT_THRUST_XY_MARGIN as f32,
             0.0,
             0.5,
             "at the thrust limit, the share of it kept for horizontal control (the x500's; PX4's default is 0.3)",

@@ -63,6 +63,37 @@ pub fn sin_tilt_vertical_priority(fz_n: f64, fxy_n: f64, thrust_max_n: f64, marg
     if sin_kept < sin_tilt_max { sin_kept } else { sin_tilt_max }
 }
 
+/// [`sin_tilt_vertical_priority`] for a controller's hot path: the same bits, with the thrust level below which the
+/// bound cannot bind worked out once, so that a tick far from the thrust limit (every hover and cruise) asks for no
+/// horizontal force and takes no square root.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VerticalPriority {
+    margin: f64,
+    sin_tilt_max: f64,
+    /// Below `free_below`·T_max the vertical force is kept whole and √(1 − (F_z/T_max)²) exceeds `sin_tilt_max`:
+    /// 0.999 of the smaller of cos(tilt_max) and √(1 − m²), so that rounding cannot reach either bound.
+    free_below: f64,
+}
+
+impl VerticalPriority {
+    /// For the margin `margin` ([`Limits::thrust_xy_margin`]) and the tilt limit's sine `sin_tilt_max`.
+    pub fn new(margin: f64, sin_tilt_max: f64) -> Self {
+        let cos_tilt_max = (1.0 - sin_tilt_max * sin_tilt_max).max(0.0).sqrt();
+        let free_below = 0.999 * cos_tilt_max.min((1.0 - margin * margin).max(0.0).sqrt());
+        VerticalPriority { margin, sin_tilt_max, free_below }
+    }
+
+    /// The largest |(U_x, U_y)| for the vertical force `fz_n` (N) asked, the horizontal force `fxy_n()` asked, and
+    /// the thrust limit `thrust_max_n`: [`sin_tilt_vertical_priority`]'s value, `fxy_n` called only near the limit.
+    #[inline]
+    pub fn sin_tilt(&self, fz_n: f64, fxy_n: impl FnOnce() -> f64, thrust_max_n: f64) -> f64 {
+        if fz_n <= self.free_below * thrust_max_n {
+            return self.sin_tilt_max;
+        }
+        sin_tilt_vertical_priority(fz_n, fxy_n(), thrust_max_n, self.margin, self.sin_tilt_max)
+    }
+}
+
 /// The rotational dynamics the sliding-mode inner loops (SMC, ST-SMC, adaptive ST-SMC) invert for their equivalent
 /// control.
 ///
@@ -299,6 +330,25 @@ mod tests {
         // No margin: at the limit the vertical takes all of it and no tilt is left.
         assert_eq!(vertical_force_kept(45.0, 30.0, t, 0.0), t);
         assert_eq!(sin_tilt_vertical_priority(45.0, 30.0, t, 0.0, sin35), 0.0);
+        // The hot path's shortcut gives the same bits everywhere, its threshold included.
+        for margin in [0.0, 0.15, 0.3, 0.5, 1.0] {
+            for tilt_deg in [20.0, 35.0, 60.0, 89.0] {
+                let sin_max = f64::to_radians(tilt_deg).sin();
+                let vp = VerticalPriority::new(margin, sin_max);
+                for i in 0..=400 {
+                    let fz = -5.0 + 0.125 * f64::from(i);
+                    let fz = [fz, vp.free_below * t, f64::from_bits((vp.free_below * t).to_bits() + 1)][i as usize % 3];
+                    for fxy in [0.0, 1.0, 5.0, 12.0, 30.0, 60.0] {
+                        let want = sin_tilt_vertical_priority(fz, fxy, t, margin, sin_max);
+                        assert_eq!(
+                            vp.sin_tilt(fz, || fxy, t).to_bits(),
+                            want.to_bits(),
+                            "{margin} {tilt_deg} {fz} {fxy}"
+                        );
+                    }
+                }
+            }
+        }
         // A margin outside [0, 1] is refused by name.
         let bad = Limits { thrust_xy_margin: 1.5, ..Limits::default() };
         assert_eq!(bad.validate().unwrap_err().key, "thrust_xy_margin");

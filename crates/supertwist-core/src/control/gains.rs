@@ -148,7 +148,7 @@ pub struct StSmcGains {
     /// Which differentiator gives φ̇_d, φ̈_d, θ̇_d, θ̈_d (default "implicit").
     #[serde(default)]
     pub differentiator: DifferentiatorKind,
-    /// Bandwidth of the `"linear"` differentiator (rad/s; default 40, the x500's): its natural frequency ω, at
+    /// Bandwidth of the `"linear"` differentiator (rad/s; default 30, the x500's): its natural frequency ω, at
     /// which it passes half of the signal. The robust exact differentiators ignore it.
     #[serde(default = "default_bandwidth")]
     pub differentiator_bandwidth_rad_s: f64,
@@ -189,7 +189,7 @@ pub struct SmcGains {
     /// scenarios and the x500 helix better with Levant's explicit form than with the implicit one).
     #[serde(default = "explicit_differentiator")]
     pub differentiator: DifferentiatorKind,
-    /// Bandwidth of the `"linear"` differentiator (rad/s; default 40, the x500's): its natural frequency ω, at
+    /// Bandwidth of the `"linear"` differentiator (rad/s; default 30, the x500's): its natural frequency ω, at
     /// which it passes half of the signal. The robust exact differentiators ignore it.
     #[serde(default = "default_bandwidth")]
     pub differentiator_bandwidth_rad_s: f64,
@@ -243,7 +243,7 @@ pub struct FuzzyGains {
     /// gains were tuned with this one).
     #[serde(default = "explicit_differentiator")]
     pub differentiator: DifferentiatorKind,
-    /// Bandwidth of the `"linear"` differentiator (rad/s; default 40, the x500's): its natural frequency ω, at
+    /// Bandwidth of the `"linear"` differentiator (rad/s; default 30, the x500's): its natural frequency ω, at
     /// which it passes half of the signal. The robust exact differentiators ignore it.
     #[serde(default = "default_bandwidth")]
     pub differentiator_bandwidth_rad_s: f64,

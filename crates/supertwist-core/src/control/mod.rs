@@ -26,8 +26,8 @@ mod tilt;
 pub(crate) mod tests;
 
 pub use common::{
-    AttitudeModel, CorrectionYaw, DEFAULT_THRUST_XY_MARGIN, GainError, Limits, correction_block, saturate_inputs,
-    saturate_inputs_at, sin_tilt_vertical_priority, thrust_max_at, vertical_force_kept, wrap_angle,
+    AttitudeModel, CorrectionYaw, DEFAULT_THRUST_XY_MARGIN, GainError, Limits, VerticalPriority, correction_block,
+    saturate_inputs, saturate_inputs_at, sin_tilt_vertical_priority, thrust_max_at, vertical_force_kept, wrap_angle,
 };
 pub use differentiator::{CommandFilter, Differentiator, DifferentiatorKind, ImplicitRed, Levant};
 pub use fuzzy::It2Fuzzy;

@@ -22,8 +22,8 @@ use crate::model::{Airframe, State};
 use crate::reference::Sample;
 
 use super::common::{
-    AttitudeModel, CorrectionYaw, Limits, saturate_inputs_at, sign, sin_tilt_vertical_priority, thrust_max_at,
-    valid_supply, wrap_angle,
+    AttitudeModel, CorrectionYaw, Limits, VerticalPriority, saturate_inputs_at, sign, thrust_max_at, valid_supply,
+    wrap_angle,
 };
 use super::differentiator::{Differentiator, DifferentiatorKind};
 use super::gains::{AxisSt, Discretization, Gains, SmcGains, StSmcGains};
@@ -211,9 +211,8 @@ impl Switching for HardSign {
 pub struct SlidingMode<S: Switching> {
     kind: ControllerKind,
     airframe: Airframe,
-    sin_tilt_max: f64,
-    /// [`Limits::thrust_xy_margin`]: the outer loop's tilt under PX4's vertical priority.
-    thrust_xy_margin: f64,
+    /// The outer loop's tilt under PX4's vertical priority, with [`Limits::thrust_xy_margin`].
+    vertical: VerticalPriority,
     /// The yaw the correction block is evaluated at.
     correction_yaw: CorrectionYaw,
     /// The rotational model the inner loops invert.
@@ -246,8 +245,7 @@ impl StSmc {
         SlidingMode {
             kind: ControllerKind::StSmc,
             airframe: airframe.clone(),
-            sin_tilt_max: limits.sin_tilt_max(),
-            thrust_xy_margin: limits.thrust_xy_margin,
+            vertical: VerticalPriority::new(limits.thrust_xy_margin, limits.sin_tilt_max()),
             correction_yaw: limits.correction_yaw,
             attitude_model: limits.attitude_model,
             lambda: axes.map(|a| a.lambda),
@@ -284,8 +282,7 @@ impl Smc {
         SlidingMode {
             kind: ControllerKind::Smc,
             airframe: airframe.clone(),
-            sin_tilt_max: limits.sin_tilt_max(),
-            thrust_xy_margin: limits.thrust_xy_margin,
+            vertical: VerticalPriority::new(limits.thrust_xy_margin, limits.sin_tilt_max()),
             correction_yaw: limits.correction_yaw,
             attitude_model: limits.attitude_model,
             lambda: axes.map(|a| a.lambda),
@@ -409,13 +406,7 @@ impl<S: SlidingGains> Controller for SlidingMode<S> {
 
         // Correction block, eq. (8), with the tilt limit, tightened by the vertical force's priority (PX4's; the
         // PID's step 3): at the thrust limit the outer loop tilts only as far as the altitude loop leaves room for.
-        let sin_tilt = sin_tilt_vertical_priority(
-            m * a_z,
-            m * a_x.hypot(a_y),
-            thrust_max_at(af, self.supply),
-            self.thrust_xy_margin,
-            self.sin_tilt_max,
-        );
+        let sin_tilt = self.vertical.sin_tilt(m * a_z, || m * a_x.hypot(a_y), thrust_max_at(af, self.supply));
         let (phi_ref, theta_ref, k_tilt) = tilt_reference(
             self.correction_yaw,
             [&mut self.diff_phi, &mut self.diff_theta],

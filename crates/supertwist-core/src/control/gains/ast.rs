@@ -103,7 +103,7 @@ pub struct AstSmcGains {
     /// Which differentiator gives φ̇_d, φ̈_d, θ̇_d, θ̈_d (default "implicit").
     #[serde(default)]
     pub differentiator: DifferentiatorKind,
-    /// Bandwidth of the `"linear"` differentiator (rad/s; default 40, the x500's): its natural frequency ω, at
+    /// Bandwidth of the `"linear"` differentiator (rad/s; default 30, the x500's): its natural frequency ω, at
     /// which it passes half of the signal. The robust exact differentiators ignore it.
     #[serde(default = "super::default_bandwidth")]
     pub differentiator_bandwidth_rad_s: f64,

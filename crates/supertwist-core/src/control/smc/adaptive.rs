@@ -209,8 +209,7 @@ impl AstSmc {
         SlidingMode {
             kind: ControllerKind::AstSmc,
             airframe: airframe.clone(),
-            sin_tilt_max: limits.sin_tilt_max(),
-            thrust_xy_margin: limits.thrust_xy_margin,
+            vertical: VerticalPriority::new(limits.thrust_xy_margin, limits.sin_tilt_max()),
             correction_yaw: limits.correction_yaw,
             attitude_model: limits.attitude_model,
             lambda: axes.map(|a| a.lambda),
