@@ -247,3 +247,53 @@ fn attitude_setpoints_are_checked() {
     }
     assert!((v.telemetry().state.position.z - 1.0).abs() < 0.1, "at {} m", v.telemetry().state.position.z);
 }
+
+/// MAVSDK's offboard_velocity_ned ends with `offboard.stop()` and a switch to HOLD at 2 m/s: in the realistic world
+/// the reference brakes ahead and never turns back (it overshot its hold point by 0.6 m and came back at 0.2 m/s
+/// for 4 s when the hold point was a prediction), and the vehicle is still within 3 s (0.07 m/s measured, against
+/// 0.03 RMS and 0.06 at most over two minutes of hover).
+#[test]
+fn a_hold_from_a_velocity_stream_brakes_ahead_and_stays() {
+    for kind in [ControllerKind::StSmc, ControllerKind::Pid] {
+        let airframe = crate::config::load_airframe(
+            &std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../..")).join("sitl/x500.toml"),
+        )
+        .unwrap();
+        let mut v = Vehicle::new(VehicleConfig {
+            airframe,
+            controller: kind,
+            rates: crate::sim::Rates { physics_hz: 1000, control_hz: 1000 },
+            world: crate::world::WorldSpec::realistic(),
+        });
+        v.set_offboard_setpoint(velocity(Vector3::zeros(), None)).unwrap();
+        v.set_mode(FlightMode::Offboard).unwrap();
+        v.arm(false).unwrap();
+        let up = Vector3::new(0.0, 0.0, 1.0);
+        stream(&mut v, 5.0, 1.0, velocity(up, None), up);
+        let north = Vector3::new(2.0, 0.0, 0.0);
+        let facing_east = Setpoint { yaw: Some(-std::f64::consts::FRAC_PI_2), ..velocity(north, None) };
+        let worst = stream(&mut v, 5.0, 1.0, facing_east, north);
+        assert!(worst < 0.15, "{kind}: cruising off by {worst} m/s");
+        v.set_mode(FlightMode::Loiter).unwrap();
+        let (entry, t0) = (v.telemetry().state.position, v.time_s());
+        let (mut back, mut ahead, mut moving, mut seen): (f64, f64, f64, f64) = (0.0, 0.0, 0.0, 0.0);
+        while v.time_s() < t0 + 8.0 {
+            v.step();
+            let tm = v.telemetry();
+            back = back.min(tm.reference.velocity.x);
+            ahead = ahead.max(tm.reference.position.x - entry.x);
+            if v.time_s() > t0 + 3.0 {
+                moving = moving.max(tm.truth.velocity.xy().norm());
+            }
+            if v.time_s() > t0 + 4.0 {
+                seen = seen.max(tm.state.velocity.xy().norm());
+            }
+        }
+        assert!(back > -0.02, "{kind}: the reference turned back at {back} m/s");
+        assert!((1.0..2.0).contains(&ahead), "{kind}: stopped {ahead} m ahead");
+        assert!(moving < 0.1, "{kind}: still moving at {moving} m/s after 3 s");
+        // What MAVSDK's example reads 4 s after HOLD: the estimate, whose velocity is up to 0.1 m/s off the
+        // truth for some seconds after the brake.
+        assert!(seen < 0.08, "{kind}: the estimate moves at {seen} m/s after 4 s");
+    }
+}

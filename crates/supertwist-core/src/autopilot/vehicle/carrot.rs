@@ -1,7 +1,8 @@
-//! The straight-line carrot that a go-to (`reposition`) and an orbit's approach (`orbit`) fly, and the
-//! jerk-limited speed ramp of an orbit's circle: shared by the guided modes, below them.
+//! The straight-line carrot that a go-to (`reposition`) and an orbit's approach (`orbit`) fly, the jerk-limited
+//! speed ramp of an orbit's circle, and the brake a hold flies to its stopping point: shared by the guided modes
+//! and the hold, below them.
 
-use nalgebra::Vector3;
+use nalgebra::{Vector2, Vector3};
 
 use super::ShapeLimits;
 
@@ -103,6 +104,96 @@ impl Ramp {
     }
 }
 
+/// A hold's brake: from the reference's velocity and acceleration to rest, horizontally along the direction of
+/// travel and vertically, each a [`Ramp`] to zero (time-optimal, so it never turns back) at MPC_ACC_HOR
+/// (MPC_ACC_UP_MAX vertically), as PX4's hold brakes, and at a carrot's jerk, [`CARROT_ACC_FRACTION`] of
+/// MPC_JERK_AUTO (with the defaults, PX4's own 3 m/s² and 4 m/s³). From 2 m/s it stops in 1.4 s and 1.4 m, from
+/// 5 m/s in 2.4 s and 6.0 m, where PX4's prediction with its defaults says 1.9 m and 7.2 m. Its position, velocity, acceleration and jerk are consistent, so
+/// the shaper fed all four follows it without lag, and [`Brake::new`] works out, by flying it once, where it comes
+/// to rest: the hold's point.
+///
+/// PX4 holds at the point `Navigator::calculate_breaking_stop` predicts (src/modules/navigator/navigator_main.cpp,
+/// `computeBrakingDistanceFromVelocity` of src/lib/mathlib/math/TrajMath.hpp: v·(v/(2·MPC_ACC_HOR) + 0.6), "otherwise
+/// the vehicle will overshoot and go back") and lets its jerk-limited trajectory brake to it. The shaper here is a
+/// linear filter: a target nearer than 2v/ω (3.3 m from 2 m/s) makes its reference overshoot and come back, which a
+/// prediction cannot undo, so the reference flies the brake itself and the hold is where the brake ends.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct Brake {
+    /// The braking target (local NWU, m).
+    p: Vector3<f64>,
+    /// The horizontal direction of travel.
+    dir: Vector2<f64>,
+    /// The horizontal speed along `dir` and the vertical velocity, each ramped to zero.
+    xy: Ramp,
+    z: Ramp,
+    /// Where the brake comes to rest (m).
+    pub(super) stop: Vector3<f64>,
+}
+
+/// Slower than this (m/s) on an axis, with less acceleration than [`AT_REST_M_S2`], a hold needs no brake there.
+const AT_REST_M_S: f64 = 1e-3;
+
+/// See [`AT_REST_M_S`] (m/s²).
+const AT_REST_M_S2: f64 = 1e-3;
+
+impl Brake {
+    /// The brake from `p` at velocity `v` and acceleration `a` (local NWU), stepped at `dt`; `None` when already at
+    /// rest.
+    pub(super) fn new(p: Vector3<f64>, v: Vector3<f64>, a: Vector3<f64>, lim: &ShapeLimits, dt: f64) -> Option<Brake> {
+        let speed = v.xy().norm();
+        let dir = if speed > 0.0 { v.xy() / speed } else { Vector2::zeros() };
+        let at_rest = |r: Ramp| if r.v.abs() < AT_REST_M_S && r.a.abs() < AT_REST_M_S2 { Ramp::default() } else { r };
+        let xy = at_rest(Ramp { v: speed, a: if speed > 0.0 { a.xy().dot(&dir) } else { 0.0 } });
+        let z = at_rest(Ramp { v: v.z, a: a.z });
+        let mut b = Brake { p, dir, xy, z, stop: p };
+        if b.done() {
+            return None;
+        }
+        // The stopping point, by flying the brake once with the same arithmetic as the flight (at most the time to
+        // stop from MPC_XY_VEL_MAX, some thousands of steps, once a hold).
+        let mut ahead = b;
+        while !ahead.done() {
+            ahead.step(lim, dt);
+        }
+        b.stop = ahead.p;
+        Some(b)
+    }
+
+    /// True once both axes are at rest.
+    pub(super) fn done(&self) -> bool {
+        self.xy.v == 0.0 && self.xy.a == 0.0 && self.z.v == 0.0 && self.z.a == 0.0
+    }
+
+    /// One step of `dt` s within `lim`: the braking target's position, velocity, acceleration and jerk.
+    pub(super) fn step(&mut self, lim: &ShapeLimits, dt: f64) -> Carrot {
+        let (acc, jerk) = (lim.acc_xy, CARROT_ACC_FRACTION * lim.jerk);
+        let jx = Brake::ramp(&mut self.xy, acc, jerk, dt, true);
+        let jz = Brake::ramp(&mut self.z, lim.acc_z, jerk, dt, false);
+        let v = Vector3::new(self.dir.x * self.xy.v, self.dir.y * self.xy.v, self.z.v);
+        self.p += v * dt;
+        let a = Vector3::new(self.dir.x * self.xy.a, self.dir.y * self.xy.a, self.z.a);
+        let j = Vector3::new(self.dir.x * jx, self.dir.y * jx, jz);
+        (self.p, v, a, j)
+    }
+
+    /// One step of `r` to rest; a speed (`non_negative`) or velocity that would cross zero stops at it, so the
+    /// brake never turns back. Returns the jerk applied.
+    fn ramp(r: &mut Ramp, a_max: f64, j_max: f64, dt: f64, non_negative: bool) -> f64 {
+        if r.v == 0.0 && r.a == 0.0 {
+            return 0.0;
+        }
+        let before = r.v;
+        let j = r.step(0.0, a_max, j_max, dt);
+        let crossed = if non_negative { r.v <= 0.0 } else { r.v * before <= 0.0 };
+        if crossed || (r.v.abs() < AT_REST_M_S && r.a.abs() <= j_max * dt) {
+            // The last millimetre per second: put at rest (the shaper smooths what is left).
+            *r = Ramp::default();
+            return 0.0;
+        }
+        j
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -154,5 +245,43 @@ mod tests {
             r.step(-1.0, 1.5, 4.0, dt);
         }
         assert!((r.v + 1.0).abs() < 1e-3, "{r:?}");
+    }
+
+    #[test]
+    fn a_brake_stops_ahead_within_its_limits_and_never_turns_back() {
+        let lim = limits();
+        let dt = 0.001;
+        // Diagonally at 4 m/s while still accelerating, and climbing at 2 m/s.
+        let v0 = Vector3::new(4.0 * 0.6, 4.0 * 0.8, 2.0);
+        let a0 = Vector3::new(0.3, 0.4, 0.5);
+        let mut b = Brake::new(Vector3::new(1.0, 2.0, 3.0), v0, a0, &lim, dt).unwrap();
+        let stop = b.stop;
+        let (mut t, mut p_prev, mut a_prev) = (0.0, Vector3::new(1.0, 2.0, 3.0), Vector3::new(0.3, 0.4, 0.5));
+        while !b.done() {
+            let (p, v, a, j) = b.step(&lim, dt);
+            assert!(v.xy().dot(&v0.xy()) >= 0.0 && v.z >= 0.0, "turned back: {v}");
+            assert!(a.xy().norm() <= lim.acc_xy + 1e-9 && a.z.abs() <= lim.acc_z + 1e-9, "acceleration {a}");
+            assert!(j.norm() <= CARROT_ACC_FRACTION * lim.jerk * 2f64.sqrt() + 1e-9, "jerk {j}");
+            // Consistent: the position moves with the velocity, the acceleration with the jerk (but for the step
+            // that puts an axis at rest, crossing zero with a tenth of a m/s² left).
+            assert!((p - p_prev - v * dt).norm() < 1e-12);
+            let jump = (a - a_prev - j * dt).norm();
+            assert!(
+                jump < 1e-9 || (jump < 0.15 && (a.z == 0.0 || a.xy() == Vector2::zeros())),
+                "jumped: {a} after {a_prev}"
+            );
+            (p_prev, a_prev) = (p, a);
+            t += dt;
+            assert!(t < 10.0, "never stopped");
+        }
+        assert_eq!(b.p, stop, "the stop point is where the brake ends");
+        // Along the line of travel, and no farther than a stop at the limits after the jerk's delay.
+        let d = stop - Vector3::new(1.0, 2.0, 3.0);
+        assert!((d.x * 0.8 - d.y * 0.6).abs() < 1e-9, "off the line of travel: {d}");
+        let (acc, jerk) = (lim.acc_xy, CARROT_ACC_FRACTION * lim.jerk);
+        let bound = 4.0 * (4.0 / (2.0 * acc) + (acc + 0.5) / jerk);
+        assert!(d.xy().norm() > 4.0 * 4.0 / (2.0 * acc) && d.xy().norm() < bound, "{} m", d.xy().norm());
+        // At rest there is nothing to brake.
+        assert!(Brake::new(Vector3::zeros(), Vector3::zeros(), Vector3::zeros(), &lim, dt).is_none());
     }
 }

@@ -142,6 +142,8 @@ pub struct Vehicle {
     generations: Generations,
     /// DO_REPOSITION's go-to, DO_ORBIT's circle, AUTO.FOLLOW_TARGET.
     guided: guided::Guided,
+    /// A hold's brake to its point (the target), while the reference is still stopping.
+    brake: Option<carrot::Brake>,
     /// The hover-thrust estimator (PX4 `mc_hover_thrust_estimator`).
     hte: super::hover_thrust::HoverThrustEstimator,
     /// The hover thrust last handed to the controller (normalised); `None` while it flies the model's mass.
@@ -225,6 +227,7 @@ impl Vehicle {
             rtl_dest: Vector3::zeros(),
             generations: Generations::default(),
             guided: guided::Guided::default(),
+            brake: None,
             hte,
             hover_applied: None,
             gains,
@@ -342,14 +345,15 @@ impl Vehicle {
         }
     }
 
-    /// Holds where the vehicle comes to rest: its position plus the distance the reference needs to brake from its
-    /// velocity at the acceleration limits (so a hold from cruise stops ahead instead of turning back).
+    /// Holds where the vehicle comes to rest: the reference brakes from its velocity and acceleration at the
+    /// MPC_* limits ([`carrot::Brake`]), and the target is where that brake ends, so a hold from cruise stops
+    /// ahead and never turns back. The brake starts from the vehicle's position (the reference's own may be stale
+    /// after a mode without a position loop) and is flown while AUTO.LOITER or POSCTL hold at that target.
     fn hold_here(&mut self) {
         let lim = self.limits();
-        let brake = |v: f64, a: f64| v * v.abs() / (2.0 * a * 0.6);
-        let v = self.shaper.v;
-        self.target = self.sim.estimate().position
-            + Vector3::new(brake(v.x, lim.acc_xy), brake(v.y, lim.acc_xy), brake(v.z, lim.acc_z));
+        let here = self.sim.estimate().position;
+        self.brake = carrot::Brake::new(here, self.shaper.v, self.shaper.a, &lim, self.control_dt());
+        self.target = self.brake.map_or(here, |b| b.stop);
         self.target.z = self.target.z.max(0.0);
         self.target_vel = Vector3::zeros();
         self.target_acc = Vector3::zeros();
@@ -357,6 +361,28 @@ impl Vehicle {
         self.target_yaw = self.sim.estimate().euler.z;
         self.target_yaw_rate = 0.0;
         self.guided.cancel();
+    }
+
+    /// The hold's brake, stepped, as the shaper's target: while AUTO.LOITER or POSCTL still hold at the point it
+    /// ends at (nothing since has moved the target), until it is at rest. Otherwise the brake is dropped.
+    fn brake_logic(&mut self, lim: &ShapeLimits, dt: f64) -> Option<Target> {
+        let b = self.brake.as_mut()?;
+        let holding = matches!(self.mode, FlightMode::Loiter | FlightMode::Position)
+            && self.armed
+            && self.guided.goto.is_none()
+            && self.target.xy() == b.stop.xy()
+            && self.target.z == b.stop.z.max(0.0)
+            && self.target_vel == Vector3::zeros();
+        if !holding {
+            self.brake = None;
+            return None;
+        }
+        let (mut p, v, a, j) = b.step(lim, dt);
+        if b.done() {
+            self.brake = None;
+        }
+        p.z = p.z.max(0.0);
+        Some(Target { p, v, a, j })
     }
 
     /// Starts the shaper from the vehicle's current position and heading (at arming, or after a controller switch).
@@ -593,7 +619,12 @@ impl Vehicle {
             FlightMode::Offboard | FlightMode::Loiter | FlightMode::Orbit | FlightMode::FollowTarget
         );
         let jerk = if feeds_jerk { self.target_jerk } else { Vector3::zeros() };
-        let mut target = Target { p: self.target, v: self.target_vel, a: self.target_acc, j: jerk };
+        let mut target = self.brake_logic(&lim, dt).unwrap_or(Target {
+            p: self.target,
+            v: self.target_vel,
+            a: self.target_acc,
+            j: jerk,
+        });
         if let Some([p, v, a]) = self.takeoff_ceiling(t).filter(|c| c[0] < target.p.z) {
             (target.p.z, target.v.z, target.a.z, target.j.z) = (p, v, a, 0.0);
         }
