@@ -156,6 +156,13 @@ pub(super) fn gain_params() -> Vec<(&'static str, GainRef, f32, f32, &'static st
                     "smc surface slope lambda (1/s)",
                 ),
                 (concat!("SMC_", $pre, "_K"), |g: &mut Gains| &mut g.smc.$axis.k, 0.0001, 1e5, "smc switching gain k"),
+                (
+                    concat!("SMC_", $pre, "_BL"),
+                    |g: &mut Gains| &mut g.smc.$axis.boundary,
+                    0.0,
+                    1e4,
+                    "smc boundary layer phi, in units of s; 0 = the hard sign",
+                ),
             ]
         };
     }

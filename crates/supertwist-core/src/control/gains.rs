@@ -157,7 +157,8 @@ pub struct StSmcGains {
     pub discretization: Discretization,
 }
 
-/// Classical sliding-mode gains for one axis: `U = U_eq + (k/g) sign(s)` on s = ė + λe.
+/// Classical sliding-mode gains for one axis: `U = U_eq + (k/g) sign(s)` on s = ė + λe, or with a boundary layer
+/// φ > 0 `U = U_eq + (k/g) sat(s/φ)`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SmcAxis {
@@ -165,6 +166,9 @@ pub struct SmcAxis {
     pub lambda: f64,
     /// Switching gain k, in units of ṡ (m/s² or rad/s²): it must exceed the perturbation in ṡ.
     pub k: f64,
+    /// Boundary layer φ, in units of s (m/s or rad/s; default 0: the hard sign the paper compares against).
+    #[serde(default)]
+    pub boundary: f64,
 }
 
 /// The classical sliding-mode controller's gains.
@@ -316,6 +320,7 @@ impl SmcGains {
         {
             positive(&format!("{name}.lambda"), a.lambda)?;
             positive(&format!("{name}.k"), a.k)?;
+            non_negative(&format!("{name}.boundary"), a.boundary)?;
         }
         positive("differentiator_lipschitz", sm.differentiator_lipschitz)?;
         positive("differentiator_bandwidth_rad_s", sm.differentiator_bandwidth_rad_s)

@@ -187,17 +187,23 @@ impl Switching for SuperTwist {
     }
 }
 
-/// The classical law `v = k sign(s)`: the hard sign that chatters in the paper's Fig. 8.
+/// The classical law `v = k sign(s)`: the hard sign that chatters in the paper's Fig. 8; with a boundary layer
+/// φ > 0, `v = k sat(s/φ)`, the sign made linear (gain k/φ) within |s| ≤ φ, as practice flies it (Slotine and Li,
+/// *Applied Nonlinear Control*, Prentice Hall 1991, §7.3: "Continuous Approximations of Switching Control Laws").
+/// Outside the layer it is the hard sign and the reaching condition holds as before; inside, s is held within
+/// φ·δ/k of zero instead of exactly on it, and the input no longer switches.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct HardSign {
     /// k, in units of ṡ.
     pub k: f64,
+    /// φ, in units of s; 0: the hard sign.
+    pub boundary: f64,
 }
 
 impl Switching for HardSign {
     #[inline]
     fn control(&mut self, s: f64, _dt: f64) -> f64 {
-        self.k * sign(s)
+        if self.boundary > 0.0 { self.k * (s / self.boundary).clamp(-1.0, 1.0) } else { self.k * sign(s) }
     }
     fn commit(&mut self, _dt: f64, _blocked: f64, _v_applied: f64) {}
     fn reset(&mut self) {}
@@ -286,7 +292,7 @@ impl Smc {
             correction_yaw: limits.correction_yaw,
             attitude_model: limits.attitude_model,
             lambda: axes.map(|a| a.lambda),
-            law: axes.map(|a| HardSign { k: a.k }),
+            law: axes.map(|a| HardSign { k: a.k, boundary: a.boundary }),
             diff_phi: diff,
             diff_theta: diff,
             thrust_mass_kg: airframe.mass_kg,

@@ -91,7 +91,7 @@ impl Default for SmcGains {
     /// The x500's, with Levant's explicit differentiator. The attitude switching gains are sized for the airmode-off
     /// allocation (`sitl/x500.toml` says how).
     fn default() -> Self {
-        let axis = |lambda, k| SmcAxis { lambda, k };
+        let axis = |lambda, k| SmcAxis { lambda, k, boundary: 0.0 };
         SmcGains {
             x: axis(1.0, 0.4),
             y: axis(1.0, 0.4),

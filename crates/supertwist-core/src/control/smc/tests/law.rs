@@ -178,3 +178,16 @@ fn a_design_period_of_two_lags_removes_the_lag_driven_cycle() {
     assert!(tv_h > 0.3 * predicted.v_total_variation_per_s(), "TV {tv_h} vs {}", predicted.v_total_variation_per_s());
     assert!(s_2tau < 1e-9 && tv_2tau < 1e-6, "T = 2τ: |s| {s_2tau:e}, TV {tv_2tau:e}");
 }
+
+/// The classical law with a boundary layer is the hard sign outside |s| ≤ φ and linear (gain k/φ) inside; with
+/// φ = 0 it is the hard sign everywhere.
+#[test]
+fn the_boundary_layer_makes_the_sign_linear_within_it() {
+    let mut hard = HardSign { k: 40.0, boundary: 0.0 };
+    let mut layer = HardSign { k: 40.0, boundary: 0.5 };
+    for s in [-3.0, -0.5, -0.2, -1e-9, 0.0, 1e-9, 0.25, 0.5, 2.0] {
+        assert_eq!(hard.control(s, 1e-3), 40.0 * super::super::sign(s), "hard sign at {s}");
+        let expect = if s.abs() >= 0.5 { 40.0 * s.signum() } else { 80.0 * s };
+        assert!((layer.control(s, 1e-3) - expect).abs() < 1e-12, "layer at {s}: {}", layer.control(s, 1e-3));
+    }
+}
