@@ -14,10 +14,16 @@ use crate::world::WorldSpec;
 /// An x500 flying `kind` in the realistic world (sensors through the estimator) with the plant `mass` times the
 /// model's, on the ground at home.
 fn heavy(kind: ControllerKind, mass: f64) -> Vehicle {
+    heavy_off_centre(kind, mass, 0.0)
+}
+
+/// [`heavy`] with the centre of gravity `cg` m off in x and y.
+fn heavy_off_centre(kind: ControllerKind, mass: f64, cg: f64) -> Vehicle {
     let airframe =
         load_airframe(&Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../..")).join("sitl/x500.toml")).unwrap();
     let mut world = WorldSpec::realistic();
     world.model.mass = mass;
+    world.model.cg_offset_m = [cg, cg, 0.0];
     let mut v = Vehicle::new(VehicleConfig {
         airframe,
         controller: kind,
@@ -28,18 +34,16 @@ fn heavy(kind: ControllerKind, mass: f64) -> Vehicle {
     v
 }
 
-/// At 1.2 and 1.35 times the model's mass (hover at 71 % and 80 % of full thrust instead of 59 %), ST-SMC and the
-/// PID take off to 2.5 m and hold it: the thrust grows from the model's hover on the ramp until the vehicle lifts,
-/// the torques wait for the lift-off, and nothing tips over (measured: tilt at most 0.025 rad, 2.505 m after 15 s).
+/// At 1.2 and 1.35 times the model's mass (hover at 71 % and 80 % of full thrust instead of 59 %), and with the
+/// centre of gravity 3 cm off in x and y, every controller takes off to 2.5 m and holds it: the thrust grows from
+/// the model's hover on the ramp until the vehicle lifts, the torques wait for the lift-off, and nothing tips over.
+/// Classical SMC with the hard sign stayed on the ground from 1.2 times the mass (its switching torques took the
+/// thrust's room); its boundary layers and z gain (`sitl/x500.toml`) lift it.
 #[test]
 fn a_heavy_vehicle_takes_off_level() {
-    for (kind, mass) in [
-        (ControllerKind::StSmc, 1.2),
-        (ControllerKind::Pid, 1.2),
-        (ControllerKind::StSmc, 1.35),
-        (ControllerKind::Pid, 1.35),
-    ] {
-        let mut v = heavy(kind, mass);
+    let cases = ControllerKind::ALL.into_iter().flat_map(|k| [(k, 1.2, 0.0), (k, 1.35, 0.0), (k, 1.0, 0.03)]);
+    for (kind, mass, cg) in cases {
+        let mut v = heavy_off_centre(kind, mass, cg);
         v.arm(false).unwrap();
         v.takeoff(Some(2.5)).unwrap();
         let mut tilt: f64 = 0.0;
@@ -53,13 +57,13 @@ fn a_heavy_vehicle_takes_off_level() {
             false
         });
         let tm = v.telemetry();
-        assert!(tilt < 0.2, "{kind} × {mass}: tilted {tilt:.3} rad on the take-off");
+        assert!(tilt < 0.2, "{kind} × {mass}, cg {cg}: tilted {tilt:.3} rad on the take-off");
         let z = tm.truth.position.z;
-        assert!((z - 2.5).abs() < 0.3, "{kind} × {mass}: at {z:.2} m after 15 s");
-        assert!(tm.truth.position.xy().norm() < 0.5, "{kind} × {mass}: drifted to {:?}", tm.truth.position);
+        assert!((z - 2.5).abs() < 0.3, "{kind} × {mass}, cg {cg}: at {z:.2} m after 15 s");
+        assert!(tm.truth.position.xy().norm() < 0.5, "{kind} × {mass}, cg {cg}: drifted to {:?}", tm.truth.position);
         let expect = [LandedState::OnGround, LandedState::TakingOff, LandedState::InAir];
-        assert_eq!(landed_states[..3], expect, "{kind} × {mass}");
-        assert_eq!(tm.mode, FlightMode::Loiter, "{kind} × {mass}: the take-off completed");
+        assert_eq!(landed_states[..3], expect, "{kind} × {mass}, cg {cg}");
+        assert_eq!(tm.mode, FlightMode::Loiter, "{kind} × {mass}, cg {cg}: the take-off completed");
     }
 }
 

@@ -89,16 +89,16 @@ impl Default for AstSmcGains {
 
 impl Default for SmcGains {
     /// The x500's, with Levant's explicit differentiator. The attitude switching gains are sized for the airmode-off
-    /// allocation (`sitl/x500.toml` says how).
+    /// allocation, and every axis flies a boundary layer (`sitl/x500.toml` says how).
     fn default() -> Self {
-        let axis = |lambda, k| SmcAxis { lambda, k, boundary: 0.0 };
+        let axis = |lambda, k, boundary| SmcAxis { lambda, k, boundary };
         SmcGains {
-            x: axis(1.0, 0.4),
-            y: axis(1.0, 0.4),
-            z: axis(2.0, 1.0),
-            roll: axis(8.0, 40.0),
-            pitch: axis(8.0, 40.0),
-            yaw: axis(3.0, 0.5),
+            x: axis(1.0, 1.0, 0.375),
+            y: axis(1.0, 1.0, 0.375),
+            z: axis(2.0, 4.0, 0.4),
+            roll: axis(8.0, 40.0, 0.5),
+            pitch: axis(8.0, 40.0, 0.5),
+            yaw: axis(3.0, 0.5, 0.08333),
             differentiator_lipschitz: 200.0,
             differentiator: DifferentiatorKind::Explicit,
             differentiator_bandwidth_rad_s: DEFAULT_BANDWIDTH_RAD_S,
