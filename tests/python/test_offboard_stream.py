@@ -14,9 +14,13 @@ import offboard_stream
 # (scripts/offboard_stream.py --bench; README).
 BOUNDS_M = {"posvel": 0.15, "posvelacc": 0.10, "pos": 0.5}
 
-# The flights are 150 s of simulated time each; the errors above are the same at --speed 2 and 20 (the flight turns
-# off the streams it does not read, so Python keeps up), so they fly at 10 rather than the suite's 4.
-FLIGHT_SPEED = max(SPEED, 10.0)
+# The flights are 150 s of simulated time each; on a quiet machine the errors above are the same at --speed 2 and 20
+# (the flight turns off the streams it does not read, so Python keeps up). They fly at the suite's speed: at 10,
+# with the suite's other worker and its daemon on the same two cores, the sender once fell behind (setpoint gaps of
+# 0.17 simulated s, 17 ms of wall time, and the data link declared lost and regained every few seconds) and the
+# position-only stream flew 0.54 m from the path; a gap of as much simulated time takes 2.5 times as long a stall
+# at 4.
+FLIGHT_SPEED = SPEED
 
 
 @pytest.mark.parametrize("controller", ["st-smc", "pid"])
