@@ -4,14 +4,17 @@
 //! realistic world: `step/x500_st_smc_1khz_realistic_world`), and CSV logging
 //! slowing a 100 s flight by at most 2× (`x500_st_smc_csv` against `x500_st_smc_no_log`), and writing `flight.ulg`
 //! beside it costing at most 20 % more (`x500_st_smc_csv_ulog` against `x500_st_smc_csv`). The same-thread writer,
-//! the formatting alone and the ULog alone are there to show where the time goes. Run: `cargo bench --bench flight`.
+//! the formatting alone and the ULog alone are there to show where the time goes. `path/…`: the mission metric's
+//! distance to the planned path, asked every tick of every vehicle (`path_distance` against the pruned `Polyline`,
+//! which gives the same bits), on a survey-like path of 17 segments. Run: `cargo bench --bench flight`.
 
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::Path;
 
 use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
-use supertwist::autopilot::{Vehicle, VehicleConfig};
+use nalgebra::Vector3;
+use supertwist::autopilot::{Polyline, Vehicle, VehicleConfig, path_distance};
 use supertwist::config::{Scenario, load_scenario};
 use supertwist::control::ControllerKind;
 use supertwist::model::Plant;
@@ -185,5 +188,40 @@ fn flight(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, step, flight);
+/// A lawnmower of seven 70 m legs 8 m apart at 10 m, with the climb and the return: the survey's shape.
+fn survey_like_path() -> Vec<Vector3<f64>> {
+    let mut path = vec![Vector3::new(0.0, 0.0, 0.0), Vector3::new(0.0, 0.0, 10.0)];
+    for i in 0..7 {
+        let y = -8.0 * f64::from(i);
+        let (a, b) = if i % 2 == 0 { (0.0, 70.0) } else { (70.0, 0.0) };
+        path.push(Vector3::new(a, y, 10.0));
+        path.push(Vector3::new(b, y, 10.0));
+    }
+    path.push(Vector3::new(0.0, 0.0, 10.0));
+    path.push(Vector3::new(0.0, 0.0, 0.0));
+    path
+}
+
+fn path(c: &mut Criterion) {
+    let path = survey_like_path();
+    // 10 000 points along the path, 0.2 m off it, as a vehicle tracking it passes them.
+    let n = 10_000;
+    let points: Vec<Vector3<f64>> = (0..n)
+        .map(|k| {
+            let s = k as f64 / n as f64 * (path.len() - 1) as f64;
+            let i = (s as usize).min(path.len() - 2);
+            path[i] + (path[i + 1] - path[i]) * (s - i as f64) + Vector3::new(0.1 * (k as f64).sin(), 0.2, 0.05)
+        })
+        .collect();
+    let mut g = c.benchmark_group("path");
+    g.throughput(Throughput::Elements(n as u64));
+    g.bench_function("path_distance", |b| b.iter(|| points.iter().map(|p| path_distance(p, &path)).sum::<f64>()));
+    g.bench_function("polyline", |b| {
+        let mut line = Polyline::new(path.clone());
+        b.iter(|| points.iter().map(|p| line.distance(p)).sum::<f64>())
+    });
+    g.finish();
+}
+
+criterion_group!(benches, step, flight, path);
 criterion_main!(benches);

@@ -36,7 +36,7 @@ pub use types::{
     VehicleConfig,
 };
 pub use vehicle::{
-    FollowSample, ManualInput, OrbitCommand, OrbitStatus, Reposition, TARGET_LOST_S, Vehicle, path_distance,
+    FollowSample, ManualInput, OrbitCommand, OrbitStatus, Polyline, Reposition, TARGET_LOST_S, Vehicle, path_distance,
 };
 
 #[cfg(test)]

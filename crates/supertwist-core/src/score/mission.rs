@@ -5,7 +5,7 @@ use nalgebra::Vector3;
 use serde::Serialize;
 
 use super::metrics::Metrics;
-use crate::autopilot::{FlightMode, LandedState, Telemetry, Vehicle, path_distance};
+use crate::autopilot::{FlightMode, LandedState, Polyline, Telemetry, Vehicle};
 use crate::mission::cmd;
 
 /// `metrics.json` of a mission flight.
@@ -36,7 +36,7 @@ pub struct MissionMetrics {
 /// Accumulates [`MissionMetrics`] tick by tick.
 #[derive(Debug, Clone)]
 pub struct MissionAccumulator {
-    path: Vec<Vector3<f64>>,
+    path: Polyline,
     items_total: usize,
     ends_on_ground: bool,
     sum2: f64,
@@ -52,7 +52,7 @@ impl MissionAccumulator {
     /// item lands or returns.
     pub fn new(path: Vec<Vector3<f64>>, items_total: usize, ends_on_ground: bool) -> Self {
         MissionAccumulator {
-            path,
+            path: Polyline::new(path),
             items_total,
             ends_on_ground,
             sum2: 0.0,
@@ -79,7 +79,7 @@ impl MissionAccumulator {
         }
         let flying = tm.landed == LandedState::InAir && matches!(tm.mode, FlightMode::Mission | FlightMode::Rtl);
         if flying && self.ended_at.is_none() && !self.path.is_empty() {
-            let d = path_distance(&tm.state.position, &self.path);
+            let d = self.path.distance(&tm.state.position);
             self.sum2 += d * d;
             self.n += 1;
             self.max = self.max.max(d);

@@ -279,6 +279,29 @@ fn path_distance_is_the_nearest_segments_distance_bit_for_bit() {
         }
     }
     assert_eq!(path_distance(&Vector3::zeros(), &[]), f64::INFINITY);
+    // The polyline that skips the segments whose boxes are too far gives the same bits, for a point that wanders
+    // (as a vehicle does, so the nearest segment of last time is a good first guess), one that jumps, one on the
+    // path (a vertex, a point inside a segment) and one at a segment's end.
+    for n in 1..12 {
+        let mut path: Vec<Vector3<f64>> = (0..n).map(|_| Vector3::new(next(), next(), next() * 0.1)).collect();
+        if n > 2 {
+            path.insert(n / 2, path[n / 2 - 1]);
+        }
+        let mut line = Polyline::new(path.clone());
+        let mut p = Vector3::new(next(), next(), next());
+        for k in 0..400 {
+            p = match k % 4 {
+                0 => Vector3::new(next(), next(), next()),
+                1 => path[k % path.len()],
+                2 if path.len() > 1 => path[0] + (path[1] - path[0]) * 0.37,
+                _ => p + Vector3::new(next(), next(), next()) * 0.01,
+            };
+            assert_eq!(line.distance(&p).to_bits(), path_distance(&p, &path).to_bits(), "{p:?} on {path:?}");
+        }
+        let nan = Vector3::new(f64::NAN, 0.0, 0.0);
+        assert_eq!(line.distance(&nan).to_bits(), path_distance(&nan, &path).to_bits());
+    }
+    assert!(Polyline::new(Vec::new()).distance(&Vector3::zeros()).is_infinite());
 }
 
 /// PX4's mission trajectory waits for a vehicle that falls behind it (MPC_XY_ERR_MAX): flown by the PID, whose

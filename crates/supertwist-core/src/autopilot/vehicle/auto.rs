@@ -604,6 +604,96 @@ impl Vehicle {
     }
 }
 
+/// A polyline prepared for [`path_distance`] asked again and again of a moving point (a mission's planned path,
+/// every tick of a flight): the same distance to the last bit, with fewer segments worked out in full.
+///
+/// Each segment keeps its bounding box. The segment nearest last time is measured first, and a segment whose box is
+/// farther than that (squared, by a relative 1e-6 and 1e-12 m² to spare, more than the rounding of either within
+/// 5 km of the origin) cannot hold the minimum and is skipped. The minimum of the rest is the minimum of all, so
+/// the result is `path_distance`'s, bit for bit.
+#[derive(Debug, Clone)]
+pub struct Polyline {
+    points: Vec<Vector3<f64>>,
+    segments: Vec<Segment>,
+    /// The segment nearest at the last call.
+    last: usize,
+}
+
+/// One segment of a [`Polyline`]: its start a, b − a and |b − a|² as `path_distance` computes them, and its box.
+#[derive(Debug, Clone, Copy)]
+struct Segment {
+    a: Vector3<f64>,
+    ab: Vector3<f64>,
+    ab2: f64,
+    lo: Vector3<f64>,
+    hi: Vector3<f64>,
+}
+
+impl Segment {
+    /// The squared distance from `p`, with `path_distance`'s arithmetic.
+    #[inline]
+    fn distance2(&self, p: &Vector3<f64>) -> f64 {
+        let t = if self.ab2 > 0.0 { ((p - self.a).dot(&self.ab) / self.ab2).clamp(0.0, 1.0) } else { 0.0 };
+        (self.a + self.ab * t - p).norm_squared()
+    }
+
+    /// A lower bound on [`Segment::distance2`]: the squared distance from `p` to the box.
+    #[inline]
+    fn box_distance2(&self, p: &Vector3<f64>) -> f64 {
+        let mut d2 = 0.0;
+        for i in 0..3 {
+            let d = (self.lo[i] - p[i]).max(p[i] - self.hi[i]).max(0.0);
+            d2 += d * d;
+        }
+        d2
+    }
+}
+
+impl Polyline {
+    /// The polyline through `points`.
+    pub fn new(points: Vec<Vector3<f64>>) -> Polyline {
+        let segments = points
+            .windows(2)
+            .map(|w| {
+                let (a, b) = (w[0], w[1]);
+                let ab = b - a;
+                Segment { a, ab, ab2: ab.norm_squared(), lo: a.inf(&b), hi: a.sup(&b) }
+            })
+            .collect();
+        Polyline { points, segments, last: 0 }
+    }
+
+    /// True without a point.
+    pub fn is_empty(&self) -> bool {
+        self.points.is_empty()
+    }
+
+    /// `path_distance(p, points)`, to the bit.
+    pub fn distance(&mut self, p: &Vector3<f64>) -> f64 {
+        if self.segments.is_empty() {
+            return path_distance(p, &self.points);
+        }
+        let first = self.last.min(self.segments.len() - 1);
+        let mut best = self.segments[first].distance2(p);
+        if best.is_nan() {
+            // A point that is not one (a flight gone to NaN): path_distance's own answer.
+            return path_distance(p, &self.points);
+        }
+        let mut nearest = first;
+        for (i, s) in self.segments.iter().enumerate() {
+            if i == first || s.box_distance2(p) > best * (1.0 + 1e-6) + 1e-12 {
+                continue;
+            }
+            let d2 = s.distance2(p);
+            if d2 < best {
+                (best, nearest) = (d2, i);
+            }
+        }
+        self.last = nearest;
+        best.sqrt()
+    }
+}
+
 /// Distance from `p` to the polyline through `points` (m); infinite for an empty polyline.
 ///
 /// The nearest segment is found by squared distance and the square root taken once: the square root is monotonic

@@ -30,7 +30,7 @@ mod world;
 mod world_params;
 
 use auto::Auto;
-pub use auto::path_distance;
+pub use auto::{Polyline, path_distance};
 use datalink::DataLink;
 pub use follow::{FollowSample, TARGET_LOST_S};
 pub use manual::ManualInput;
