@@ -11,7 +11,7 @@
 //! - super-twisting: `v = c₁|s|^½ sign(s) + W`, `Ẇ = c₂ sign(s)`: with `w = −W` this is the standard closed loop
 //!   `ṡ = −c₁|s|^½ sign(s) + w + δ`, `ẇ = −c₂ sign(s)`. The paper's printed (15)/(24) has both signs flipped, which
 //!   is positive feedback for e = x_d − x; a test keeps that as a documented negative result.
-//! - classical: `v = k sign(s)`.
+//! - classical: `v = k sign(s)`, or with a boundary layer φ > 0 `v = k sat(s/φ)` ([`HardSign`]).
 //!
 //! # Discretisation
 //!
