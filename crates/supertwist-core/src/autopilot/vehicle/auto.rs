@@ -619,7 +619,7 @@ pub struct Polyline {
     last: usize,
 }
 
-/// One segment of a [`Polyline`]: its start a, b − a and |b − a|² as `path_distance` computes them, and its box.
+/// One segment of a polyline: its start a, b − a, |b − a|² and its box.
 #[derive(Debug, Clone, Copy)]
 struct Segment {
     a: Vector3<f64>,
@@ -630,7 +630,14 @@ struct Segment {
 }
 
 impl Segment {
-    /// The squared distance from `p`, with `path_distance`'s arithmetic.
+    /// The segment from `a` to `b`.
+    #[inline]
+    fn new(a: Vector3<f64>, b: Vector3<f64>) -> Segment {
+        let ab = b - a;
+        Segment { a, ab, ab2: ab.norm_squared(), lo: a.inf(&b), hi: a.sup(&b) }
+    }
+
+    /// The squared distance from `p` (the one arithmetic of `path_distance` and [`Polyline`]).
     #[inline]
     fn distance2(&self, p: &Vector3<f64>) -> f64 {
         let t = if self.ab2 > 0.0 { ((p - self.a).dot(&self.ab) / self.ab2).clamp(0.0, 1.0) } else { 0.0 };
@@ -652,14 +659,7 @@ impl Segment {
 impl Polyline {
     /// The polyline through `points`.
     pub fn new(points: Vec<Vector3<f64>>) -> Polyline {
-        let segments = points
-            .windows(2)
-            .map(|w| {
-                let (a, b) = (w[0], w[1]);
-                let ab = b - a;
-                Segment { a, ab, ab2: ab.norm_squared(), lo: a.inf(&b), hi: a.sup(&b) }
-            })
-            .collect();
+        let segments = points.windows(2).map(|w| Segment::new(w[0], w[1])).collect();
         Polyline { points, segments, last: 0 }
     }
 
@@ -703,15 +703,5 @@ pub fn path_distance(p: &Vector3<f64>, points: &[Vector3<f64>]) -> f64 {
     if points.len() == 1 {
         return (points[0] - p).norm();
     }
-    points
-        .windows(2)
-        .map(|w| {
-            let (a, b) = (w[0], w[1]);
-            let ab = b - a;
-            let ab2 = ab.norm_squared();
-            let t = if ab2 > 0.0 { ((p - a).dot(&ab) / ab2).clamp(0.0, 1.0) } else { 0.0 };
-            (a + ab * t - p).norm_squared()
-        })
-        .fold(f64::INFINITY, f64::min)
-        .sqrt()
+    points.windows(2).map(|w| Segment::new(w[0], w[1]).distance2(p)).fold(f64::INFINITY, f64::min).sqrt()
 }

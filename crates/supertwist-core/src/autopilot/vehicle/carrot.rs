@@ -140,6 +140,10 @@ impl Brake {
     /// The brake from `p` at velocity `v` and acceleration `a` (local NWU), stepped at `dt`; `None` when already at
     /// rest.
     pub(super) fn new(p: Vector3<f64>, v: Vector3<f64>, a: Vector3<f64>, lim: &ShapeLimits, dt: f64) -> Option<Brake> {
+        if !(p.iter().chain(v.iter()).chain(a.iter()).all(|x| x.is_finite()) && dt > 0.0) {
+            // Nothing to fly a brake from (a reference gone to NaN would never come to rest): hold where it is.
+            return None;
+        }
         let speed = v.xy().norm();
         let dir = if speed > 0.0 { v.xy() / speed } else { Vector2::zeros() };
         let at_rest = |r: Ramp| if r.v.abs() < AT_REST_M_S && r.a.abs() < AT_REST_M_S2 { Ramp::default() } else { r };
@@ -281,7 +285,9 @@ mod tests {
         let (acc, jerk) = (lim.acc_xy, CARROT_ACC_FRACTION * lim.jerk);
         let bound = 4.0 * (4.0 / (2.0 * acc) + (acc + 0.5) / jerk);
         assert!(d.xy().norm() > 4.0 * 4.0 / (2.0 * acc) && d.xy().norm() < bound, "{} m", d.xy().norm());
-        // At rest there is nothing to brake.
+        // At rest there is nothing to brake, nor from a velocity that is not a number.
         assert!(Brake::new(Vector3::zeros(), Vector3::zeros(), Vector3::zeros(), &lim, dt).is_none());
+        let nan = Vector3::new(f64::NAN, 1.0, 0.0);
+        assert!(Brake::new(Vector3::zeros(), nan, Vector3::zeros(), &lim, dt).is_none());
     }
 }

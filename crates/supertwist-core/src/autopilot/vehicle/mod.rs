@@ -353,6 +353,9 @@ impl Vehicle {
         let lim = self.limits();
         let here = self.sim.estimate().position;
         self.brake = carrot::Brake::new(here, self.shaper.v, self.shaper.a, &lim, self.control_dt());
+        if let Some(b) = &mut self.brake {
+            b.stop.z = b.stop.z.max(0.0);
+        }
         self.target = self.brake.map_or(here, |b| b.stop);
         self.target.z = self.target.z.max(0.0);
         self.target_vel = Vector3::zeros();
@@ -370,8 +373,7 @@ impl Vehicle {
         let holding = matches!(self.mode, FlightMode::Loiter | FlightMode::Position)
             && self.armed
             && self.guided.goto.is_none()
-            && self.target.xy() == b.stop.xy()
-            && self.target.z == b.stop.z.max(0.0)
+            && self.target == b.stop
             && self.target_vel == Vector3::zeros();
         if !holding {
             self.brake = None;
