@@ -220,7 +220,15 @@ impl Correction {
     }
 
     /// The tilt limit's factor k of [`Correction::new`] alone: sin_tilt_max / |(U_x, U_y)| where that is below 1.
+    ///
+    /// Most ticks are well inside the limit, and there the factor is 1 without the `hypot` (about 50 instructions a
+    /// call, twice a tick at the flown ψ): the sum of squares carries at most a few units of rounding, so a sum
+    /// below (1 − 10⁻⁹) sin_tilt_max² means `hypot` is below the limit too, and the answer is the same bits. Near
+    /// the limit, beyond it, or with a non-finite input, `hypot` decides as it always has.
     pub fn tilt_factor(ux: f64, uy: f64, sin_tilt_max: f64) -> f64 {
+        if ux * ux + uy * uy < sin_tilt_max * sin_tilt_max * (1.0 - 1e-9) {
+            return 1.0;
+        }
         let norm = ux.hypot(uy);
         if norm > sin_tilt_max { sin_tilt_max / norm } else { 1.0 }
     }
@@ -305,6 +313,34 @@ impl GainError {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The tilt factor's shortcut inside the limit gives the bits of the `hypot` it skips: swept across the limit
+    /// in steps of a few units of rounding, at every angle, for small and large limits, and for non-finite inputs.
+    #[test]
+    fn the_tilt_factor_is_the_hypots_to_the_bit() {
+        let by_hypot = |ux: f64, uy: f64, s: f64| {
+            let norm = ux.hypot(uy);
+            if norm > s { s / norm } else { 1.0 }
+        };
+        for tilt_deg in [0.5, 20.0, 35.0, 45.0, 89.0] {
+            let s = f64::to_radians(tilt_deg).sin();
+            for k in 0..36 {
+                let (sa, ca) = f64::to_radians(10.0 * f64::from(k) + 0.37).sin_cos();
+                // Across the shortcut's threshold (1 − 5·10⁻¹⁰ of the limit) and the limit itself, then everywhere.
+                let near = (-20_000..=20_000).map(|i| s * (1.0 + f64::from(i) * 1e-13));
+                let far = (0..=3000).map(|i| s * f64::from(i) * 1e-3);
+                for r in near.chain(far) {
+                    let (ux, uy) = (r * ca, r * sa);
+                    let (got, want) = (Correction::tilt_factor(ux, uy, s), by_hypot(ux, uy, s));
+                    assert_eq!(got.to_bits(), want.to_bits(), "({ux}, {uy}) at sin {s}");
+                }
+            }
+            for (ux, uy) in [(f64::NAN, 0.0), (0.0, f64::INFINITY), (1e200, 1e200), (1e-200, -1e-200), (0.0, 0.0)] {
+                let (got, want) = (Correction::tilt_factor(ux, uy, s), by_hypot(ux, uy, s));
+                assert_eq!(got.to_bits(), want.to_bits(), "({ux}, {uy}) at sin {s}");
+            }
+        }
+    }
 
     /// PX4's vertical priority with its margin (`PositionControl::_velocityControl`): below the bound the vertical
     /// force and the tilt limit pass bit for bit; at the thrust limit the margin's share is what is left of the tilt.
