@@ -386,9 +386,7 @@ impl Plant {
         }
 
         // Translation, eq. (3)/(4): m ξ̈ = R_t (0, 0, U_z) − m g e_z − k_d ⊙ ξ̇ (drag per inertial axis, errata 3).
-        let (sf, cf) = euler.x.sin_cos();
-        let (st, ct) = euler.y.sin_cos();
-        let (sp, cp) = euler.z.sin_cos();
+        let [(sf, cf), (st, ct), (sp, cp)] = sin_cos3(&euler);
         // Third column of eq. (1); the y row is cφ sθ sψ − sφ cψ (errata 1; the paper prints sφ sψ).
         let thrust_dir = Vector3::new(cf * st * cp + sf * sp, cf * st * sp - sf * cp, cf * ct);
         // Drag acts on the velocity relative to the air (the wind's velocity w).
@@ -440,6 +438,15 @@ impl Plant {
             rotor_rates[3],
         ]
     }
+}
+
+/// (sin, cos) of each of the three angles, out of line so that each pair is one call of libm's `sincos`. Inlined into
+/// [`Plant::derivative`], the compiler took one of the pairs as a `sin` and a `cos` call: about 50 instructions
+/// more per derivative, eight derivatives a tick. `sincos` gives `sin`'s and `cos`'s bits (glibc computes both the
+/// same way), so the flights are the same bytes.
+#[inline(never)]
+fn sin_cos3(e: &Vector3<f64>) -> [(f64, f64); 3] {
+    [e.x.sin_cos(), e.y.sin_cos(), e.z.sin_cos()]
 }
 
 #[inline]
