@@ -185,6 +185,12 @@ impl HoverThrustEstimator {
     /// One sample at time `t` (s): armed and in the air or not, the estimate's vertical velocity (m/s, up) and the
     /// vertical thrust commanded (normalised, up). Call every control tick; the filter runs every `PERIOD_S`.
     pub fn update(&mut self, t: f64, armed: bool, in_air: bool, vz: f64, thrust: f64) {
+        self.update_with(t, armed, in_air, vz, || thrust);
+    }
+
+    /// [`HoverThrustEstimator::update`] with the thrust asked of `thrust` only on the ticks the filter runs (one in
+    /// ten at 1 kHz), since the vehicle's takes two cosines to work out.
+    pub fn update_with(&mut self, t: f64, armed: bool, in_air: bool, vz: f64, thrust: impl FnOnce() -> f64) {
         if !armed {
             if self.last.is_some() || self.valid {
                 *self = HoverThrustEstimator::new(self.params);
@@ -200,6 +206,7 @@ impl HoverThrustEstimator {
             return;
         }
         self.last = Some((t, vz));
+        let thrust = thrust();
         if !(in_air && dt > 0.001 && dt < 1.0 && vz.is_finite() && thrust.is_finite()) {
             self.set_valid(false, t);
             return;
@@ -228,6 +235,25 @@ mod tests {
 
     fn params(hover: f64) -> HoverThrustParams {
         HoverThrustParams { hover, sigma_init: 0.1, process_noise: 0.0036, gate: 3.0 }
+    }
+
+    /// `update_with` asks for the thrust only on the ticks the filter runs, and flies as `update` does.
+    #[test]
+    fn the_thrust_is_asked_for_only_when_the_filter_runs() {
+        let (mut lazy, mut eager) = (HoverThrustEstimator::new(params(0.59)), HoverThrustEstimator::new(params(0.59)));
+        let mut asked = 0;
+        for k in 0..5000 {
+            let t = f64::from(k) * 1e-3;
+            let (vz, thrust) = ((t * 0.7).sin() * 0.2, 0.75 + 0.05 * (t * 1.3).cos());
+            lazy.update_with(t, k > 100, k > 300, vz, || {
+                asked += 1;
+                thrust
+            });
+            eager.update(t, k > 100, k > 300, vz, thrust);
+            assert_eq!(lazy.ekf().hover.to_bits(), eager.ekf().hover.to_bits());
+            assert_eq!(lazy.estimate(), eager.estimate());
+        }
+        assert!((480..=500).contains(&asked), "asked {asked} times in 4 900 armed ticks at 100 Hz");
     }
 
     /// A vehicle that needs 0.8 of full thrust but starts from the model's 0.59: holding its altitude under the

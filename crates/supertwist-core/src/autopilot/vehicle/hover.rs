@@ -82,11 +82,11 @@ impl Vehicle {
     pub(super) fn hover_thrust_logic(&mut self, t: f64) {
         let thrust_max = self.airframe.airframe.thrust_max();
         let e = self.sim.estimate();
-        let vertical = self.sim.output().u[0] * e.euler.x.cos() * e.euler.y.cos() / thrust_max;
+        let vertical = || self.sim.output().u[0] * e.euler.x.cos() * e.euler.y.cos() / thrust_max;
         let in_air = matches!(self.landed, LandedState::InAir | LandedState::Landing)
             && e.position.z - self.home.z > IN_AIR_HEIGHT_M;
         let vz = e.velocity.z;
-        self.hte.update(t, self.armed, in_air, vz, vertical);
+        self.hte.update_with(t, self.armed, in_air, vz, vertical);
         let use_hte = self.every_tick.use_hte;
         let param = self.every_tick.thr_hover;
         let model = (model_hover_fraction(&self.airframe.airframe).clamp(0.1, 0.8) as f32) as f64;
