@@ -301,6 +301,24 @@ fn path_distance_is_the_nearest_segments_distance_bit_for_bit() {
         let nan = Vector3::new(f64::NAN, 0.0, 0.0);
         assert_eq!(line.distance(&nan).to_bits(), path_distance(&nan, &path).to_bits());
     }
+    // A vehicle-like walk along a survey-like path, long enough for the bounds to restart twice, and again after a
+    // NaN and after a jump far off.
+    let path: Vec<Vector3<f64>> =
+        (0..18).map(|i| Vector3::new(f64::from(i / 2) * 10.0, if i % 4 < 2 { 0.0 } else { 40.0 }, 10.0)).collect();
+    let mut line = Polyline::new(path.clone());
+    let mut p = Vector3::new(-3.0, -2.0, 0.0);
+    for k in 0..140_000 {
+        let wobble = Vector3::new(next(), next(), next()) * 1e-4;
+        p += wobble + (path[(k / 8000) % path.len()] - p) * 1e-3;
+        if k == 50_000 {
+            p = Vector3::new(f64::NAN, 1.0, 1.0);
+        } else if k == 50_001 {
+            p = Vector3::new(20.0, 20.0, 10.0);
+        } else if k == 90_000 {
+            p = Vector3::new(3e3, -4e3, 10.0);
+        }
+        assert_eq!(line.distance(&p).to_bits(), path_distance(&p, &path).to_bits(), "step {k}: {p:?}");
+    }
     assert!(Polyline::new(Vec::new()).distance(&Vector3::zeros()).is_infinite());
 }
 

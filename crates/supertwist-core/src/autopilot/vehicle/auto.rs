@@ -611,13 +611,32 @@ impl Vehicle {
 /// farther than that (squared, by a relative 1e-6 and 1e-12 m² to spare, more than the rounding of either within
 /// 5 km of the origin) cannot hold the minimum and is skipped. The minimum of the rest is the minimum of all, so
 /// the result is `path_distance`'s, bit for bit.
+///
+/// Most of those boxes need not even be measured: a point moves little from one call to the next, and its distance
+/// to a box shrinks by no more than it moved (the triangle inequality). Each segment keeps the box distance it last
+/// had plus the distance the point had travelled by then (`reach`); `reach` less the distance travelled since is a
+/// lower bound on the box distance now, and a segment whose bound is beyond the nearest segment's distance (with a
+/// relative 1e-6, 1e-6 m and 1e-9 of the distance travelled to spare: the running sum's rounding over the
+/// [`REBASE_CALLS`] calls between two restarts of it is below 1e-11 of it) is skipped without its box. A point that
+/// is not finite restarts the bounds, so they never rest on a NaN.
 #[derive(Debug, Clone)]
 pub struct Polyline {
     points: Vec<Vector3<f64>>,
     segments: Vec<Segment>,
     /// The segment nearest at the last call.
     last: usize,
+    /// Per segment, its box distance when it was last measured plus `travelled` then (m).
+    reach: Vec<f64>,
+    /// The distance the point has moved over the calls since the bounds restarted (m), the last point, and the
+    /// calls since the restart.
+    travelled: f64,
+    prev: Option<Vector3<f64>>,
+    calls: u32,
 }
+
+/// Calls between two restarts of [`Polyline`]'s bounds, which keeps the rounding of its running sum of steps far
+/// below the margin it is compared with.
+const REBASE_CALLS: u32 = 1 << 16;
 
 /// One segment of a polyline: its start a, b − a, |b − a|² and its box.
 #[derive(Debug, Clone, Copy)]
@@ -659,8 +678,23 @@ impl Segment {
 impl Polyline {
     /// The polyline through `points`.
     pub fn new(points: Vec<Vector3<f64>>) -> Polyline {
-        let segments = points.windows(2).map(|w| Segment::new(w[0], w[1])).collect();
-        Polyline { points, segments, last: 0 }
+        let segments: Vec<Segment> = points.windows(2).map(|w| Segment::new(w[0], w[1])).collect();
+        let reach = vec![0.0; segments.len()];
+        Polyline { points, segments, last: 0, reach, travelled: 0.0, prev: None, calls: 0 }
+    }
+
+    /// Moves the point to `p`: adds the step to the distance travelled, or restarts the bounds (every segment's
+    /// bound 0, so each is measured again) after [`REBASE_CALLS`] calls or a step that is not finite.
+    fn travel_to(&mut self, p: &Vector3<f64>) {
+        let step = self.prev.map_or(0.0, |q| (p - q).norm());
+        self.calls += 1;
+        if step.is_finite() && self.calls < REBASE_CALLS {
+            self.travelled += step;
+        } else {
+            self.reach.fill(0.0);
+            (self.travelled, self.calls) = (0.0, 0);
+        }
+        self.prev = Some(*p);
     }
 
     /// True without a point.
@@ -673,6 +707,7 @@ impl Polyline {
         if self.segments.is_empty() {
             return path_distance(p, &self.points);
         }
+        self.travel_to(p);
         let first = self.last.min(self.segments.len() - 1);
         let mut best = self.segments[first].distance2(p);
         if best.is_nan() {
@@ -680,8 +715,14 @@ impl Polyline {
             return path_distance(p, &self.points);
         }
         let mut nearest = first;
+        let limit = best.sqrt() * (1.0 + 1e-6) + 1e-6 + self.travelled * 1e-9;
         for (i, s) in self.segments.iter().enumerate() {
-            if i == first || s.box_distance2(p) > best * (1.0 + 1e-6) + 1e-12 {
+            if i == first || self.reach[i] - self.travelled > limit {
+                continue;
+            }
+            let box2 = s.box_distance2(p);
+            self.reach[i] = box2.sqrt() + self.travelled;
+            if box2 > best * (1.0 + 1e-6) + 1e-12 {
                 continue;
             }
             let d2 = s.distance2(p);
