@@ -174,6 +174,49 @@ fn the_super_twisting_attitude_is_as_calm_as_the_pids_at_px4_sih_noise_and_three
     }
 }
 
+/// Calm on the survey too (`mission/survey.plan`, realistic world, PX4 SIH's IMU noise and three times it): over the
+/// cruise (the span the vehicle flies within 0.5 m of its survey altitude, the 90th percentile of its height) ST-SMC
+/// and the adaptive ST-SMC tilt no faster than the PID (RMS of the true √(p² + q²)), and every one of the three
+/// completes the mission. A mission's own steady tilt rate is not this: its steady phase is the landing.
+#[test]
+fn the_super_twisting_attitude_is_as_calm_as_the_pids_in_the_surveys_cruise() {
+    use supertwist::config::{AirframeSource, parse_world};
+    use supertwist::run::{fly_mission_with, mission_vehicle};
+    let file = supertwist::mission::load(&repo("mission/survey.plan")).unwrap();
+    let airframe = AirframeSource::BuiltIn.load().unwrap();
+    let three = "[world]\nbase = \"realistic\"\n[world.sensors.imu]\naccel_noise_m_s2 = 0.3\ngyro_noise_rad_s = 0.03\n";
+    for (tag, text) in [("realistic", "[world]\nbase = \"realistic\"\n"), ("three-times-noise", three)] {
+        let world = parse_world(Path::new(tag), text).unwrap();
+        let kinds = [ControllerKind::StSmc, ControllerKind::AstSmc, ControllerKind::Pid];
+        let tilt: Vec<f64> = kinds
+            .par_iter()
+            .map(|&kind| {
+                let mut vehicle = mission_vehicle("survey", &file, &airframe, kind, &world).unwrap();
+                let mut samples = Vec::new();
+                let score = fly_mission_with(&mut vehicle, "survey", 600.0, true, |r, _| {
+                    let s = &r.state;
+                    samples.push((s.position.z, s.body_rates.x.hypot(s.body_rates.y)));
+                });
+                assert!(score.metrics.completed, "{tag}/{kind}: the survey not completed");
+                let mut heights: Vec<f64> = samples.iter().map(|s| s.0).collect();
+                heights.sort_by(f64::total_cmp);
+                let cruise = heights[heights.len() * 9 / 10];
+                let at = |&(z, _): &(f64, f64)| (z - cruise).abs() < 0.5;
+                let (first, last) = (samples.iter().position(at).unwrap(), samples.iter().rposition(at).unwrap());
+                let span = &samples[first..=last];
+                (span.iter().map(|s| s.1 * s.1).sum::<f64>() / span.len() as f64).sqrt()
+            })
+            .collect();
+        eprintln!(
+            "{tag}: cruise tilt rate ST-SMC {:.4}, adaptive ST-SMC {:.4}, PID {:.4} rad/s",
+            tilt[0], tilt[1], tilt[2]
+        );
+        for (kind, t) in kinds.iter().zip(&tilt).take(2) {
+            assert!(*t <= tilt[2], "{tag}/{kind}: cruise tilt rate {t:.4} against the PID's {:.4}", tilt[2]);
+        }
+    }
+}
+
 /// The describing-function estimate (control::chattering) against a flight: the x500 holding a point with the
 /// explicit law and the gains it was tuned for (tests/data/gains-before-issue-10.toml), whose altitude and yaw loops settle
 /// into the lag-driven cycle. (With today's stronger gains the explicit law wobbles by radians per second.) The motor
