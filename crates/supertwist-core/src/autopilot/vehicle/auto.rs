@@ -617,7 +617,7 @@ impl Vehicle {
 /// had plus the distance the point had travelled by then (`reach`); `reach` less the distance travelled since is a
 /// lower bound on the box distance now, and a segment whose bound is beyond the nearest segment's distance (with a
 /// relative 1e-6, 1e-6 m and 1e-9 of the distance travelled to spare: the running sum's rounding over the
-/// [`REBASE_CALLS`] calls between two restarts of it is below 1e-11 of it) is skipped without its box. A point that
+/// 65 536 calls between two restarts of it is below 1e-11 of it) is skipped without its box. A point that
 /// is not finite restarts the bounds, so they never rest on a NaN.
 #[derive(Debug, Clone)]
 pub struct Polyline {
